@@ -1,0 +1,3 @@
+//! calibrate
+
+#![warn(missing_docs)]

@@ -1,0 +1,3 @@
+//! dataset
+
+#![warn(missing_docs)]

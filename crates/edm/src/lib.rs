@@ -1,0 +1,3 @@
+//! edm
+
+#![warn(missing_docs)]

@@ -1,0 +1,3 @@
+//! lstmed
+
+#![warn(missing_docs)]

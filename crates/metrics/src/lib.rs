@@ -1,0 +1,3 @@
+//! metrics
+
+#![warn(missing_docs)]

@@ -1,0 +1,3 @@
+//! traces
+
+#![warn(missing_docs)]
