@@ -1,0 +1,74 @@
+//! Many independent problems at once: one rayon task per problem, per-problem seeds derived
+//! from one seed, progress funnelled to the calling thread.
+
+use std::sync::mpsc;
+
+use rayon::prelude::*;
+
+use crate::{CalibrateError, GaConfig, GenerationStats, ManyObserver, Problem, Solution, minimize};
+
+/// The seed problem `index` of [`minimize_many`] runs with, so that one problem of a batch can be
+/// re-run alone: `minimize(&problems[i], config, derive_seed(seed, i), …)` gives the same
+/// solution as element `i` of the batch.
+///
+/// A SplitMix64 step over `seed` and `index`: neighbouring indices get unrelated seeds.
+pub fn derive_seed(seed: u64, index: usize) -> u64 {
+    const GOLDEN: u64 = 0x9E37_79B9_7F4A_7C15;
+    let mut z = seed ^ (index as u64).wrapping_add(1).wrapping_mul(GOLDEN);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+enum Message {
+    Generation(usize, GenerationStats),
+    Finished(usize, Result<Solution, CalibrateError>),
+}
+
+/// Minimises every problem independently, in parallel (rayon, in the pool of the calling
+/// thread), problem `i` with seed [`derive_seed`]`(seed, i)`. Returns one result per problem,
+/// in input order; the results do not depend on the number of threads. An invalid problem gives
+/// its error without stopping the others.
+///
+/// `observer` is called from one thread only, a helper thread that forwards the workers'
+/// progress as it arrives: [`ManyObserver::on_generation`] per generation and
+/// [`ManyObserver::on_finish`] per problem. Hence `Send`, but not `Sync`.
+pub fn minimize_many<P: Problem>(
+    problems: &[P],
+    config: &GaConfig,
+    seed: u64,
+    observer: &mut (impl ManyObserver + Send),
+) -> Vec<Result<Solution, CalibrateError>> {
+    let (tx, rx) = mpsc::channel::<Message>();
+    std::thread::scope(|scope| {
+        // A dedicated thread drains the channel, so the workers can use every thread of the
+        // caller's pool; `rx` ends when the last sender clone is dropped (all problems done).
+        let forwarder = scope.spawn(move || {
+            for m in rx {
+                match m {
+                    Message::Generation(i, s) => observer.on_generation(i, &s),
+                    Message::Finished(i, r) => observer.on_finish(i, &r),
+                }
+            }
+        });
+        let results = problems
+            .par_iter()
+            .enumerate()
+            .map_with(tx, |tx, (i, p)| {
+                // A send fails only once the receiver is gone, i.e. the observer panicked;
+                // that panic is propagated below, so dropping progress messages is harmless.
+                let mut forward = |s: &GenerationStats| {
+                    let _ = tx.send(Message::Generation(i, *s));
+                };
+                let r = minimize(p, config, derive_seed(seed, i), &mut forward);
+                let _ = tx.send(Message::Finished(i, r.clone()));
+                r
+            })
+            .collect::<Vec<_>>();
+        // Every sender is dropped by now, so the forwarder ends after the last message.
+        if let Err(panic) = forwarder.join() {
+            std::panic::resume_unwind(panic);
+        }
+        results
+    })
+}

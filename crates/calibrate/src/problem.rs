@@ -1,0 +1,94 @@
+//! What the optimizer minimises: the [`Problem`] trait, a closure adapter ([`FnProblem`]) and
+//! the bound checks every run starts with.
+
+use crate::CalibrateError;
+
+/// A minimisation problem over a box.
+///
+/// `Sync` because a population is evaluated from several threads at once: the cost must be a
+/// pure function of the genome (no interior state that changes the answer), or the
+/// determinism guarantee of [`crate::minimize`] is lost.
+pub trait Problem: Sync {
+    /// Box bounds, one `(lo, hi)` pair per gene, `lo < hi`, finite.
+    fn bounds(&self) -> &[(f64, f64)];
+    /// Cost to minimise. Non-finite costs are treated as `+∞` (worst).
+    fn cost(&self, genome: &[f64]) -> f64;
+}
+
+/// A [`Problem`] made of bounds and a closure, for quick use and tests.
+#[derive(Debug, Clone)]
+pub struct FnProblem<F> {
+    bounds: Vec<(f64, f64)>,
+    cost: F,
+}
+
+impl<F: Fn(&[f64]) -> f64 + Sync> FnProblem<F> {
+    /// Wraps `cost` over `bounds` (validated when a run starts, like any problem's).
+    pub fn new(bounds: Vec<(f64, f64)>, cost: F) -> Self {
+        Self { bounds, cost }
+    }
+}
+
+impl<F: Fn(&[f64]) -> f64 + Sync> Problem for FnProblem<F> {
+    fn bounds(&self) -> &[(f64, f64)] {
+        &self.bounds
+    }
+    fn cost(&self, genome: &[f64]) -> f64 {
+        (self.cost)(genome)
+    }
+}
+
+/// Checks that there is at least one gene and that each pair is finite with `lo < hi` and a
+/// finite width (the operators scale by `hi − lo`).
+pub(crate) fn check_bounds(bounds: &[(f64, f64)]) -> Result<(), CalibrateError> {
+    if bounds.is_empty() {
+        return Err(CalibrateError::NoGenes);
+    }
+    for (gene, &(lo, hi)) in bounds.iter().enumerate() {
+        let reason = if !(lo.is_finite() && hi.is_finite()) {
+            "both bounds must be finite"
+        } else if lo >= hi {
+            "lo must be < hi"
+        } else if !(hi - lo).is_finite() {
+            "the width hi − lo overflows"
+        } else {
+            continue;
+        };
+        return Err(CalibrateError::Bound {
+            gene,
+            lo,
+            hi,
+            reason,
+        });
+    }
+    Ok(())
+}
+
+/// Checks the configured initial genomes against the problem's box.
+pub(crate) fn check_initial(
+    initial: &[Vec<f64>],
+    bounds: &[(f64, f64)],
+) -> Result<(), CalibrateError> {
+    for (index, g) in initial.iter().enumerate() {
+        if g.len() != bounds.len() {
+            return Err(CalibrateError::InitialLength {
+                index,
+                len: g.len(),
+                dim: bounds.len(),
+            });
+        }
+        for (gene, (&value, &(lo, hi))) in g.iter().zip(bounds).enumerate() {
+            // `!(..)` also refuses NaN, which `check` already excludes.
+            if !(lo <= value && value <= hi) {
+                return Err(CalibrateError::InitialOutOfBounds {
+                    index,
+                    gene,
+                    value,
+                    lo,
+                    hi,
+                });
+            }
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,182 @@
+//! The crate's error type.
+
+use std::path::PathBuf;
+
+use thiserror::Error;
+
+/// Everything that can go wrong reading, writing or generating driving data.
+#[derive(Debug, Error)]
+#[non_exhaustive]
+pub enum DatasetError {
+    /// The file could not be opened, read or written.
+    #[error("{file}: {source}")]
+    Io {
+        /// The file.
+        file: PathBuf,
+        /// The OS error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A value in the data breaks a rule of the trace model.
+    #[error("{file}: {source}")]
+    Invalid {
+        /// The file (or `<memory>`).
+        file: PathBuf,
+        /// What is wrong, with run, row and column.
+        #[source]
+        source: traces::TraceError,
+    },
+    /// A value with no file behind it (generated data, arguments) breaks a rule.
+    #[error(transparent)]
+    Trace(#[from] traces::TraceError),
+    /// Polars could not parse or write the file.
+    #[error("{file}: {source}")]
+    Polars {
+        /// The file.
+        file: PathBuf,
+        /// What polars reported.
+        #[source]
+        source: polars::error::PolarsError,
+    },
+    /// The extension names no supported format.
+    #[error("{file}: unknown trace format (use .csv or .parquet)")]
+    UnknownFormat {
+        /// The file.
+        file: PathBuf,
+    },
+    /// The file holds no data rows.
+    #[error("{file}: no data rows")]
+    Empty {
+        /// The file.
+        file: PathBuf,
+    },
+    /// A required column is absent.
+    #[error("{file}: missing column {column}{hint}")]
+    MissingColumn {
+        /// The file.
+        file: PathBuf,
+        /// The column.
+        column: &'static str,
+        /// Extra advice, e.g. that a route file would let it be derived.
+        hint: &'static str,
+    },
+    /// A column has a type that cannot hold its values (Parquet).
+    #[error("{file}: column {column} has type {found}, expected {expected}")]
+    WrongType {
+        /// The file.
+        file: PathBuf,
+        /// The column.
+        column: &'static str,
+        /// The type found.
+        found: String,
+        /// The type expected.
+        expected: &'static str,
+    },
+    /// A cell cannot be read as its column's type.
+    #[error("{file}: run {run}, row {row}, column {column}: cannot read {value:?} as {expected}")]
+    BadValue {
+        /// The file.
+        file: PathBuf,
+        /// Run id of the row (empty when unknown).
+        run: String,
+        /// Row (from 1, header excluded).
+        row: usize,
+        /// The column.
+        column: &'static str,
+        /// The cell's text.
+        value: String,
+        /// The type expected.
+        expected: &'static str,
+    },
+    /// A required cell is empty.
+    #[error("{file}: run {run}, row {row}, column {column}: missing value")]
+    MissingValue {
+        /// The file.
+        file: PathBuf,
+        /// Run id of the row (empty when unknown).
+        run: String,
+        /// Row (from 1, header excluded).
+        row: usize,
+        /// The column.
+        column: &'static str,
+    },
+    /// A run's rows are split by rows of another run.
+    #[error(
+        "{file}: run {run}, row {row}, column run_id: the run's rows must be contiguous, but it appeared before row {first_row} too"
+    )]
+    RunNotContiguous {
+        /// The file.
+        file: PathBuf,
+        /// The run.
+        run: String,
+        /// Row where it reappears.
+        row: usize,
+        /// Row where its earlier block started.
+        first_row: usize,
+    },
+    /// A run has several driver ids.
+    #[error(
+        "{file}: run {run}, row {row}, column driver_id: driver {found:?} differs from the run's {expected:?}"
+    )]
+    DriverChanges {
+        /// The file.
+        file: PathBuf,
+        /// The run.
+        run: String,
+        /// Row of the change.
+        row: usize,
+        /// The run's first driver id.
+        expected: String,
+        /// The id found.
+        found: String,
+    },
+    /// A route or advisory file is not valid TOML/CSV of the documented shape.
+    #[error("{file}: {message}")]
+    Parse {
+        /// The file.
+        file: PathBuf,
+        /// What is wrong, with line and column where known.
+        message: String,
+    },
+    // --- study variants (begin): owned by the virtual-study code.
+    /// A study, population or learning configuration value is out of range.
+    #[error("config {field} = {value}: {reason}")]
+    Config {
+        /// Dotted path of the field, e.g. `population.reaction_s.sd`.
+        field: String,
+        /// The rejected value.
+        value: f64,
+        /// The rule it breaks.
+        reason: &'static str,
+    },
+    /// Each participant drives with distinct advisories, so there must be at least as many
+    /// advisories as runs per participant.
+    #[error(
+        "the study needs at least {needed} advisories (one per run of a participant), got {got}"
+    )]
+    TooFewAdvisories {
+        /// Runs per participant.
+        needed: usize,
+        /// Advisories given.
+        got: usize,
+    },
+    /// A virtual driver did not reach the end of the route in the allowed time.
+    #[error(
+        "run {run_id}: the virtual driver did not finish the route within {limit_s} s (at x = {x_m:.1} m)"
+    )]
+    DriveTimeout {
+        /// Run id.
+        run_id: String,
+        /// The time limit, s.
+        limit_s: f64,
+        /// Where the driver was, m.
+        x_m: f64,
+    },
+    /// A train/validation/test split cannot be made as asked.
+    #[error("split: {reason}")]
+    Split {
+        /// What is impossible, with the numbers.
+        reason: String,
+    },
+    // --- study variants (end)
+}

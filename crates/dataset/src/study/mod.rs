@@ -1,0 +1,1 @@
+//! The built-in virtual driving-simulator study (see docs/virtual-study.md). Coming with issue 4.

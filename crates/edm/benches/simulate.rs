@@ -1,0 +1,49 @@
+//! Whole-route simulation speed on `fixtures/route.toml` at 10 Hz, reported as model steps
+//! per second (criterion "elements"): the full run into `traces::Run`, the calibration cost
+//! (simulation plus error, no output), and advisory generation. Target ≥ 20 M steps/s.
+
+use std::hint::black_box;
+
+use calibrate::Problem;
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use edm::{EdmFit, SimOptions, advisory_for_route, calibration, simulate_run};
+use traces::{Route, RouteSpec};
+
+fn route() -> Route {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../fixtures/route.toml");
+    let text = std::fs::read_to_string(path).expect("fixtures/route.toml");
+    let spec: RouteSpec = toml::from_str(&text).expect("route parses");
+    spec.check().expect("route is valid")
+}
+
+fn bench(c: &mut Criterion) {
+    let route = route();
+    let cal = calibration("moderate").expect("known calibration");
+    let adv = advisory_for_route(&route, &cal.params, 0.1).expect("advisory");
+    let opts = SimOptions::default();
+    let run = simulate_run(&route, &adv, &cal.params, &opts).expect("run");
+    let steps = (run.len() - 1) as u64;
+
+    let mut g = c.benchmark_group("whole_route_10hz");
+    g.throughput(Throughput::Elements(steps));
+    g.bench_function("simulate_run", |b| {
+        b.iter(|| simulate_run(black_box(&route), black_box(&adv), &cal.params, &opts))
+    });
+    let fit = EdmFit::new(&route, &adv, &run, cal.params);
+    let genome = cal.params.to_genome();
+    g.bench_function("fit_cost_integer_delta", |b| {
+        b.iter(|| fit.cost(black_box(&genome)))
+    });
+    let mut real = genome;
+    real[2] = 4.3;
+    g.bench_function("fit_cost_real_delta", |b| {
+        b.iter(|| fit.cost(black_box(&real)))
+    });
+    g.bench_function("advisory_for_route", |b| {
+        b.iter(|| advisory_for_route(black_box(&route), &cal.params, 0.1))
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

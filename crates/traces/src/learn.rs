@@ -1,0 +1,290 @@
+//! Learning data: per-sample features, sliding history/horizon windows and a min–max scaler.
+//!
+//! Features, in this order (the paper's `x_t`): speed, acceleration, distance to the next light
+//! (capped; the cap also stands for "no light ahead"), advisory speed, light phase code, tracking
+//! error. Targets (`y_t`): speed and tracking error. The "known" channels are what a connected
+//! vehicle knows of the horizon in advance: the advisory and the phase.
+//!
+//! Arrays are flat `f32`, row-major: inputs `[n, history, 6]`, targets `[n, horizon, 2]`, known
+//! `[n, horizon, 2]`. Window `i` covers samples `start .. start + history` of its run as history
+//! and `start + history .. start + history + horizon` as horizon: the first target sample
+//! directly follows the last history sample.
+
+use serde::{Deserialize, Serialize};
+
+use crate::{Run, TraceError};
+
+/// Number of input features.
+pub const N_INPUTS: usize = 6;
+/// Number of predicted features.
+pub const N_OUTPUTS: usize = 2;
+/// Number of channels known over the horizon in advance.
+pub const N_KNOWN: usize = 2;
+/// Input feature names, in order.
+pub const INPUT_NAMES: [&str; N_INPUTS] = [
+    "v_mps",
+    "a_mps2",
+    "d_tl_m",
+    "v_ref_mps",
+    "tl_phase",
+    "err_mps",
+];
+/// Index of speed among the inputs.
+pub const F_V: usize = 0;
+/// Index of acceleration among the inputs.
+pub const F_A: usize = 1;
+/// Index of distance to the light among the inputs.
+pub const F_DTL: usize = 2;
+/// Index of the advisory among the inputs.
+pub const F_VREF: usize = 3;
+/// Index of the phase code among the inputs.
+pub const F_PHASE: usize = 4;
+/// Index of the tracking error among the inputs.
+pub const F_ERR: usize = 5;
+/// Which input feature each output is (speed, error).
+pub const OUTPUT_FEATURES: [usize; N_OUTPUTS] = [F_V, F_ERR];
+/// Which input feature each known channel is (advisory, phase).
+pub const KNOWN_FEATURES: [usize; N_KNOWN] = [F_VREF, F_PHASE];
+
+/// Window geometry, in samples of the (already resampled) runs.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct WindowSpec {
+    /// History samples fed to the encoder (paper: 30 s at 1 Hz = 30).
+    pub history: usize,
+    /// Horizon samples predicted (paper: 5 s at 1 Hz = 5).
+    pub horizon: usize,
+    /// Samples between consecutive window starts.
+    pub stride: usize,
+    /// Distances to a light beyond this (and "no light ahead") read as this, m.
+    pub d_tl_cap_m: f64,
+}
+
+impl Default for WindowSpec {
+    fn default() -> Self {
+        Self {
+            history: 30,
+            horizon: 5,
+            stride: 1,
+            d_tl_cap_m: 500.0,
+        }
+    }
+}
+
+impl WindowSpec {
+    /// Checks the geometry.
+    pub fn check(&self) -> Result<(), TraceError> {
+        if self.history == 0 || self.horizon == 0 || self.stride == 0 {
+            return Err(TraceError::Learn(
+                "history, horizon and stride must be ≥ 1".into(),
+            ));
+        }
+        if !(self.d_tl_cap_m.is_finite() && self.d_tl_cap_m > 0.0) {
+            return Err(TraceError::Learn("d_tl_cap_m must be > 0".into()));
+        }
+        Ok(())
+    }
+
+    /// Samples a window spans.
+    pub fn span(&self) -> usize {
+        self.history + self.horizon
+    }
+}
+
+/// The feature vector of every sample of a run.
+pub fn features(run: &Run, d_tl_cap_m: f64) -> Vec<[f64; N_INPUTS]> {
+    let c = run.channels();
+    (0..run.len())
+        .map(|i| {
+            [
+                c.v_mps[i],
+                c.a_mps2[i],
+                c.d_tl_m[i].map_or(d_tl_cap_m, |d| d.min(d_tl_cap_m)),
+                c.v_ref_mps[i],
+                f64::from(c.tl_phase[i].code()),
+                c.err_mps[i],
+            ]
+        })
+        .collect()
+}
+
+/// Where a window comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct WindowOrigin {
+    /// Index of the run in the slice given to [`WindowSet::build`].
+    pub run: usize,
+    /// Sample index of the first history sample.
+    pub start: usize,
+}
+
+/// A set of windows ready for a sequence model (raw units until scaled).
+#[derive(Debug, Clone, PartialEq)]
+pub struct WindowSet {
+    /// Geometry.
+    pub spec: WindowSpec,
+    /// Inputs `[n, history, N_INPUTS]`.
+    pub x: Vec<f32>,
+    /// Targets `[n, horizon, N_OUTPUTS]`.
+    pub y: Vec<f32>,
+    /// Known horizon channels `[n, horizon, N_KNOWN]`.
+    pub known: Vec<f32>,
+    /// Origin of each window.
+    pub origin: Vec<WindowOrigin>,
+}
+
+impl WindowSet {
+    /// Cuts every run into windows of `spec`; runs shorter than one window give none.
+    pub fn build(runs: &[&Run], spec: WindowSpec) -> Result<Self, TraceError> {
+        spec.check()?;
+        let mut set = Self {
+            spec,
+            x: Vec::new(),
+            y: Vec::new(),
+            known: Vec::new(),
+            origin: Vec::new(),
+        };
+        for (r, run) in runs.iter().enumerate() {
+            let f = features(run, spec.d_tl_cap_m);
+            if f.len() < spec.span() {
+                continue;
+            }
+            for start in (0..=f.len() - spec.span()).step_by(spec.stride) {
+                let hist = &f[start..start + spec.history];
+                let hor = &f[start + spec.history..start + spec.span()];
+                set.x
+                    .extend(hist.iter().flat_map(|s| s.iter().map(|&v| v as f32)));
+                set.y.extend(
+                    hor.iter()
+                        .flat_map(|s| OUTPUT_FEATURES.iter().map(|&k| s[k] as f32)),
+                );
+                set.known.extend(
+                    hor.iter()
+                        .flat_map(|s| KNOWN_FEATURES.iter().map(|&k| s[k] as f32)),
+                );
+                set.origin.push(WindowOrigin { run: r, start });
+            }
+        }
+        Ok(set)
+    }
+
+    /// Number of windows.
+    pub fn len(&self) -> usize {
+        self.origin.len()
+    }
+
+    /// True when there are no windows.
+    pub fn is_empty(&self) -> bool {
+        self.origin.is_empty()
+    }
+
+    /// Inputs of window `i`, `[history, N_INPUTS]`.
+    pub fn x_of(&self, i: usize) -> &[f32] {
+        let n = self.spec.history * N_INPUTS;
+        &self.x[i * n..(i + 1) * n]
+    }
+
+    /// Targets of window `i`, `[horizon, N_OUTPUTS]`.
+    pub fn y_of(&self, i: usize) -> &[f32] {
+        let n = self.spec.horizon * N_OUTPUTS;
+        &self.y[i * n..(i + 1) * n]
+    }
+
+    /// Known channels of window `i`, `[horizon, N_KNOWN]`.
+    pub fn known_of(&self, i: usize) -> &[f32] {
+        let n = self.spec.horizon * N_KNOWN;
+        &self.known[i * n..(i + 1) * n]
+    }
+
+    /// The windows at `idx`, in that order.
+    pub fn select(&self, idx: &[usize]) -> Self {
+        let mut out = Self {
+            spec: self.spec,
+            x: Vec::with_capacity(idx.len() * self.spec.history * N_INPUTS),
+            y: Vec::with_capacity(idx.len() * self.spec.horizon * N_OUTPUTS),
+            known: Vec::with_capacity(idx.len() * self.spec.horizon * N_KNOWN),
+            origin: Vec::with_capacity(idx.len()),
+        };
+        for &i in idx {
+            out.x.extend_from_slice(self.x_of(i));
+            out.y.extend_from_slice(self.y_of(i));
+            out.known.extend_from_slice(self.known_of(i));
+            out.origin.push(self.origin[i]);
+        }
+        out
+    }
+}
+
+/// Per-feature min–max scaling to `[0, 1]`, fit on training data only.
+///
+/// Outputs and known channels are scaled with the input feature they are
+/// ([`OUTPUT_FEATURES`], [`KNOWN_FEATURES`]). A feature that is constant in the training data
+/// (to rounding) gets a unit range, so it maps to 0 instead of dividing by zero.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MinMaxScaler {
+    /// Minimum of each input feature in the training data.
+    pub min: [f64; N_INPUTS],
+    /// Maximum of each input feature in the training data.
+    pub max: [f64; N_INPUTS],
+}
+
+impl MinMaxScaler {
+    /// Fits on the samples of `runs`.
+    pub fn fit(runs: &[&Run], d_tl_cap_m: f64) -> Result<Self, TraceError> {
+        let mut min = [f64::INFINITY; N_INPUTS];
+        let mut max = [f64::NEG_INFINITY; N_INPUTS];
+        for run in runs {
+            for s in features(run, d_tl_cap_m) {
+                for k in 0..N_INPUTS {
+                    min[k] = min[k].min(s[k]);
+                    max[k] = max[k].max(s[k]);
+                }
+            }
+        }
+        if runs.is_empty() {
+            return Err(TraceError::Learn("cannot fit a scaler on no runs".into()));
+        }
+        Ok(Self { min, max })
+    }
+
+    fn range(&self, k: usize) -> f64 {
+        let r = self.max[k] - self.min[k];
+        // A range at rounding level is a constant feature: scaling by it would blow f32 noise up.
+        let tiny = 1e-9 * self.max[k].abs().max(self.min[k].abs()).max(1.0);
+        if r > tiny { r } else { 1.0 }
+    }
+
+    /// Scales a value of input feature `k`.
+    #[inline]
+    pub fn scale(&self, k: usize, v: f64) -> f64 {
+        (v - self.min[k]) / self.range(k)
+    }
+
+    /// Undoes [`MinMaxScaler::scale`].
+    #[inline]
+    pub fn unscale(&self, k: usize, s: f64) -> f64 {
+        s * self.range(k) + self.min[k]
+    }
+
+    /// Scales a whole window set in place.
+    pub fn scale_set(&self, set: &mut WindowSet) {
+        scale_rows(
+            &mut set.x,
+            &std::array::from_fn::<_, N_INPUTS, _>(|k| k),
+            |k, v| self.scale(k, v),
+        );
+        scale_rows(&mut set.y, &OUTPUT_FEATURES, |k, v| self.scale(k, v));
+        scale_rows(&mut set.known, &KNOWN_FEATURES, |k, v| self.scale(k, v));
+    }
+
+    /// Unscales a flat `[.., N_OUTPUTS]` array of predictions in place.
+    pub fn unscale_outputs(&self, y: &mut [f32]) {
+        scale_rows(y, &OUTPUT_FEATURES, |k, v| self.unscale(k, v));
+    }
+}
+
+fn scale_rows(a: &mut [f32], features: &[usize], f: impl Fn(usize, f64) -> f64) {
+    for row in a.chunks_exact_mut(features.len()) {
+        for (v, &k) in row.iter_mut().zip(features) {
+            *v = f(k, f64::from(*v)) as f32;
+        }
+    }
+}

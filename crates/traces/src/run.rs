@@ -1,0 +1,371 @@
+//! One drive: identifiers, a fixed sample step and equal-length channels, validated on entry.
+
+use crate::TraceError;
+
+/// Column names of the trace format (`docs/trace-format.md`), shared by readers and writers.
+pub mod columns {
+    /// Run identifier (string).
+    pub const RUN_ID: &str = "run_id";
+    /// Driver (participant) identifier (string).
+    pub const DRIVER_ID: &str = "driver_id";
+    /// Time since the run's start, s.
+    pub const T: &str = "t_s";
+    /// Position along the route, m.
+    pub const X: &str = "x_m";
+    /// Speed, m/s.
+    pub const V: &str = "v_mps";
+    /// Acceleration, m/s².
+    pub const A: &str = "a_mps2";
+    /// Advisory speed shown to the driver, m/s.
+    pub const V_REF: &str = "v_ref_mps";
+    /// Posted speed limit, m/s.
+    pub const V_LIMIT: &str = "v_limit_mps";
+    /// Distance to the next signalized intersection's stop line, m (empty: none ahead).
+    pub const D_TL: &str = "d_tl_m";
+    /// Phase code of that light: 0 none, 1 green, 2 yellow, 3 red.
+    pub const TL_PHASE: &str = "tl_phase";
+    /// Tracking error `v − v_ref`, m/s.
+    pub const ERR: &str = "err_mps";
+    /// Every column, in the order writers emit them.
+    pub const ALL: [&str; 11] = [
+        RUN_ID, DRIVER_ID, T, X, V, A, V_REF, V_LIMIT, D_TL, TL_PHASE, ERR,
+    ];
+}
+
+/// Phase of a traffic light as the driver sees it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Default)]
+pub enum Phase {
+    /// No signalized intersection ahead.
+    #[default]
+    None,
+    /// Green.
+    Green,
+    /// Yellow (amber).
+    Yellow,
+    /// Red.
+    Red,
+}
+
+impl Phase {
+    /// The code stored in trace files.
+    pub fn code(self) -> u8 {
+        match self {
+            Self::None => 0,
+            Self::Green => 1,
+            Self::Yellow => 2,
+            Self::Red => 3,
+        }
+    }
+
+    /// Parses a stored code.
+    pub fn from_code(code: i64) -> Option<Self> {
+        match code {
+            0 => Some(Self::None),
+            1 => Some(Self::Green),
+            2 => Some(Self::Yellow),
+            3 => Some(Self::Red),
+            _ => None,
+        }
+    }
+}
+
+/// The sampled channels of a run, one entry per sample. Plain data: [`Run::new`] checks it.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Channels {
+    /// Time, s.
+    pub t_s: Vec<f64>,
+    /// Position along the route, m.
+    pub x_m: Vec<f64>,
+    /// Speed, m/s.
+    pub v_mps: Vec<f64>,
+    /// Acceleration, m/s².
+    pub a_mps2: Vec<f64>,
+    /// Advisory speed shown to the driver, m/s.
+    pub v_ref_mps: Vec<f64>,
+    /// Speed limit, m/s.
+    pub v_limit_mps: Vec<f64>,
+    /// Distance to the next signalized intersection, m; `None` when no light is ahead.
+    pub d_tl_m: Vec<Option<f64>>,
+    /// Phase of that light; [`Phase::None`] when no light is ahead.
+    pub tl_phase: Vec<Phase>,
+    /// Tracking error `v − v_ref`, m/s.
+    pub err_mps: Vec<f64>,
+}
+
+impl Channels {
+    /// Empty channels with room for `n` samples.
+    pub fn with_capacity(n: usize) -> Self {
+        Self {
+            t_s: Vec::with_capacity(n),
+            x_m: Vec::with_capacity(n),
+            v_mps: Vec::with_capacity(n),
+            a_mps2: Vec::with_capacity(n),
+            v_ref_mps: Vec::with_capacity(n),
+            v_limit_mps: Vec::with_capacity(n),
+            d_tl_m: Vec::with_capacity(n),
+            tl_phase: Vec::with_capacity(n),
+            err_mps: Vec::with_capacity(n),
+        }
+    }
+
+    /// Number of samples (length of the time channel).
+    pub fn len(&self) -> usize {
+        self.t_s.len()
+    }
+
+    /// True when there are no samples.
+    pub fn is_empty(&self) -> bool {
+        self.t_s.is_empty()
+    }
+}
+
+/// What [`Run::new`] accepts. The defaults suit 10 Hz simulator or logger data.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RunRules {
+    /// Allowed deviation of any step from the run's first step, as a fraction of that step.
+    pub step_tolerance: f64,
+    /// Shortest usable run, s (default 60: longer than one 30 s + 5 s learning window).
+    pub min_duration_s: f64,
+    /// Allowed |err − (v − v_ref)|, m/s.
+    pub err_tolerance_mps: f64,
+}
+
+impl Default for RunRules {
+    fn default() -> Self {
+        Self {
+            step_tolerance: 0.02,
+            min_duration_s: 60.0,
+            err_tolerance_mps: 0.01,
+        }
+    }
+}
+
+/// One drive: a run id, a driver id, a fixed sample step and validated channels.
+///
+/// Invariants (checked by [`Run::new`]): every channel has as many samples as time; every value
+/// is finite; speeds, advisory, limit and distances are ≥ 0; time strictly increases with an even
+/// step; distance and phase agree on whether a light is ahead; `err = v − v_ref`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Run {
+    run_id: String,
+    driver_id: String,
+    dt_s: f64,
+    ch: Channels,
+}
+
+impl Run {
+    /// Validates channels into a run.
+    pub fn new(
+        run_id: impl Into<String>,
+        driver_id: impl Into<String>,
+        channels: Channels,
+        rules: &RunRules,
+    ) -> Result<Self, TraceError> {
+        let run_id = run_id.into();
+        let driver_id = driver_id.into();
+        if run_id.is_empty() {
+            return Err(TraceError::EmptyId { what: "run" });
+        }
+        if driver_id.is_empty() {
+            return Err(TraceError::EmptyId { what: "driver" });
+        }
+        let dt_s = validate(&run_id, &channels, rules)?;
+        Ok(Self {
+            run_id,
+            driver_id,
+            dt_s,
+            ch: channels,
+        })
+    }
+
+    /// Run identifier.
+    pub fn run_id(&self) -> &str {
+        &self.run_id
+    }
+
+    /// Driver identifier.
+    pub fn driver_id(&self) -> &str {
+        &self.driver_id
+    }
+
+    /// Sample step, s: the mean step over the run.
+    pub fn dt_s(&self) -> f64 {
+        self.dt_s
+    }
+
+    /// The channels.
+    pub fn channels(&self) -> &Channels {
+        &self.ch
+    }
+
+    /// Gives the channels back, for example to edit and validate again.
+    pub fn into_channels(self) -> Channels {
+        self.ch
+    }
+
+    /// Number of samples.
+    pub fn len(&self) -> usize {
+        self.ch.len()
+    }
+
+    /// Always false: a valid run has at least two samples.
+    pub fn is_empty(&self) -> bool {
+        self.ch.is_empty()
+    }
+
+    /// Time from the first to the last sample, s.
+    pub fn duration_s(&self) -> f64 {
+        self.ch.t_s[self.len() - 1] - self.ch.t_s[0]
+    }
+
+    /// Distance from the first to the last sample, m.
+    pub fn distance_m(&self) -> f64 {
+        self.ch.x_m[self.len() - 1] - self.ch.x_m[0]
+    }
+
+    /// Lowest and highest speed, m/s.
+    pub fn speed_range(&self) -> (f64, f64) {
+        self.ch
+            .v_mps
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &v| {
+                (lo.min(v), hi.max(v))
+            })
+    }
+
+    /// Root mean square of the tracking error over the run, m/s.
+    pub fn tracking_rmse(&self) -> f64 {
+        let s: f64 = self.ch.err_mps.iter().map(|e| e * e).sum();
+        (s / self.len() as f64).sqrt()
+    }
+}
+
+fn validate(run: &str, c: &Channels, rules: &RunRules) -> Result<f64, TraceError> {
+    let n = c.t_s.len();
+    let lens: [(&'static str, usize); 8] = [
+        (columns::X, c.x_m.len()),
+        (columns::V, c.v_mps.len()),
+        (columns::A, c.a_mps2.len()),
+        (columns::V_REF, c.v_ref_mps.len()),
+        (columns::V_LIMIT, c.v_limit_mps.len()),
+        (columns::D_TL, c.d_tl_m.len()),
+        (columns::TL_PHASE, c.tl_phase.len()),
+        (columns::ERR, c.err_mps.len()),
+    ];
+    for (column, len) in lens {
+        if len != n {
+            return Err(TraceError::LengthMismatch {
+                run: run.to_owned(),
+                column,
+                len,
+                expected: n,
+            });
+        }
+    }
+    let dt = if n >= 2 { c.t_s[1] - c.t_s[0] } else { 0.0 };
+    let tol = rules.step_tolerance * dt.abs();
+    for i in 0..n {
+        let row = i + 1;
+        let finite = [
+            (columns::T, c.t_s[i]),
+            (columns::X, c.x_m[i]),
+            (columns::V, c.v_mps[i]),
+            (columns::A, c.a_mps2[i]),
+            (columns::V_REF, c.v_ref_mps[i]),
+            (columns::V_LIMIT, c.v_limit_mps[i]),
+            (columns::D_TL, c.d_tl_m[i].unwrap_or(0.0)),
+            (columns::ERR, c.err_mps[i]),
+        ];
+        for (column, value) in finite {
+            if !value.is_finite() {
+                return Err(TraceError::NotFinite {
+                    run: run.to_owned(),
+                    row,
+                    column,
+                    value,
+                });
+            }
+        }
+        for (column, value) in [
+            (columns::V, c.v_mps[i]),
+            (columns::V_REF, c.v_ref_mps[i]),
+            (columns::V_LIMIT, c.v_limit_mps[i]),
+        ] {
+            if value < 0.0 {
+                return Err(TraceError::NegativeSpeed {
+                    run: run.to_owned(),
+                    row,
+                    column,
+                    value,
+                });
+            }
+        }
+        match (c.d_tl_m[i], c.tl_phase[i]) {
+            (Some(d), _) if d < 0.0 => {
+                return Err(TraceError::Negative {
+                    run: run.to_owned(),
+                    row,
+                    column: columns::D_TL,
+                    value: d,
+                });
+            }
+            (Some(_), Phase::None) | (None, Phase::Green | Phase::Yellow | Phase::Red) => {
+                return Err(TraceError::LightMismatch {
+                    run: run.to_owned(),
+                    row,
+                    d: c.d_tl_m[i].map_or_else(|| "empty".to_owned(), |d| format!("{d} m")),
+                    phase: c.tl_phase[i].code(),
+                });
+            }
+            _ => {}
+        }
+        if i > 0 {
+            let (prev, t) = (c.t_s[i - 1], c.t_s[i]);
+            if t == prev {
+                return Err(TraceError::DuplicateSample {
+                    run: run.to_owned(),
+                    row,
+                    t,
+                });
+            }
+            if t < prev {
+                return Err(TraceError::TimeNotIncreasing {
+                    run: run.to_owned(),
+                    row,
+                    prev,
+                    t,
+                });
+            }
+            let step = t - prev;
+            if (step - dt).abs() > tol {
+                return Err(TraceError::UnevenStep {
+                    run: run.to_owned(),
+                    row,
+                    step,
+                    dt,
+                    tolerance: tol,
+                });
+            }
+        }
+        let expected = c.v_mps[i] - c.v_ref_mps[i];
+        if (c.err_mps[i] - expected).abs() > rules.err_tolerance_mps {
+            return Err(TraceError::ErrorInconsistent {
+                run: run.to_owned(),
+                row,
+                value: c.err_mps[i],
+                expected,
+                tolerance: rules.err_tolerance_mps,
+            });
+        }
+    }
+    let duration_s = if n >= 2 { c.t_s[n - 1] - c.t_s[0] } else { 0.0 };
+    if n < 2 || duration_s < rules.min_duration_s {
+        return Err(TraceError::TooShort {
+            run: run.to_owned(),
+            samples: n,
+            duration_s,
+            min_duration_s: rules.min_duration_s,
+        });
+    }
+    Ok(duration_s / (n - 1) as f64)
+}

@@ -1,0 +1,271 @@
+//! The trace model: route queries, light programs, advisory interpolation, run validation,
+//! derived channels, resampling and learning windows, with explicit tolerances.
+
+use proptest::prelude::*;
+use traces::derive::{acceleration_from_speed, position_from_speed, resample};
+use traces::learn::{MinMaxScaler, WindowSet, WindowSpec, features};
+use traces::*;
+
+fn route() -> Route {
+    RouteSpec {
+        name: "t".into(),
+        length_m: 1000.0,
+        zones: vec![
+            ZoneSpec {
+                start_m: 400.0,
+                end_m: 1000.0,
+                limit_mps: None,
+                limit_mph: Some(50.0),
+            },
+            ZoneSpec {
+                start_m: 0.0,
+                end_m: 400.0,
+                limit_mps: Some(10.0),
+                limit_mph: None,
+            },
+        ],
+        stop_signs: vec![StopSignSpec { x_m: 300.0 }],
+        signals: vec![SignalSpec {
+            x_m: 700.0,
+            green_s: 30.0,
+            yellow_s: 4.0,
+            red_s: 26.0,
+            cycle_s: Some(60.0),
+            offset_s: 10.0,
+        }],
+    }
+    .check()
+    .unwrap()
+}
+
+#[test]
+fn speed_limit_and_stops() {
+    let r = route();
+    assert_eq!(r.speed_limit_at(-5.0), 10.0);
+    assert_eq!(r.speed_limit_at(399.999), 10.0);
+    assert!((r.speed_limit_at(400.0) - 50.0 * MPS_PER_MPH).abs() < 1e-12);
+    assert!((r.speed_limit_at(5000.0) - 22.352).abs() < 1e-12);
+    assert_eq!(r.next_stop_after(0.0).unwrap().kind, StopKind::Sign);
+    assert_eq!(r.next_stop_after(300.0).unwrap().kind, StopKind::Signal(0));
+    assert!(r.next_stop_after(700.0).is_none());
+    assert_eq!(r.next_signal_after(100.0).unwrap().0, 0);
+    assert_eq!(r.light_ahead(650.0, 10.0), (Some(50.0), Phase::Green));
+    assert_eq!(r.light_ahead(701.0, 10.0), (None, Phase::None));
+}
+
+#[test]
+fn light_program() {
+    let s = route().signals()[0];
+    // Green starts at t = 10 s (offset), then yellow at 40, red at 44, green again at 70.
+    let at = |t: f64| s.state_at(t);
+    assert_eq!(at(10.0).phase, Phase::Green);
+    assert!((at(10.0).time_to_change_s - 30.0).abs() < 1e-12);
+    assert_eq!(at(40.0).phase, Phase::Yellow);
+    assert!((at(41.0).time_to_change_s - 3.0).abs() < 1e-12);
+    assert_eq!(at(44.0).phase, Phase::Red);
+    assert!((at(60.0).time_to_change_s - 10.0).abs() < 1e-12);
+    // Before the offset the program runs backwards in time too.
+    assert_eq!(at(5.0).phase, Phase::Red);
+    assert!((s.next_green_at(41.0) - 70.0).abs() < 1e-12);
+    assert!((s.next_green_at(20.0) - 20.0).abs() < 1e-12);
+}
+
+#[test]
+fn route_rules() {
+    let mut spec = route().to_spec();
+    spec.zones[0].end_m = 350.0;
+    assert!(matches!(
+        spec.check(),
+        Err(TraceError::ZoneGap {
+            from_m: 350.0,
+            to_m: 400.0
+        })
+    ));
+    let mut spec = route().to_spec();
+    spec.zones[0].end_m = 450.0;
+    assert!(matches!(spec.check(), Err(TraceError::ZonesOverlap { .. })));
+    let mut spec = route().to_spec();
+    spec.signals[0].x_m = 1000.0;
+    assert!(matches!(spec.check(), Err(TraceError::OffRoad { .. })));
+    let mut spec = route().to_spec();
+    spec.stop_signs[0].x_m = 695.0;
+    assert!(matches!(
+        spec.check(),
+        Err(TraceError::StopsTooClose { .. })
+    ));
+    let mut spec = route().to_spec();
+    spec.signals[0].cycle_s = Some(61.0);
+    assert!(matches!(
+        spec.check(),
+        Err(TraceError::CycleMismatch { .. })
+    ));
+    let mut spec = route().to_spec();
+    spec.zones[1].limit_mph = Some(30.0);
+    assert!(matches!(
+        spec.check(),
+        Err(TraceError::ZoneLimitUnit { index: 1 })
+    ));
+    let mut spec = route().to_spec();
+    spec.signals[0].red_s = 0.0;
+    assert!(matches!(spec.check(), Err(TraceError::RouteValue { .. })));
+    assert_eq!(route().to_spec().check().unwrap(), route());
+}
+
+#[test]
+fn advisory_interpolates_and_holds() {
+    let a = Advisory::new(
+        AdvisoryBasis::Position,
+        vec![0.0, 10.0, 20.0],
+        vec![0.0, 5.0, 5.0],
+    )
+    .unwrap();
+    assert_eq!(a.at(99.0, -1.0), 0.0);
+    assert!((a.at(0.0, 2.5) - 1.25).abs() < 1e-12);
+    assert_eq!(a.at(0.0, 15.0), 5.0);
+    assert_eq!(a.at(0.0, 1e9), 5.0);
+    let t = Advisory::new(AdvisoryBasis::Time, vec![0.0, 1.0], vec![2.0, 4.0]).unwrap();
+    assert!((t.at(0.5, 1e6) - 3.0).abs() < 1e-12);
+    assert!(matches!(
+        Advisory::new(AdvisoryBasis::Time, vec![0.0, 0.0], vec![1.0, 1.0]),
+        Err(TraceError::Advisory { index: 1, .. })
+    ));
+    assert!(Advisory::new(AdvisoryBasis::Time, vec![0.0], vec![-1.0]).is_err());
+    assert!(Advisory::new(AdvisoryBasis::Time, vec![], vec![]).is_err());
+}
+
+/// A 10 Hz run at speed `v(t) = 5 + t/10` on the test route.
+fn ramp_run(n: usize) -> Run {
+    let r = route();
+    let t: Vec<f64> = (0..n).map(|i| i as f64 * 0.1).collect();
+    let v: Vec<f64> = t.iter().map(|t| 5.0 + t / 10.0).collect();
+    let x = position_from_speed(&t, &v, 0.0);
+    let (v_limit_mps, d_tl_m, tl_phase) = traces::derive::route_channels(&r, &t, &x);
+    let v_ref_mps = vec![6.0; n];
+    let err_mps = v.iter().map(|v| v - 6.0).collect();
+    let c = Channels {
+        a_mps2: acceleration_from_speed(&t, &v),
+        t_s: t,
+        x_m: x,
+        v_mps: v,
+        v_ref_mps,
+        v_limit_mps,
+        d_tl_m,
+        tl_phase,
+        err_mps,
+    };
+    Run::new("ramp", "d1", c, &RunRules::default()).unwrap()
+}
+
+#[test]
+fn derived_channels_are_exact_on_a_ramp() {
+    let run = ramp_run(900);
+    let c = run.channels();
+    // Trapezoid and central differences are exact for a linear speed.
+    assert!(c.a_mps2.iter().all(|a| (a - 0.1).abs() < 1e-9));
+    let t = c.t_s[899];
+    assert!((c.x_m[899] - (5.0 * t + t * t / 20.0)).abs() < 1e-9);
+    assert!((run.dt_s() - 0.1).abs() < 1e-12);
+    assert!((run.duration_s() - 89.9).abs() < 1e-9);
+    assert_eq!(run.speed_range(), (5.0, c.v_mps[899]));
+}
+
+#[test]
+fn resample_to_one_hertz_picks_samples() {
+    let run = ramp_run(901);
+    let r1 = resample(&run, 1.0, &RunRules::default()).unwrap();
+    assert_eq!(r1.len(), 91);
+    for k in 0..r1.len() {
+        let c = r1.channels();
+        assert!((c.t_s[k] - k as f64).abs() < 1e-9);
+        assert!((c.v_mps[k] - run.channels().v_mps[10 * k]).abs() < 1e-9);
+        assert_eq!(c.tl_phase[k], run.channels().tl_phase[10 * k]);
+        assert!((c.err_mps[k] - (c.v_mps[k] - c.v_ref_mps[k])).abs() < 1e-12);
+    }
+    assert!(resample(&run, 0.0, &RunRules::default()).is_err());
+}
+
+#[test]
+fn windows_follow_history_directly() {
+    let run = resample(&ramp_run(1201), 1.0, &RunRules::default()).unwrap();
+    let spec = WindowSpec::default();
+    let set = WindowSet::build(&[&run], spec).unwrap();
+    // 121 samples, span 35: 87 windows at stride 1.
+    assert_eq!(set.len(), 121 - 35 + 1);
+    let f = features(&run, spec.d_tl_cap_m);
+    for i in [0, 40, set.len() - 1] {
+        let o = set.origin[i];
+        let last_hist = &set.x_of(i)[(spec.history - 1) * 6..];
+        assert_eq!(
+            f64::from(last_hist[0]),
+            f[o.start + spec.history - 1][0] as f32 as f64
+        );
+        // The first target is the sample right after the last history sample.
+        assert_eq!(set.y_of(i)[0], f[o.start + spec.history][0] as f32);
+        assert_eq!(set.known_of(i)[0], f[o.start + spec.history][3] as f32);
+        let t_last = run.channels().t_s[o.start + spec.history - 1];
+        let t_first = run.channels().t_s[o.start + spec.history];
+        assert!((t_first - t_last - 1.0).abs() < 1e-9);
+    }
+    let sub = set.select(&[3, 1]);
+    assert_eq!(sub.x_of(0), set.x_of(3));
+    assert_eq!(sub.origin[1], set.origin[1]);
+}
+
+#[test]
+fn scaler_maps_training_range_to_unit() {
+    let run = resample(&ramp_run(1201), 1.0, &RunRules::default()).unwrap();
+    let s = MinMaxScaler::fit(&[&run], 500.0).unwrap();
+    assert!((s.scale(0, 5.0) - 0.0).abs() < 1e-12);
+    assert!((s.scale(0, s.max[0]) - 1.0).abs() < 1e-12);
+    // The advisory is constant: unit range, maps to 0, no division by zero.
+    assert_eq!(s.scale(3, 6.0), 0.0);
+    let mut set = WindowSet::build(&[&run], WindowSpec::default()).unwrap();
+    s.scale_set(&mut set);
+    let bad: Vec<_> = set
+        .x
+        .iter()
+        .enumerate()
+        .filter(|(_, v)| !(-1e-6..=1.0 + 1e-6).contains(*v))
+        .take(3)
+        .collect();
+    assert!(bad.is_empty(), "{bad:?}");
+    let mut y = set.y_of(0).to_vec();
+    s.unscale_outputs(&mut y);
+    assert!((f64::from(y[0]) - run.channels().v_mps[30]).abs() < 1e-4);
+}
+
+proptest! {
+    #[test]
+    fn validation_never_panics_and_names_rows(
+        v in prop::collection::vec(-1.0f64..30.0, 2..50),
+        jitter in prop::collection::vec(-0.01f64..0.01, 50),
+    ) {
+        let n = v.len();
+        let t: Vec<f64> = (0..n).map(|i| i as f64 * 0.1 + jitter[i]).collect();
+        let c = Channels {
+            x_m: position_from_speed(&t, &v, 0.0),
+            a_mps2: acceleration_from_speed(&t, &v),
+            err_mps: v.iter().map(|v| v - 1.0).collect(),
+            v_ref_mps: vec![1.0; n],
+            v_limit_mps: vec![10.0; n],
+            d_tl_m: vec![None; n],
+            tl_phase: vec![Phase::None; n],
+            t_s: t,
+            v_mps: v,
+        };
+        let rules = RunRules { min_duration_s: 0.0, ..RunRules::default() };
+        match Run::new("p", "d", c.clone(), &rules) {
+            Ok(r) => {
+                prop_assert!(r.channels().v_mps.iter().all(|v| *v >= 0.0));
+            }
+            Err(e) => {
+                if let Some(row) = e.row() {
+                    prop_assert!((1..=n).contains(&row));
+                    let needle = format!("row {}", row);
+                    prop_assert!(e.to_string().contains(&needle));
+                    prop_assert!(e.column().is_some());
+                }
+            }
+        }
+    }
+}
