@@ -1,7 +1,13 @@
 //! `cargo xtask`: the project's command line. Every subcommand is a thin layer over the library
 //! crates; `anyhow` is used here and nowhere else.
 
+mod cmd_calibrate;
+mod cmd_edm;
+mod cmd_lstmed;
+mod cmd_study;
 mod cmd_traces;
+mod progress;
+mod reproduce;
 
 use clap::{Parser, Subcommand};
 
@@ -18,12 +24,31 @@ enum Command {
     /// Trace files: check them against the trace format.
     #[command(subcommand)]
     Traces(cmd_traces::TracesCmd),
+    /// The Enhanced Driver Model: calibrations, advisory profiles, simulation.
+    #[command(subcommand)]
+    Edm(cmd_edm::EdmCmd),
+    /// Fit the EDM to every run of a trace file with the genetic algorithm.
+    Calibrate(cmd_calibrate::CalibrateArgs),
+    /// The virtual driving-simulator study: generate it; realism statistics of any trace file.
+    #[command(subcommand)]
+    Study(cmd_study::StudyCmd),
+    /// The LSTM encoder-decoder: train, predict, roll out, sweep.
+    #[command(subcommand)]
+    Lstmed(cmd_lstmed::LstmedCmd),
+    /// Reproduce the study end to end: data, calibration, training, the three protocols,
+    /// report.md, results.json and figures.
+    Reproduce(reproduce::ReproduceArgs),
 }
 
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Traces(c) => cmd_traces::run(c),
+        Command::Edm(c) => cmd_edm::run(c).map(|()| std::process::ExitCode::SUCCESS),
+        Command::Calibrate(a) => cmd_calibrate::run(&a).map(|()| std::process::ExitCode::SUCCESS),
+        Command::Study(c) => cmd_study::run(c).map(|()| std::process::ExitCode::SUCCESS),
+        Command::Lstmed(c) => cmd_lstmed::run(c).map(|()| std::process::ExitCode::SUCCESS),
+        Command::Reproduce(a) => reproduce::run(&a),
     };
     match result {
         Ok(code) => code,

@@ -14,9 +14,11 @@ mod error;
 pub mod learning;
 mod route_file;
 pub mod study;
+mod table;
 mod trace_file;
 
 pub use advisory_file::{parse_advisory, read_advisory, write_advisory};
 pub use error::DatasetError;
 pub use route_file::{parse_route, read_route, write_route};
+pub use table::{TableColumn, write_table};
 pub use trace_file::{ReadOptions, RunCheck, TraceFormat, check_runs, read_runs, write_runs};

@@ -78,4 +78,7 @@ pub enum EdmError {
     /// A run, route or advisory was refused by the data model.
     #[error(transparent)]
     Trace(#[from] TraceError),
+    /// The genetic algorithm refused its configuration or the problem.
+    #[error(transparent)]
+    Calibrate(#[from] calibrate::CalibrateError),
 }

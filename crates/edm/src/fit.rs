@@ -114,3 +114,115 @@ impl calibrate::Problem for EdmFit<'_> {
         }
     }
 }
+
+/// The outcome of calibrating the EDM to one run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunFit {
+    /// Run id.
+    pub run_id: String,
+    /// Driver id.
+    pub driver_id: String,
+    /// The best parameters found.
+    pub params: EdmParams,
+    /// Their fit RMSE against the recorded speed, m/s.
+    pub rmse_mps: f64,
+    /// Generations the GA bred.
+    pub generations: usize,
+    /// Cost evaluations spent.
+    pub evaluations: usize,
+    /// Why the GA stopped.
+    pub stop: calibrate::StopReason,
+}
+
+/// Calibrates the EDM to every run, in parallel (rayon; the caller's pool sets the threads),
+/// each against its own displayed advisory rebuilt from its channels with `basis`.
+///
+/// Run `i` uses the GA seed `calibrate::derive_seed(seed, i)`, so results do not depend on the
+/// thread count. A run whose advisory cannot be rebuilt, or whose GA fails, gives its error in
+/// its slot; the others still finish.
+pub fn calibrate_runs(
+    route: &Route,
+    runs: &[Run],
+    basis: traces::AdvisoryBasis,
+    base: &EdmParams,
+    ga: &calibrate::GaConfig,
+    seed: u64,
+    observer: &mut (impl calibrate::ManyObserver + Send),
+) -> Vec<Result<RunFit, EdmError>> {
+    let advisories: Vec<Result<Advisory, EdmError>> = runs
+        .iter()
+        .map(|r| crate::advisory_from_run(r, basis))
+        .collect();
+    // Problems only for runs with an advisory; `slot[k]` maps problem k back to its run.
+    let mut slot = Vec::with_capacity(runs.len());
+    let mut problems = Vec::with_capacity(runs.len());
+    for (i, (run, adv)) in runs.iter().zip(&advisories).enumerate() {
+        if let Ok(adv) = adv {
+            slot.push(i);
+            problems.push(EdmFit::new(route, adv, run, *base));
+        }
+    }
+    let mut remap = RemapObserver {
+        inner: observer,
+        slot: &slot,
+    };
+    let solutions = calibrate::minimize_many(&problems, ga, seed, &mut remap);
+    // Problems were made in run order for exactly the runs with an advisory.
+    let mut solved = solutions.into_iter().zip(&problems);
+    advisories
+        .iter()
+        .zip(runs)
+        .map(|(adv, run)| {
+            adv.as_ref().map_err(Clone::clone)?;
+            let (sol, problem) = solved.next().expect("one solution per problem");
+            let s = sol?;
+            Ok(RunFit {
+                run_id: run.run_id().to_owned(),
+                driver_id: run.driver_id().to_owned(),
+                params: problem.params(&s.genome)?,
+                rmse_mps: s.cost,
+                generations: s.generations,
+                evaluations: s.evaluations,
+                stop: s.stop,
+            })
+        })
+        .collect()
+}
+
+/// Reports problem indices as run indices.
+struct RemapObserver<'o, O> {
+    inner: &'o mut O,
+    slot: &'o [usize],
+}
+
+impl<O: calibrate::ManyObserver> calibrate::ManyObserver for RemapObserver<'_, O> {
+    fn on_generation(&mut self, problem: usize, stats: &calibrate::GenerationStats) {
+        self.inner.on_generation(self.slot[problem], stats);
+    }
+
+    fn on_finish(
+        &mut self,
+        problem: usize,
+        result: &Result<calibrate::Solution, calibrate::CalibrateError>,
+    ) {
+        self.inner.on_finish(self.slot[problem], result);
+    }
+}
+
+/// The GA budget used to calibrate the EDM to a run unless told otherwise: population 40,
+/// up to 80 generations, stopping after 20 without a 10⁻⁶ relative gain, the ten named
+/// calibrations' genomes injected into generation 0. Each run is evaluated sequentially
+/// (`parallel: false`): runs are spread over the threads instead.
+pub fn default_ga() -> calibrate::GaConfigRaw {
+    calibrate::GaConfigRaw {
+        population: 40,
+        generations: 80,
+        stall_generations: Some(20),
+        parallel: false,
+        initial: crate::calibrations()
+            .iter()
+            .map(|c| c.params.to_genome().to_vec())
+            .collect(),
+        ..calibrate::GaConfigRaw::default()
+    }
+}

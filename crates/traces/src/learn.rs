@@ -12,7 +12,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::{Run, TraceError};
+use crate::{Phase, Run, TraceError};
 
 /// Number of input features.
 pub const N_INPUTS: usize = 6;
@@ -90,19 +90,43 @@ impl WindowSpec {
     }
 }
 
+/// The feature vector of one sample, in [`INPUT_NAMES`] order. The one place that maps
+/// channels to features: windows, and anything that builds features sample by sample (a
+/// closed-loop rollout), go through it.
+#[inline]
+pub fn feature_row(
+    v_mps: f64,
+    a_mps2: f64,
+    d_tl_m: Option<f64>,
+    v_ref_mps: f64,
+    phase: Phase,
+    err_mps: f64,
+    d_tl_cap_m: f64,
+) -> [f64; N_INPUTS] {
+    [
+        v_mps,
+        a_mps2,
+        d_tl_m.map_or(d_tl_cap_m, |d| d.min(d_tl_cap_m)),
+        v_ref_mps,
+        f64::from(phase.code()),
+        err_mps,
+    ]
+}
+
 /// The feature vector of every sample of a run.
 pub fn features(run: &Run, d_tl_cap_m: f64) -> Vec<[f64; N_INPUTS]> {
     let c = run.channels();
     (0..run.len())
         .map(|i| {
-            [
+            feature_row(
                 c.v_mps[i],
                 c.a_mps2[i],
-                c.d_tl_m[i].map_or(d_tl_cap_m, |d| d.min(d_tl_cap_m)),
+                c.d_tl_m[i],
                 c.v_ref_mps[i],
-                f64::from(c.tl_phase[i].code()),
+                c.tl_phase[i],
                 c.err_mps[i],
-            ]
+                d_tl_cap_m,
+            )
         })
         .collect()
 }

@@ -1,0 +1,248 @@
+//! Model and training configuration: [`LstmedConfigRaw`] as read from a file, checked into a
+//! [`LstmedConfig`] that the rest of the crate accepts.
+
+use serde::{Deserialize, Serialize};
+
+use crate::{LstmedError, Result};
+
+/// Learning-rate schedule over epochs.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum LrSchedule {
+    /// The same rate every epoch.
+    Constant,
+    /// Cosine annealing from `lr` at epoch 0 to `min_lr` at the last configured epoch.
+    Cosine {
+        /// Rate reached at the last epoch.
+        min_lr: f64,
+    },
+    /// Multiply the rate by `gamma` every `every` epochs.
+    Step {
+        /// Epochs between decays (≥ 1).
+        every: usize,
+        /// Factor, in (0, 1].
+        gamma: f64,
+    },
+}
+
+impl LrSchedule {
+    /// Learning rate of epoch `epoch` (from 0) of `epochs`, starting from `lr`.
+    pub fn rate(&self, lr: f64, epoch: usize, epochs: usize) -> f64 {
+        match *self {
+            Self::Constant => lr,
+            Self::Cosine { min_lr } => {
+                let span = epochs.saturating_sub(1).max(1) as f64;
+                let p = (epoch as f64 / span).min(1.0);
+                min_lr + 0.5 * (lr - min_lr) * (1.0 + (std::f64::consts::PI * p).cos())
+            }
+            Self::Step { every, gamma } => {
+                lr * gamma.powi(i32::try_from(epoch / every.max(1)).unwrap_or(i32::MAX))
+            }
+        }
+    }
+}
+
+/// Teacher forcing during training: with probability `initial · decay^epoch`, a decoder step's
+/// input is the recorded previous target instead of the model's own previous prediction.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TeacherForcing {
+    /// Probability at epoch 0, in [0, 1]; 0 turns teacher forcing off.
+    pub initial: f64,
+    /// Factor applied per epoch, in [0, 1].
+    pub decay: f64,
+}
+
+impl TeacherForcing {
+    /// Probability of forcing a step in epoch `epoch`.
+    pub fn probability(&self, epoch: usize) -> f64 {
+        self.initial * self.decay.powi(i32::try_from(epoch).unwrap_or(i32::MAX))
+    }
+}
+
+/// Configuration as read from `config.json` or built in code. Unchecked: call
+/// [`LstmedConfigRaw::check`]. Missing fields take the defaults of [`Default`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct LstmedConfigRaw {
+    /// Encoder units N_E.
+    pub n_e: usize,
+    /// Decoder units N_D.
+    pub n_d: usize,
+    /// Stacked LSTM layers in the encoder and in the decoder.
+    pub layers: usize,
+    /// History samples read by the encoder.
+    pub history: usize,
+    /// Horizon samples predicted.
+    pub horizon: usize,
+    /// Dropout probability on the encoder's final hidden state (training only).
+    pub dropout: f64,
+    /// Feed the decoder the advisory and light phase of each horizon step beside its previous
+    /// prediction.
+    pub decoder_known: bool,
+    /// Maximum training epochs.
+    pub epochs: usize,
+    /// Mini-batch size.
+    pub batch: usize,
+    /// Peak learning rate of AdamW.
+    pub lr: f64,
+    /// AdamW decoupled weight decay.
+    pub weight_decay: f64,
+    /// Learning-rate schedule.
+    pub lr_schedule: LrSchedule,
+    /// Clip the global gradient norm to this; `None` disables clipping.
+    pub clip_norm: Option<f64>,
+    /// Stop after this many epochs without a better validation loss; 0 disables early stopping.
+    pub patience: usize,
+    /// Fraction of the training runs held out for validation, split by run; 0 for none.
+    pub val_fraction: f64,
+    /// Teacher-forcing schedule.
+    pub teacher_forcing: TeacherForcing,
+    /// Seed of initialisation, split, shuffling, dropout and teacher forcing.
+    pub seed: u64,
+    /// Threads of the training thread pool (1 is fastest at the paper's sizes).
+    pub threads: usize,
+    /// Sample step of the windows, s (the model rate; the paper: 1 s).
+    pub sample_step_s: f64,
+}
+
+impl Default for LstmedConfigRaw {
+    fn default() -> Self {
+        Self {
+            n_e: 64,
+            n_d: 64,
+            layers: 1,
+            history: 30,
+            horizon: 5,
+            dropout: 0.2,
+            decoder_known: false,
+            epochs: 60,
+            batch: 64,
+            lr: 1e-3,
+            weight_decay: 1e-2,
+            lr_schedule: LrSchedule::Cosine { min_lr: 1e-5 },
+            clip_norm: Some(1.0),
+            patience: 10,
+            val_fraction: 0.15,
+            teacher_forcing: TeacherForcing {
+                initial: 0.0,
+                decay: 0.9,
+            },
+            seed: 0,
+            threads: 2,
+            sample_step_s: 1.0,
+        }
+    }
+}
+
+fn err(field: &'static str, reason: impl Into<String>) -> LstmedError {
+    LstmedError::Config {
+        field,
+        reason: reason.into(),
+    }
+}
+
+fn in_range(field: &'static str, v: usize, lo: usize, hi: usize) -> Result<()> {
+    if (lo..=hi).contains(&v) {
+        Ok(())
+    } else {
+        Err(err(field, format!("{v} is outside {lo}..={hi}")))
+    }
+}
+
+fn finite_in(field: &'static str, v: f64, lo: f64, hi: f64, hi_open: bool) -> Result<()> {
+    let ok = v.is_finite() && v >= lo && if hi_open { v < hi } else { v <= hi };
+    if ok {
+        Ok(())
+    } else {
+        let close = if hi_open { ")" } else { "]" };
+        Err(err(field, format!("{v} is outside [{lo}, {hi}{close}")))
+    }
+}
+
+impl LstmedConfigRaw {
+    /// Checks every field against its range (see `docs/lstmed.md`).
+    pub fn check(&self) -> Result<LstmedConfig> {
+        in_range("n_e", self.n_e, 1, 1024)?;
+        in_range("n_d", self.n_d, 1, 1024)?;
+        in_range("layers", self.layers, 1, 4)?;
+        in_range("history", self.history, 1, 600)?;
+        in_range("horizon", self.horizon, 1, 120)?;
+        finite_in("dropout", self.dropout, 0.0, 1.0, true)?;
+        in_range("epochs", self.epochs, 1, 100_000)?;
+        in_range("batch", self.batch, 1, 65_536)?;
+        if !(self.lr.is_finite() && self.lr > 0.0 && self.lr <= 1.0) {
+            return Err(err("lr", format!("{} is outside (0, 1]", self.lr)));
+        }
+        finite_in("weight_decay", self.weight_decay, 0.0, 1.0, false)?;
+        match self.lr_schedule {
+            LrSchedule::Constant => {}
+            LrSchedule::Cosine { min_lr } => {
+                finite_in("lr_schedule.min_lr", min_lr, 0.0, self.lr, false)?;
+            }
+            LrSchedule::Step { every, gamma } => {
+                in_range("lr_schedule.every", every, 1, 100_000)?;
+                if !(gamma.is_finite() && gamma > 0.0 && gamma <= 1.0) {
+                    return Err(err(
+                        "lr_schedule.gamma",
+                        format!("{gamma} is outside (0, 1]"),
+                    ));
+                }
+            }
+        }
+        if let Some(c) = self.clip_norm
+            && !(c.is_finite() && c > 0.0)
+        {
+            return Err(err("clip_norm", format!("{c} must be finite and > 0")));
+        }
+        in_range("patience", self.patience, 0, 100_000)?;
+        finite_in("val_fraction", self.val_fraction, 0.0, 0.5, false)?;
+        finite_in(
+            "teacher_forcing.initial",
+            self.teacher_forcing.initial,
+            0.0,
+            1.0,
+            false,
+        )?;
+        finite_in(
+            "teacher_forcing.decay",
+            self.teacher_forcing.decay,
+            0.0,
+            1.0,
+            false,
+        )?;
+        in_range("threads", self.threads, 1, 256)?;
+        if !(self.sample_step_s.is_finite() && self.sample_step_s > 0.0) {
+            return Err(err(
+                "sample_step_s",
+                format!("{} must be finite and > 0", self.sample_step_s),
+            ));
+        }
+        Ok(LstmedConfig(self.clone()))
+    }
+}
+
+/// A checked configuration. Read its fields through [`std::ops::Deref`] (`cfg.n_e`).
+/// The default is the default raw configuration, which is valid.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct LstmedConfig(LstmedConfigRaw);
+
+impl LstmedConfig {
+    /// The raw form, for writing back to a file or editing and checking again.
+    pub fn raw(&self) -> &LstmedConfigRaw {
+        &self.0
+    }
+
+    /// Inputs of the decoder's first layer: the previous (speed, error), plus the advisory and
+    /// phase of the step when [`LstmedConfigRaw::decoder_known`] is set.
+    pub fn decoder_inputs(&self) -> usize {
+        if self.0.decoder_known { 4 } else { 2 }
+    }
+}
+
+impl std::ops::Deref for LstmedConfig {
+    type Target = LstmedConfigRaw;
+    fn deref(&self) -> &LstmedConfigRaw {
+        &self.0
+    }
+}

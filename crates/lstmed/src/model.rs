@@ -1,0 +1,270 @@
+//! The trained model: configuration, window geometry, scaler and weights, with forecasts in
+//! raw units (scaling inside) through the plain-Rust path or the candle graph.
+
+use candle_core::{Device, Tensor};
+use traces::learn::{
+    F_ERR, F_V, KNOWN_FEATURES, MinMaxScaler, N_INPUTS, N_KNOWN, N_OUTPUTS, WindowSet, WindowSpec,
+};
+
+use crate::graph::{Batch, forward};
+use crate::params::{Architecture, Weights};
+use crate::plain::PlainNet;
+use crate::{LstmedConfig, LstmedError, Result};
+
+/// Windows evaluated per candle call in batched inference.
+const EVAL_CHUNK: usize = 1024;
+
+/// An LSTM encoder-decoder driver model ready for inference.
+#[derive(Debug, Clone)]
+pub struct Lstmed {
+    cfg: LstmedConfig,
+    arch: Architecture,
+    spec: WindowSpec,
+    scaler: MinMaxScaler,
+    weights: Weights,
+    plain: PlainNet,
+}
+
+impl Lstmed {
+    /// Assembles a model. `spec` is the window geometry of the training data; its history and
+    /// horizon must equal the configuration's. The weight vectors must have the lengths the
+    /// configuration implies and be finite.
+    pub fn new(
+        cfg: LstmedConfig,
+        spec: WindowSpec,
+        scaler: MinMaxScaler,
+        weights: Weights,
+    ) -> Result<Self> {
+        spec.check()?;
+        if spec.history != cfg.history {
+            return Err(LstmedError::WindowMismatch {
+                what: "history",
+                expected: cfg.history,
+                found: spec.history,
+            });
+        }
+        if spec.horizon != cfg.horizon {
+            return Err(LstmedError::WindowMismatch {
+                what: "horizon",
+                expected: cfg.horizon,
+                found: spec.horizon,
+            });
+        }
+        let arch = Architecture::new(&cfg);
+        let lens = [arch.encoder.len, arch.decoder.len, arch.bridge_len];
+        for (name, (v, n)) in ["encoder", "decoder", "bridge"]
+            .iter()
+            .zip(weights.vectors().iter().zip(lens))
+        {
+            if v.len() != n {
+                return Err(LstmedError::Data(format!(
+                    "{name} weights have {} values, the configuration needs {n}",
+                    v.len()
+                )));
+            }
+            if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+                return Err(LstmedError::Data(format!(
+                    "{name} weight {i} is not finite"
+                )));
+            }
+        }
+        if scaler.min.iter().chain(&scaler.max).any(|v| !v.is_finite()) {
+            return Err(LstmedError::Data("scaler holds a non-finite bound".into()));
+        }
+        let plain = PlainNet::new(&arch, &weights);
+        Ok(Self {
+            cfg,
+            arch,
+            spec,
+            scaler,
+            weights,
+            plain,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &LstmedConfig {
+        &self.cfg
+    }
+
+    /// The network geometry.
+    pub fn architecture(&self) -> &Architecture {
+        &self.arch
+    }
+
+    /// Window geometry of the training data.
+    pub fn spec(&self) -> &WindowSpec {
+        &self.spec
+    }
+
+    /// The scaler fitted on the training runs.
+    pub fn scaler(&self) -> &MinMaxScaler {
+        &self.scaler
+    }
+
+    /// The weights.
+    pub fn weights(&self) -> &Weights {
+        &self.weights
+    }
+
+    /// Known values per window the decoder reads (`horizon·2`, or 0).
+    fn known_len(&self) -> usize {
+        if self.cfg.decoder_known {
+            self.cfg.horizon * N_KNOWN
+        } else {
+            0
+        }
+    }
+
+    /// Checks a batch of `n` windows: `x` `[n, history, 6]`, `known` `[n, horizon, 2]` (may
+    /// be empty when the decoder takes no known channels).
+    fn check_batch(&self, x: &[f32], known: &[f32], n: usize) -> Result<()> {
+        let xl = self.cfg.history * N_INPUTS;
+        if x.len() != n * xl {
+            return Err(LstmedError::Data(format!(
+                "{} input values for {n} windows of [{}, {N_INPUTS}]",
+                x.len(),
+                self.cfg.history
+            )));
+        }
+        let kl = self.cfg.horizon * N_KNOWN;
+        if !(known.len() == n * kl || (known.is_empty() && self.known_len() == 0)) {
+            return Err(LstmedError::Data(format!(
+                "{} known values for {n} windows of [{}, {N_KNOWN}]",
+                known.len(),
+                self.cfg.horizon
+            )));
+        }
+        if let Some(i) = x.iter().chain(known).position(|v| !v.is_finite()) {
+            return Err(LstmedError::Data(format!("input value {i} is not finite")));
+        }
+        Ok(())
+    }
+
+    /// Forecast of one window in scaled units by the plain-Rust path: `x` `[history, 6]`,
+    /// `known` `[horizon, 2]` (may be empty without `decoder_known`). Returns `[horizon, 2]`.
+    pub fn predict_scaled(&self, x: &[f32], known: &[f32]) -> Result<Vec<f32>> {
+        self.predict_scaled_batch_plain(x, known, 1)
+    }
+
+    /// Forecasts of `n` windows in scaled units by the plain-Rust path.
+    pub fn predict_scaled_batch_plain(
+        &self,
+        x: &[f32],
+        known: &[f32],
+        n: usize,
+    ) -> Result<Vec<f32>> {
+        self.check_batch(x, known, n)?;
+        let (xl, kl, yl) = (
+            self.cfg.history * N_INPUTS,
+            self.known_len(),
+            self.cfg.horizon * N_OUTPUTS,
+        );
+        let full_kl = self.cfg.horizon * N_KNOWN;
+        let mut out = vec![0.0; n * yl];
+        for (i, o) in out.chunks_exact_mut(yl).enumerate() {
+            let xi = &x[i * xl..(i + 1) * xl];
+            let ki = if kl > 0 {
+                &known[i * full_kl..(i + 1) * full_kl]
+            } else {
+                &[][..]
+            };
+            let last = &xi[xl - N_INPUTS..];
+            self.plain.forecast(xi, ki, [last[F_V], last[F_ERR]], o);
+        }
+        Ok(out)
+    }
+
+    /// Forecasts of `n` windows in scaled units through the candle graph (the training
+    /// forward pass without dropout), in chunks of 1024 windows.
+    pub fn predict_scaled_batch(&self, x: &[f32], known: &[f32], n: usize) -> Result<Vec<f32>> {
+        self.check_batch(x, known, n)?;
+        let (xl, yl) = (self.cfg.history * N_INPUTS, self.cfg.horizon * N_OUTPUTS);
+        let kl = self.cfg.horizon * N_KNOWN;
+        let dev = Device::Cpu;
+        let enc = Tensor::from_slice(&self.weights.encoder, self.weights.encoder.len(), &dev)?;
+        let dec = Tensor::from_slice(&self.weights.decoder, self.weights.decoder.len(), &dev)?;
+        let br = Tensor::from_slice(&self.weights.bridge, self.weights.bridge.len(), &dev)?;
+        let mut out = Vec::with_capacity(n * yl);
+        let mut start = 0;
+        while start < n {
+            let m = EVAL_CHUNK.min(n - start);
+            let known_c = if known.is_empty() {
+                &[][..]
+            } else {
+                &known[start * kl..(start + m) * kl]
+            };
+            let batch = Batch::new(
+                x[start * xl..(start + m) * xl].to_vec(),
+                known_c,
+                Vec::new(),
+                m,
+                self.cfg.history,
+                self.cfg.decoder_known,
+            )?;
+            let pred = forward(&self.arch, [&enc, &dec, &br], &batch, None)?;
+            out.extend(pred.flatten_all()?.to_vec1::<f32>()?);
+            start += m;
+        }
+        Ok(out)
+    }
+
+    /// Scales raw windows: `x` `[n, history, 6]` and `known` `[n, horizon, 2]` in SI units.
+    fn scale_inputs(&self, x: &[f32], known: &[f32]) -> (Vec<f32>, Vec<f32>) {
+        let xs = x
+            .chunks_exact(N_INPUTS)
+            .flat_map(|r| (0..N_INPUTS).map(move |k| self.scaler.scale(k, f64::from(r[k])) as f32))
+            .collect();
+        let ks = known
+            .chunks_exact(N_KNOWN)
+            .flat_map(|r| {
+                KNOWN_FEATURES
+                    .iter()
+                    .zip(r)
+                    .map(|(&f, &v)| self.scaler.scale(f, f64::from(v)) as f32)
+            })
+            .collect();
+        (xs, ks)
+    }
+
+    /// Forecast of one window in raw (SI) units: `history` `[history, 6]` features in
+    /// [`traces::learn::INPUT_NAMES`] order, `known` the advisory and phase code of each horizon
+    /// step `[horizon, 2]` (may be empty without `decoder_known`). Returns (speed m/s, error
+    /// m/s) per horizon step. Plain-Rust path.
+    pub fn predict(&self, history: &[f32], known: &[f32]) -> Result<Vec<[f32; N_OUTPUTS]>> {
+        let y = self.predict_batch_with(history, known, 1, false)?;
+        Ok(y.chunks_exact(N_OUTPUTS).map(|r| [r[0], r[1]]).collect())
+    }
+
+    /// Forecasts of `n` raw windows (`[n, history, 6]`, `[n, horizon, 2]`) in raw units,
+    /// `[n, horizon, 2]`, through the candle graph.
+    pub fn predict_batch(&self, x: &[f32], known: &[f32], n: usize) -> Result<Vec<f32>> {
+        self.predict_batch_with(x, known, n, true)
+    }
+
+    /// Forecasts of every window of a raw (unscaled) window set, `[n, horizon, 2]` in raw
+    /// units. The set's history may be longer than the model's: the oldest samples are
+    /// dropped.
+    pub fn predict_set(&self, set: &WindowSet) -> Result<Vec<f32>> {
+        let w = crate::data::Windows::from_set(set, &self.cfg)?;
+        self.predict_batch(&w.x, &w.known, w.n)
+    }
+
+    fn predict_batch_with(
+        &self,
+        x: &[f32],
+        known: &[f32],
+        n: usize,
+        candle: bool,
+    ) -> Result<Vec<f32>> {
+        self.check_batch(x, known, n)?;
+        let (xs, ks) = self.scale_inputs(x, known);
+        let mut y = if candle {
+            self.predict_scaled_batch(&xs, &ks, n)?
+        } else {
+            self.predict_scaled_batch_plain(&xs, &ks, n)?
+        };
+        self.scaler.unscale_outputs(&mut y);
+        Ok(y)
+    }
+}

@@ -1,0 +1,723 @@
+//! Training: mini-batch AdamW on the MSE in scaled units, a validation split by run, early
+//! stopping with the best weights restored, a learning-rate schedule, gradient-norm clipping,
+//! optional teacher forcing, a per-epoch observer and resumable checkpoints.
+//!
+//! Randomness comes from ChaCha8 streams of the configured seed: stream 0 initialises, stream
+//! 1 splits, stream `16 + e` shuffles and draws dropout and teacher forcing in epoch `e`. So
+//! the same seed gives the same weights on the same machine, and a resumed run continues
+//! exactly as an uninterrupted one.
+
+use std::collections::HashMap;
+use std::ops::ControlFlow;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use candle_core::{Device, Tensor, Var};
+use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use traces::learn::{MinMaxScaler, WindowSet, WindowSpec};
+
+use crate::data::{Fnv, Windows};
+use crate::graph::{Batch, TrainMode, forward, mse};
+use crate::io::{
+    FORMAT_VERSION, atomic_write, named_tensors, parse_safetensors, read, to_safetensors,
+    weights_from,
+};
+use crate::params::{Architecture, Weights};
+use crate::{Lstmed, LstmedConfig, LstmedConfigRaw, LstmedError, Result};
+
+const STREAM_INIT: u64 = 0;
+const STREAM_SPLIT: u64 = 1;
+const STREAM_EPOCH: u64 = 16;
+/// Windows per candle call when computing the validation loss.
+const EVAL_CHUNK: usize = 1024;
+
+/// Checkpoint file names inside the checkpoint directory.
+pub const CHECKPOINT_JSON: &str = "checkpoint.json";
+/// Checkpoint tensors.
+pub const CHECKPOINT_TENSORS: &str = "checkpoint.safetensors";
+
+/// The seeded random stream `stream` of `seed`.
+pub fn stream_rng(seed: u64, stream: u64) -> ChaCha8Rng {
+    let mut r = ChaCha8Rng::seed_from_u64(seed);
+    r.set_stream(stream);
+    r
+}
+
+/// What one epoch did.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpochStats {
+    /// Epoch, from 0.
+    pub epoch: usize,
+    /// Mean training MSE over the epoch's batches (scaled units, with dropout).
+    pub train_loss: f64,
+    /// Validation MSE after the epoch (scaled units), if there is a validation set.
+    pub val_loss: Option<f64>,
+    /// Wall time of the epoch, s.
+    pub seconds: f64,
+    /// Learning rate used.
+    pub lr: f64,
+}
+
+/// Why training ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StopReason {
+    /// All configured epochs ran.
+    Completed,
+    /// The validation loss did not improve for `patience` epochs.
+    EarlyStopping,
+    /// The observer asked to stop.
+    Observer,
+}
+
+/// A trained model with its log.
+#[derive(Debug, Clone)]
+pub struct Trained {
+    /// The model, with the best validation weights restored (the last weights without a
+    /// validation set).
+    pub model: Lstmed,
+    /// One entry per epoch run (including epochs before a resume).
+    pub log: Vec<EpochStats>,
+    /// Epoch whose weights the model holds, when chosen by validation.
+    pub best_epoch: Option<usize>,
+    /// Why training ended.
+    pub stop: StopReason,
+}
+
+impl Trained {
+    /// Saves the model directory with its training log.
+    pub fn save(&self, dir: &Path) -> Result<()> {
+        self.model.save(dir, &self.log)
+    }
+}
+
+/// Options that are not part of the model.
+#[derive(Debug, Clone, Default)]
+pub struct TrainOptions {
+    /// Write a checkpoint here after every epoch (atomically), to resume with [`resume`].
+    pub checkpoint_dir: Option<PathBuf>,
+}
+
+/// Called after every epoch; return `ControlFlow::Break(())` to stop training (the model so
+/// far is returned and the checkpoint is consistent).
+pub type Observer<'a> = &'a mut dyn FnMut(&EpochStats) -> ControlFlow<()>;
+
+/// AdamW with decoupled weight decay, PyTorch's formula: `θ ← θ(1 − lr·λ)`, then the Adam
+/// step with bias-corrected moments.
+#[derive(Debug, Clone)]
+struct AdamW {
+    step: u64,
+    m: Weights,
+    v: Weights,
+    weight_decay: f64,
+}
+
+const BETA1: f64 = 0.9;
+const BETA2: f64 = 0.999;
+const EPS: f64 = 1e-8;
+
+impl AdamW {
+    fn new(arch: &Architecture, weight_decay: f64) -> Self {
+        Self {
+            step: 0,
+            m: Weights::zeros(arch),
+            v: Weights::zeros(arch),
+            weight_decay,
+        }
+    }
+
+    fn update(&mut self, w: &mut Weights, g: &Weights, lr: f64) {
+        self.step += 1;
+        let t = i32::try_from(self.step).unwrap_or(i32::MAX);
+        let bc1 = 1.0 - BETA1.powi(t);
+        let bc2 = 1.0 - BETA2.powi(t);
+        let decay = (1.0 - lr * self.weight_decay) as f32;
+        let step = (lr / bc1) as f32;
+        let inv_sqrt_bc2 = (1.0 / bc2.sqrt()) as f32;
+        let (b1, b2, eps) = (BETA1 as f32, BETA2 as f32, EPS as f32);
+        for (((p, g), m), v) in w
+            .vectors_mut()
+            .into_iter()
+            .zip(g.vectors())
+            .zip(self.m.vectors_mut())
+            .zip(self.v.vectors_mut())
+        {
+            for (((p, &g), m), v) in p.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
+                *m = b1 * *m + (1.0 - b1) * g;
+                *v = b2 * *v + (1.0 - b2) * g * g;
+                *p = *p * decay - step * *m / (v.sqrt() * inv_sqrt_bc2 + eps);
+            }
+        }
+    }
+}
+
+/// Scales `g` so that its global L2 norm is at most `max` (PyTorch's `clip_grad_norm_`).
+/// Returns the norm before clipping.
+fn clip(g: &mut Weights, max: Option<f64>) -> f64 {
+    let norm = g
+        .vectors()
+        .iter()
+        .flat_map(|v| v.iter())
+        .map(|&x| f64::from(x) * f64::from(x))
+        .sum::<f64>()
+        .sqrt();
+    if let Some(max) = max
+        && norm > max
+    {
+        let s = (max / (norm + 1e-6)) as f32;
+        for v in g.vectors_mut() {
+            v.iter_mut().for_each(|x| *x *= s);
+        }
+    }
+    norm
+}
+
+/// Mean squared error of the model with `weights` over `w` (scaled units).
+fn eval_mse(arch: &Architecture, weights: &Weights, w: &Windows, use_known: bool) -> Result<f64> {
+    let dev = Device::Cpu;
+    let t: Vec<Tensor> = weights
+        .vectors()
+        .iter()
+        .map(|v| Tensor::from_slice(v, v.len(), &dev))
+        .collect::<candle_core::Result<_>>()?;
+    let mut sse = 0.0;
+    let mut count = 0usize;
+    let idx: Vec<usize> = (0..w.n).collect();
+    for chunk in idx.chunks(EVAL_CHUNK) {
+        let batch = w.batch(chunk, use_known)?;
+        let pred = forward(arch, [&t[0], &t[1], &t[2]], &batch, None)?;
+        let p = pred.flatten_all()?.to_vec1::<f32>()?;
+        sse += p
+            .iter()
+            .zip(&batch.y)
+            .map(|(a, b)| f64::from(a - b).powi(2))
+            .sum::<f64>();
+        count += p.len();
+    }
+    Ok(sse / count.max(1) as f64)
+}
+
+/// Splits windows into training and validation by run: `round(fraction · runs)` whole runs
+/// (at least one, never all) go to validation. Returns (train indices, val indices, val runs).
+pub fn split_by_run(
+    runs: &[usize],
+    fraction: f64,
+    seed: u64,
+) -> Result<(Vec<usize>, Vec<usize>, Vec<usize>)> {
+    let all: Vec<usize> = (0..runs.len()).collect();
+    if fraction == 0.0 {
+        return Ok((all, Vec::new(), Vec::new()));
+    }
+    let mut distinct: Vec<usize> = runs.to_vec();
+    distinct.sort_unstable();
+    distinct.dedup();
+    if distinct.len() < 2 {
+        return Err(LstmedError::Data(format!(
+            "a validation split by run needs at least 2 runs, the windows come from {}; \
+             set val_fraction = 0 or give a validation set",
+            distinct.len()
+        )));
+    }
+    let n_val = ((fraction * distinct.len() as f64).round() as usize).clamp(1, distinct.len() - 1);
+    distinct.shuffle(&mut stream_rng(seed, STREAM_SPLIT));
+    let mut val_runs = distinct[..n_val].to_vec();
+    val_runs.sort_unstable();
+    let (val, train): (Vec<usize>, Vec<usize>) = all
+        .into_iter()
+        .partition(|&i| val_runs.binary_search(&runs[i]).is_ok());
+    Ok((train, val, val_runs))
+}
+
+fn subset(w: &Windows, idx: &[usize]) -> Windows {
+    let (xl, yl) = (
+        w.history * traces::learn::N_INPUTS,
+        w.horizon * traces::learn::N_OUTPUTS,
+    );
+    let kl = w.horizon * traces::learn::N_KNOWN;
+    let mut out = Windows {
+        n: idx.len(),
+        x: Vec::with_capacity(idx.len() * xl),
+        y: Vec::with_capacity(idx.len() * yl),
+        known: Vec::with_capacity(idx.len() * kl),
+        runs: Vec::with_capacity(idx.len()),
+        ..w.clone_empty()
+    };
+    for &i in idx {
+        out.x.extend_from_slice(&w.x[i * xl..(i + 1) * xl]);
+        out.y.extend_from_slice(&w.y[i * yl..(i + 1) * yl]);
+        out.known.extend_from_slice(&w.known[i * kl..(i + 1) * kl]);
+        out.runs.push(w.runs[i]);
+    }
+    out
+}
+
+/// Loss and gradient of the weights on one batch (forward, backward through the custom ops).
+fn shard_grads(
+    arch: &Architecture,
+    weights: &Weights,
+    batch: &Batch,
+    mode: &TrainMode,
+    rng: &mut ChaCha8Rng,
+) -> Result<(f64, Weights)> {
+    let dev = Device::Cpu;
+    let vars: Vec<Var> = weights
+        .vectors()
+        .iter()
+        .map(|v| Var::from_slice(v, v.len(), &dev))
+        .collect::<candle_core::Result<_>>()?;
+    let pred = forward(
+        arch,
+        [
+            vars[0].as_tensor(),
+            vars[1].as_tensor(),
+            vars[2].as_tensor(),
+        ],
+        batch,
+        Some((mode, rng as &mut dyn rand::RngCore)),
+    )?;
+    let loss = mse(&pred, batch)?;
+    let grads = loss.backward()?;
+    let mut g = Weights::zeros(arch);
+    for (gv, var) in g.vectors_mut().into_iter().zip(&vars) {
+        if let Some(t) = grads.get(var.as_tensor()) {
+            *gv = t.to_vec1::<f32>()?;
+        }
+    }
+    Ok((f64::from(loss.to_scalar::<f32>()?), g))
+}
+
+#[derive(Debug, Clone)]
+struct Best {
+    val: f64,
+    epoch: usize,
+    weights: Weights,
+}
+
+/// `checkpoint.json`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CheckpointFile {
+    format_version: u32,
+    config: LstmedConfigRaw,
+    window: WindowSpec,
+    scaler: MinMaxScaler,
+    epochs_done: usize,
+    adam_step: u64,
+    best: Option<(f64, usize)>,
+    since_best: usize,
+    log: Vec<EpochStats>,
+    data_fnv1a64: String,
+    val_runs: Vec<usize>,
+    tensors_fnv1a64: String,
+}
+
+/// Everything a training run carries between epochs.
+#[derive(Debug)]
+struct Session {
+    cfg: LstmedConfig,
+    arch: Architecture,
+    scaler: MinMaxScaler,
+    train: Windows,
+    val: Option<Windows>,
+    val_runs: Vec<usize>,
+    fingerprint: String,
+    weights: Weights,
+    adam: AdamW,
+    epochs_done: usize,
+    best: Option<Best>,
+    since_best: usize,
+    log: Vec<EpochStats>,
+}
+
+impl Session {
+    /// Checks the data and prepares a fresh run (weights initialised from the seed).
+    fn new(
+        cfg: &LstmedConfig,
+        scaler: &MinMaxScaler,
+        data: &WindowSet,
+        val: Option<&WindowSet>,
+    ) -> Result<Self> {
+        let all = Windows::from_set(data, cfg)?;
+        let mut digest = Fnv::new();
+        digest.write(&all.fingerprint().to_le_bytes());
+        let (train, val, val_runs) = match val {
+            Some(v) => {
+                let vw = Windows::from_set(v, cfg)?;
+                digest.write(&vw.fingerprint().to_le_bytes());
+                (all, (vw.n > 0).then_some(vw), Vec::new())
+            }
+            None => {
+                let (ti, vi, vr) = split_by_run(&all.runs, cfg.val_fraction, cfg.seed)?;
+                let val = (!vi.is_empty()).then(|| subset(&all, &vi));
+                (subset(&all, &ti), val, vr)
+            }
+        };
+        if train.n == 0 {
+            return Err(LstmedError::Data("no training windows".into()));
+        }
+        let arch = Architecture::new(cfg);
+        let weights = Weights::init(&arch, &mut stream_rng(cfg.seed, STREAM_INIT));
+        Ok(Self {
+            cfg: cfg.clone(),
+            adam: AdamW::new(&arch, cfg.weight_decay),
+            arch,
+            scaler: scaler.clone(),
+            train,
+            val,
+            val_runs,
+            fingerprint: format!("{:016x}", digest.finish()),
+            weights,
+            epochs_done: 0,
+            best: None,
+            since_best: 0,
+            log: Vec::new(),
+        })
+    }
+
+    /// One optimiser step on a batch split into `shards` (one per thread, run in the current
+    /// rayon pool; their gradients are averaged with weights by size, so the step is the
+    /// whole batch's), with dropout drawn from one seeded stream per shard. Returns the loss.
+    fn step(&mut self, shards: &[Batch], mode: &TrainMode, seeds: &[u64], lr: f64) -> Result<f64> {
+        use rayon::prelude::*;
+        let run = |(b, &seed): (&Batch, &u64)| {
+            shard_grads(
+                &self.arch,
+                &self.weights,
+                b,
+                mode,
+                &mut ChaCha8Rng::seed_from_u64(seed),
+            )
+        };
+        let parts: Vec<Result<(f64, Weights)>> = if shards.len() == 1 {
+            shards.iter().zip(seeds).map(run).collect()
+        } else {
+            shards.par_iter().zip(seeds.par_iter()).map(run).collect()
+        };
+        let total: usize = shards.iter().map(|b| b.n).sum();
+        let mut g = Weights::zeros(&self.arch);
+        let mut loss = 0.0;
+        for (part, b) in parts.into_iter().zip(shards) {
+            let (l, gs) = part?;
+            let w = b.n as f64 / total.max(1) as f64;
+            loss += w * l;
+            for (dst, src) in g.vectors_mut().into_iter().zip(gs.vectors()) {
+                if shards.len() == 1 {
+                    dst.copy_from_slice(src);
+                } else {
+                    let wf = w as f32;
+                    dst.iter_mut().zip(src).for_each(|(d, s)| *d += wf * s);
+                }
+            }
+        }
+        clip(&mut g, self.cfg.clip_norm);
+        self.adam.update(&mut self.weights, &g, lr);
+        Ok(loss)
+    }
+
+    /// The windows at `idx` as `threads` shards of (nearly) equal size, with a dropout seed
+    /// for each drawn from `rng`.
+    fn shards(&self, idx: &[usize], rng: &mut ChaCha8Rng) -> Result<(Vec<Batch>, Vec<u64>)> {
+        let k = self.cfg.threads.min(idx.len()).max(1);
+        let size = idx.len().div_ceil(k);
+        let batches = idx
+            .chunks(size)
+            .map(|c| self.train.batch(c, self.cfg.decoder_known))
+            .collect::<Result<Vec<_>>>()?;
+        let seeds = batches.iter().map(|_| rng.random::<u64>()).collect();
+        Ok((batches, seeds))
+    }
+
+    /// Runs epoch `e`; returns (train loss, validation loss, learning rate).
+    fn epoch(&mut self, e: usize) -> Result<(f64, Option<f64>, f64)> {
+        let cfg = self.cfg.clone();
+        let lr = cfg.lr_schedule.rate(cfg.lr, e, cfg.epochs);
+        let mut rng = stream_rng(cfg.seed, STREAM_EPOCH + e as u64);
+        let mut order: Vec<usize> = (0..self.train.n).collect();
+        order.shuffle(&mut rng);
+        let p_tf = cfg.teacher_forcing.probability(e).clamp(0.0, 1.0);
+        let mut mode = TrainMode {
+            dropout: cfg.dropout,
+            forced: Vec::new(),
+        };
+        let (mut sum, mut count) = (0.0, 0usize);
+        for chunk in order.chunks(cfg.batch) {
+            let (shards, seeds) = self.shards(chunk, &mut rng)?;
+            mode.forced.clear();
+            if p_tf > 0.0 {
+                mode.forced
+                    .extend((0..cfg.horizon).map(|k| k > 0 && rng.random_bool(p_tf)));
+            }
+            let loss = self.step(&shards, &mode, &seeds, lr)?;
+            sum += loss * chunk.len() as f64;
+            count += chunk.len();
+        }
+        let val = match &self.val {
+            Some(v) => Some(eval_mse(&self.arch, &self.weights, v, cfg.decoder_known)?),
+            None => None,
+        };
+        Ok((sum / count.max(1) as f64, val, lr))
+    }
+
+    fn run(mut self, opts: &TrainOptions, observer: Observer<'_>) -> Result<Trained> {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(self.cfg.threads)
+            .build()?;
+        let mut stop = StopReason::Completed;
+        let patience = self.cfg.patience;
+        if patience > 0 && self.val.is_some() && self.since_best >= patience {
+            stop = StopReason::EarlyStopping;
+        }
+        while stop == StopReason::Completed && self.epochs_done < self.cfg.epochs {
+            let e = self.epochs_done;
+            let t0 = Instant::now();
+            let (train_loss, val_loss, lr) = pool.install(|| self.epoch(e))?;
+            if !(train_loss.is_finite() && val_loss.is_none_or(f64::is_finite)) {
+                return Err(LstmedError::Data(format!(
+                    "training diverged in epoch {e} (train loss {train_loss}, validation \
+                     loss {val_loss:?}); lower lr or enable clip_norm"
+                )));
+            }
+            if let Some(v) = val_loss {
+                if self.best.as_ref().is_none_or(|b| v < b.val) {
+                    self.best = Some(Best {
+                        val: v,
+                        epoch: e,
+                        weights: self.weights.clone(),
+                    });
+                    self.since_best = 0;
+                } else {
+                    self.since_best += 1;
+                }
+            }
+            let stats = EpochStats {
+                epoch: e,
+                train_loss,
+                val_loss,
+                seconds: t0.elapsed().as_secs_f64(),
+                lr,
+            };
+            self.log.push(stats.clone());
+            self.epochs_done = e + 1;
+            if let Some(dir) = &opts.checkpoint_dir {
+                self.write_checkpoint(dir)?;
+            }
+            if observer(&stats).is_break() {
+                stop = StopReason::Observer;
+            } else if patience > 0 && val_loss.is_some() && self.since_best >= patience {
+                stop = StopReason::EarlyStopping;
+            }
+        }
+        let (weights, best_epoch) = match self.best {
+            Some(b) => (b.weights, Some(b.epoch)),
+            None => (self.weights, None),
+        };
+        let spec = self.train.spec;
+        Ok(Trained {
+            model: Lstmed::new(self.cfg, spec, self.scaler, weights)?,
+            log: self.log,
+            best_epoch,
+            stop,
+        })
+    }
+
+    fn write_checkpoint(&self, dir: &Path) -> Result<()> {
+        let mut tensors = named_tensors(&self.arch, &self.weights, "weights.");
+        tensors.extend(named_tensors(&self.arch, &self.adam.m, "adam_m."));
+        tensors.extend(named_tensors(&self.arch, &self.adam.v, "adam_v."));
+        if let Some(b) = &self.best {
+            tensors.extend(named_tensors(&self.arch, &b.weights, "best."));
+        }
+        let bytes = to_safetensors(&tensors, HashMap::new())?;
+        let file = CheckpointFile {
+            format_version: FORMAT_VERSION,
+            config: self.cfg.raw().clone(),
+            window: self.train.spec,
+            scaler: self.scaler.clone(),
+            epochs_done: self.epochs_done,
+            adam_step: self.adam.step,
+            best: self.best.as_ref().map(|b| (b.val, b.epoch)),
+            since_best: self.since_best,
+            log: self.log.clone(),
+            data_fnv1a64: self.fingerprint.clone(),
+            val_runs: self.val_runs.clone(),
+            tensors_fnv1a64: Fnv::hex(&bytes),
+        };
+        let path = dir.join(CHECKPOINT_JSON);
+        let json = serde_json::to_vec_pretty(&file).map_err(|source| LstmedError::Json {
+            path: path.clone(),
+            source,
+        })?;
+        atomic_write(&dir.join(CHECKPOINT_TENSORS), &bytes)?;
+        atomic_write(&path, &json)
+    }
+
+    fn restore(dir: &Path, data: &WindowSet, val: Option<&WindowSet>) -> Result<Self> {
+        let path = dir.join(CHECKPOINT_JSON);
+        let text = read(&path)?;
+        let file: CheckpointFile =
+            serde_json::from_slice(&text).map_err(|source| LstmedError::Json {
+                path: path.clone(),
+                source,
+            })?;
+        if file.format_version != FORMAT_VERSION {
+            return Err(LstmedError::FormatVersion {
+                path,
+                found: file.format_version,
+                supported: FORMAT_VERSION,
+            });
+        }
+        let cfg = file.config.check()?;
+        let mut s = Self::new(&cfg, &file.scaler, data, val)?;
+        let mismatch = |reason: String| LstmedError::Checkpoint {
+            path: dir.to_path_buf(),
+            reason,
+        };
+        if s.fingerprint != file.data_fnv1a64 || s.val_runs != file.val_runs {
+            return Err(mismatch(
+                "the training data differ from those the checkpoint was trained on".into(),
+            ));
+        }
+        if file.log.len() != file.epochs_done || file.epochs_done > cfg.epochs {
+            return Err(mismatch(format!(
+                "{} log entries for {} epochs done (of {})",
+                file.log.len(),
+                file.epochs_done,
+                cfg.epochs
+            )));
+        }
+        let t_path = dir.join(CHECKPOINT_TENSORS);
+        let bytes = read(&t_path)?;
+        let st = parse_safetensors(&bytes, &t_path)?;
+        let digest = Fnv::hex(&bytes);
+        if digest != file.tensors_fnv1a64 {
+            return Err(LstmedError::Checksum {
+                path: t_path,
+                expected: file.tensors_fnv1a64,
+                found: digest,
+            });
+        }
+        s.weights = weights_from(&st, &t_path, &s.arch, "weights.", false)?;
+        s.adam.m = weights_from(&st, &t_path, &s.arch, "adam_m.", false)?;
+        s.adam.v = weights_from(&st, &t_path, &s.arch, "adam_v.", false)?;
+        s.adam.step = file.adam_step;
+        s.best = match file.best {
+            Some((v, e)) => Some(Best {
+                val: v,
+                epoch: e,
+                weights: weights_from(&st, &t_path, &s.arch, "best.", false)?,
+            }),
+            None => None,
+        };
+        s.epochs_done = file.epochs_done;
+        s.since_best = file.since_best;
+        s.log = file.log;
+        Ok(s)
+    }
+}
+
+/// Trains on `data` (windows already scaled by `scaler`, which the model stores), holding out
+/// `val_fraction` of its runs for validation and early stopping.
+pub fn train(
+    cfg: &LstmedConfig,
+    scaler: &MinMaxScaler,
+    data: &WindowSet,
+    opts: &TrainOptions,
+    observer: Observer<'_>,
+) -> Result<Trained> {
+    Session::new(cfg, scaler, data, None)?.run(opts, observer)
+}
+
+/// Trains on all of `train` and validates on `val` (both scaled by `scaler`), ignoring
+/// `val_fraction`.
+pub fn train_with_validation(
+    cfg: &LstmedConfig,
+    scaler: &MinMaxScaler,
+    train: &WindowSet,
+    val: &WindowSet,
+    opts: &TrainOptions,
+    observer: Observer<'_>,
+) -> Result<Trained> {
+    Session::new(cfg, scaler, train, Some(val))?.run(opts, observer)
+}
+
+/// Resumes the run checkpointed in `dir` with the same data it was started with (`val` as
+/// given to [`train_with_validation`], or `None` for [`train`]); checkpoints keep going to
+/// `opts.checkpoint_dir`, or to `dir` when that is `None`. The result equals an uninterrupted
+/// run's.
+pub fn resume(
+    dir: &Path,
+    data: &WindowSet,
+    val: Option<&WindowSet>,
+    opts: &TrainOptions,
+    observer: Observer<'_>,
+) -> Result<Trained> {
+    let s = Session::restore(dir, data, val)?;
+    let opts = TrainOptions {
+        checkpoint_dir: opts
+            .checkpoint_dir
+            .clone()
+            .or_else(|| Some(dir.to_path_buf())),
+    };
+    s.run(&opts, observer)
+}
+
+/// One training step at the configuration's shapes (batch `cfg.batch`, split over
+/// `cfg.threads` threads) on synthetic data, for benchmarks: the returned closure runs a full
+/// forward pass, backward pass and AdamW update per call.
+pub fn bench_step(cfg: &LstmedConfig, seed: u64) -> Result<impl FnMut() -> Result<f64> + use<>> {
+    let arch = Architecture::new(cfg);
+    let mut rng = stream_rng(seed, 99);
+    let n = cfg.batch;
+    let mut w = Windows::empty(cfg);
+    w.n = n;
+    w.x = (0..n * cfg.history * 6)
+        .map(|_| rng.random_range(0.0..1.0))
+        .collect();
+    w.y = (0..n * cfg.horizon * 2)
+        .map(|_| rng.random_range(0.0..1.0))
+        .collect();
+    w.known = (0..n * cfg.horizon * 2)
+        .map(|_| rng.random_range(0.0..1.0))
+        .collect();
+    w.runs = vec![0; n];
+    let mut s = Session {
+        cfg: cfg.clone(),
+        adam: AdamW::new(&arch, cfg.weight_decay),
+        weights: Weights::init(&arch, &mut stream_rng(seed, STREAM_INIT)),
+        arch,
+        scaler: MinMaxScaler {
+            min: [0.0; 6],
+            max: [1.0; 6],
+        },
+        train: w,
+        val: None,
+        val_runs: Vec::new(),
+        fingerprint: String::new(),
+        epochs_done: 0,
+        best: None,
+        since_best: 0,
+        log: Vec::new(),
+    };
+    let idx: Vec<usize> = (0..n).collect();
+    let (shards, seeds) = s.shards(&idx, &mut rng)?;
+    let mode = TrainMode {
+        dropout: cfg.dropout,
+        forced: Vec::new(),
+    };
+    let lr = cfg.lr;
+    let pool = if cfg.threads > 1 {
+        Some(
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(cfg.threads)
+                .build()?,
+        )
+    } else {
+        None
+    };
+    Ok(move || match &pool {
+        Some(p) => p.install(|| s.step(&shards, &mode, &seeds, lr)),
+        None => s.step(&shards, &mode, &seeds, lr),
+    })
+}

@@ -1,0 +1,176 @@
+//! `cargo xtask calibrate`: fit the EDM to every run of a trace file with the genetic algorithm.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context as _;
+use clap::{Args, ValueEnum};
+use dataset::{ReadOptions, TableColumn};
+use edm::{EdmParams, RunFit};
+use traces::{AdvisoryBasis, Route, Run};
+
+use crate::progress::CalibrationProgress;
+
+/// How the displayed advisory is rebuilt from a run's `v_ref_mps` channel.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Basis {
+    /// Advised speed over position (the toolkit's own advisories).
+    Position,
+    /// Advised speed over time.
+    Time,
+}
+
+impl From<Basis> for AdvisoryBasis {
+    fn from(b: Basis) -> Self {
+        match b {
+            Basis::Position => Self::Position,
+            Basis::Time => Self::Time,
+        }
+    }
+}
+
+/// Arguments of `calibrate`.
+#[derive(Debug, Args)]
+pub struct CalibrateArgs {
+    /// Trace file with the runs to fit (.parquet or .csv).
+    #[arg(long)]
+    data: PathBuf,
+    /// Route file the runs were driven on.
+    #[arg(long)]
+    route: PathBuf,
+    /// Output table, one row per run (.csv or .parquet).
+    #[arg(long)]
+    out: PathBuf,
+    /// Seed of the genetic algorithm.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Population size (default: edm's default budget).
+    #[arg(long)]
+    population: Option<usize>,
+    /// Most generations (default: edm's default budget).
+    #[arg(long)]
+    generations: Option<usize>,
+    /// How the advisory is rebuilt from each run.
+    #[arg(long, value_enum, default_value_t = Basis::Position)]
+    basis: Basis,
+    /// Parameter file for the parameters that are not calibrated (default: `moderate`).
+    #[arg(long)]
+    base: Option<PathBuf>,
+}
+
+/// Runs `calibrate`.
+pub fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
+    let route = dataset::read_route(&a.route)?;
+    let runs = dataset::read_runs(
+        &a.data,
+        &ReadOptions {
+            route: Some(&route),
+            ..ReadOptions::default()
+        },
+    )?;
+    let base = match &a.base {
+        Some(p) => crate::cmd_edm::read_params(p)?,
+        None => edm::calibration("moderate")?.params,
+    };
+    let mut ga = edm::default_ga();
+    if let Some(p) = a.population {
+        ga.population = p;
+    }
+    if let Some(g) = a.generations {
+        ga.generations = g;
+    }
+    let started = std::time::Instant::now();
+    let fits = calibrate_all(&route, &runs, a.basis.into(), &base, &ga, a.seed)?;
+    let secs = started.elapsed().as_secs_f64();
+    write_fits(&a.out, &fits)?;
+    println!(
+        "{}: {} runs calibrated in {:.1} s (population {}, at most {} generations)",
+        a.out.display(),
+        fits.len(),
+        secs,
+        ga.population,
+        ga.generations
+    );
+    print!("{}", summary(&fits));
+    Ok(())
+}
+
+/// Calibrates every run with a progress bar; any run that fails is an error naming it.
+pub fn calibrate_all(
+    route: &Route,
+    runs: &[Run],
+    basis: AdvisoryBasis,
+    base: &EdmParams,
+    ga: &calibrate::GaConfigRaw,
+    seed: u64,
+) -> anyhow::Result<Vec<RunFit>> {
+    let ga = ga.check()?;
+    let mut progress = CalibrationProgress::new(runs.len(), ga.generations());
+    let fits = edm::calibrate_runs(route, runs, basis, base, &ga, seed, &mut progress);
+    progress.finish();
+    fits.into_iter()
+        .zip(runs)
+        .map(|(f, r)| f.with_context(|| format!("calibrating run {}", r.run_id())))
+        .collect()
+}
+
+/// Writes one row per run: ids, every calibrated parameter, fit RMSE, GA effort.
+pub fn write_fits(path: &Path, fits: &[RunFit]) -> anyhow::Result<()> {
+    let gene =
+        |g: usize| TableColumn::Float(fits.iter().map(|f| f.params.to_genome()[g]).collect());
+    let mut cols: Vec<(&str, TableColumn)> = vec![
+        (
+            "run_id",
+            TableColumn::Text(fits.iter().map(|f| f.run_id.clone()).collect()),
+        ),
+        (
+            "driver_id",
+            TableColumn::Text(fits.iter().map(|f| f.driver_id.clone()).collect()),
+        ),
+    ];
+    for (g, name) in edm::GENES.iter().enumerate() {
+        cols.push((name, gene(g)));
+    }
+    cols.push((
+        "rmse_mps",
+        TableColumn::Float(fits.iter().map(|f| f.rmse_mps).collect()),
+    ));
+    cols.push((
+        "generations",
+        TableColumn::Int(fits.iter().map(|f| f.generations as i64).collect()),
+    ));
+    cols.push((
+        "evaluations",
+        TableColumn::Int(fits.iter().map(|f| f.evaluations as i64).collect()),
+    ));
+    cols.push((
+        "stop",
+        TableColumn::Text(
+            fits.iter()
+                .map(|f| format!("{:?}", f.stop).to_lowercase())
+                .collect(),
+        ),
+    ));
+    dataset::write_table(path, &cols)?;
+    Ok(())
+}
+
+/// Mean, standard deviation and range of each parameter and of the fit RMSE.
+pub fn summary(fits: &[RunFit]) -> String {
+    let mut s = format!(
+        "{:<8} {:>9} {:>9} {:>9} {:>9}\n",
+        "", "mean", "std", "min", "max"
+    );
+    let mut row = |name: &str, v: Vec<f64>| {
+        let n = v.len().max(1) as f64;
+        let mean = v.iter().sum::<f64>() / n;
+        let std = (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt();
+        let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        s += &format!("{name:<8} {mean:>9.3} {std:>9.3} {lo:>9.3} {hi:>9.3}\n");
+    };
+    for (g, name) in edm::GENES.iter().enumerate() {
+        row(name, fits.iter().map(|f| f.params.to_genome()[g]).collect());
+    }
+    row("rmse_mps", fits.iter().map(|f| f.rmse_mps).collect());
+    s
+}

@@ -1,0 +1,355 @@
+//! `cargo xtask lstmed ...`: train, predict, roll out and sweep the LSTM encoder-decoder.
+
+use std::path::PathBuf;
+
+use anyhow::Context as _;
+use clap::{Args, Subcommand};
+use dataset::learning::{LearningConfigRaw, LearningData, SplitSpec};
+use dataset::{ReadOptions, TableColumn};
+use lstmed::{Lstmed, LstmedConfigRaw, SeedHistory};
+use traces::{Route, Run};
+
+/// LSTM commands.
+#[derive(Debug, Subcommand)]
+pub enum LstmedCmd {
+    /// Train on the runs of a trace file (test and validation runs held out) and save the model.
+    Train(TrainArgs),
+    /// Rolling 5-s forecasts along every run of a trace file, as a table.
+    Predict(PredictArgs),
+    /// Let the model drive a route under an advisory in closed loop; writes a trace file.
+    Rollout(RolloutArgs),
+    /// Train a grid of sizes and history lengths and report validation RMSE.
+    Sweep(SweepArgs),
+}
+
+/// Data arguments shared by `train` and `sweep`.
+#[derive(Debug, Args)]
+pub struct DataArgs {
+    /// Trace file (.parquet or .csv).
+    #[arg(long)]
+    data: PathBuf,
+    /// Route file, when the trace leaves route channels out.
+    #[arg(long)]
+    route: Option<PathBuf>,
+    /// Test runs held out (reported after training).
+    #[arg(long, default_value_t = 5)]
+    n_test: usize,
+    /// Validation runs taken from the rest, for early stopping.
+    #[arg(long, default_value_t = 6)]
+    n_val: usize,
+    /// Seed of the split and of training.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Most epochs (default: the model's default).
+    #[arg(long)]
+    epochs: Option<usize>,
+}
+
+/// Arguments of `lstmed train`.
+#[derive(Debug, Args)]
+pub struct TrainArgs {
+    #[command(flatten)]
+    data: DataArgs,
+    /// Model directory to write.
+    #[arg(long)]
+    out: PathBuf,
+    /// Also feed the decoder the advisory and phase of the horizon.
+    #[arg(long)]
+    decoder_known: bool,
+}
+
+/// Arguments of `lstmed predict`.
+#[derive(Debug, Args)]
+pub struct PredictArgs {
+    /// Model directory.
+    #[arg(long)]
+    model: PathBuf,
+    /// Trace file.
+    #[arg(long)]
+    data: PathBuf,
+    /// Route file, when the trace leaves route channels out.
+    #[arg(long)]
+    route: Option<PathBuf>,
+    /// Output table (.csv or .parquet): run, time, horizon step, predicted and actual speed
+    /// and error.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+/// Arguments of `lstmed rollout`.
+#[derive(Debug, Args)]
+pub struct RolloutArgs {
+    /// Model directory.
+    #[arg(long)]
+    model: PathBuf,
+    /// Route file.
+    #[arg(long)]
+    route: PathBuf,
+    /// Advisory file (CSV with t_s or x_m, and v_ref_mps).
+    #[arg(long)]
+    advisory: PathBuf,
+    /// Output trace file.
+    #[arg(long)]
+    out: PathBuf,
+    /// Longest drive, s.
+    #[arg(long, default_value_t = 3600.0)]
+    max_duration: f64,
+}
+
+/// Arguments of `lstmed sweep`.
+#[derive(Debug, Args)]
+pub struct SweepArgs {
+    #[command(flatten)]
+    data: DataArgs,
+    /// Encoder sizes.
+    #[arg(long, value_delimiter = ',', default_value = "16,32,64,128")]
+    n_e: Vec<usize>,
+    /// Decoder sizes.
+    #[arg(long, value_delimiter = ',', default_value = "16,32,64,128")]
+    n_d: Vec<usize>,
+    /// History lengths, samples of the model rate.
+    #[arg(long, value_delimiter = ',', default_value = "10,20,30")]
+    history: Vec<usize>,
+    /// Grid points trained at once (one thread each).
+    #[arg(long, default_value_t = 2)]
+    jobs: usize,
+    /// Output table of results (.csv or .parquet).
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+fn load(data: &PathBuf, route: Option<&PathBuf>) -> anyhow::Result<(Option<Route>, Vec<Run>)> {
+    let route = route.map(dataset::read_route).transpose()?;
+    let runs = dataset::read_runs(
+        data,
+        &ReadOptions {
+            route: route.as_ref(),
+            ..ReadOptions::default()
+        },
+    )?;
+    Ok((route, runs))
+}
+
+fn prepare(d: &DataArgs, history_s: f64) -> anyhow::Result<LearningData> {
+    let (_, runs) = load(&d.data, d.route.as_ref())?;
+    let cfg = LearningConfigRaw {
+        history_s,
+        split: SplitSpec::Run {
+            n_test: d.n_test,
+            n_val: d.n_val,
+        },
+        ..LearningConfigRaw::default()
+    }
+    .check()?;
+    Ok(LearningData::prepare(&runs, &cfg, d.seed)?)
+}
+
+/// Runs an lstmed subcommand.
+pub fn run(cmd: LstmedCmd) -> anyhow::Result<()> {
+    match cmd {
+        LstmedCmd::Train(a) => train(&a),
+        LstmedCmd::Predict(a) => predict(&a),
+        LstmedCmd::Rollout(a) => {
+            let model = Lstmed::load(&a.model)?;
+            let route = dataset::read_route(&a.route)?;
+            let advisory = dataset::read_advisory(&a.advisory)?;
+            let dt = model.config().sample_step_s;
+            let run = lstmed::rollout(
+                &model,
+                &route,
+                &advisory,
+                SeedHistory::Standstill,
+                dt,
+                a.max_duration,
+            )?;
+            dataset::write_runs(&a.out, std::slice::from_ref(&run))?;
+            println!(
+                "{}: {} samples, {:.0} s, {:.0} m, tracking RMSE {:.2} m/s",
+                a.out.display(),
+                run.len(),
+                run.duration_s(),
+                run.distance_m(),
+                run.tracking_rmse()
+            );
+            Ok(())
+        }
+        LstmedCmd::Sweep(a) => sweep(&a),
+    }
+}
+
+fn train(a: &TrainArgs) -> anyhow::Result<()> {
+    let base = LstmedConfigRaw::default();
+    let learn = prepare(&a.data, base.history as f64 * base.sample_step_s)?;
+    let cfg = LstmedConfigRaw {
+        epochs: a.data.epochs.unwrap_or(base.epochs),
+        decoder_known: a.decoder_known,
+        seed: a.data.seed,
+        ..base
+    }
+    .check()?;
+    let bar = crate::progress::bar(cfg.raw().epochs as u64, "train");
+    let mut observer = |s: &lstmed::EpochStats| {
+        bar.inc(1);
+        bar.set_message(format!(
+            "train {:.5} val {}",
+            s.train_loss,
+            s.val_loss.map_or("-".into(), |v| format!("{v:.5}"))
+        ));
+        std::ops::ControlFlow::Continue(())
+    };
+    let trained = lstmed::train_with_validation(
+        &cfg,
+        &learn.scaler,
+        &learn.train,
+        &learn.val,
+        &lstmed::TrainOptions {
+            checkpoint_dir: Some(a.out.join("checkpoint")),
+        },
+        &mut observer,
+    )?;
+    bar.finish_and_clear();
+    trained.save(&a.out)?;
+    for e in &trained.log {
+        println!(
+            "epoch {:>3}  train {:.5}  val {}  {:.1} s",
+            e.epoch,
+            e.train_loss,
+            e.val_loss.map_or("-".into(), |v| format!("{v:.5}")),
+            e.seconds
+        );
+    }
+    // Test RMSE in SI units on the held-out runs.
+    let mut pred = Vec::new();
+    let mut act = Vec::new();
+    for &i in &learn.split.test {
+        for f in lstmed::rolling_forecast(&trained.model, &learn.runs[i])? {
+            for (k, s) in f.steps.iter().enumerate() {
+                pred.push(s[0]);
+                act.push(
+                    learn.runs[i].channels().v_mps[f.start + trained.model.spec().history + k],
+                );
+            }
+        }
+    }
+    println!(
+        "{}: model saved; best epoch {:?}; test speed RMSE over 5-s forecasts {:.3} m/s on {} runs",
+        a.out.display(),
+        trained.best_epoch,
+        metrics::rmse(&pred, &act)?,
+        learn.split.test.len()
+    );
+    Ok(())
+}
+
+fn predict(a: &PredictArgs) -> anyhow::Result<()> {
+    let model = Lstmed::load(&a.model)?;
+    let (_, runs) = load(&a.data, a.route.as_ref())?;
+    let dt = model.config().sample_step_s;
+    let hist = model.spec().history;
+    let (mut id, mut t, mut step, mut lead) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut vp, mut va, mut ep, mut ea) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for run in &runs {
+        let r = traces::derive::resample(run, dt, &traces::RunRules::default())
+            .with_context(|| format!("resampling {}", run.run_id()))?;
+        let c = r.channels();
+        for f in lstmed::rolling_forecast(&model, &r)? {
+            for (k, s) in f.steps.iter().enumerate() {
+                let i = f.start + hist + k;
+                id.push(r.run_id().to_owned());
+                t.push(f.t_s);
+                step.push(k as i64 + 1);
+                lead.push((k + 1) as f64 * dt);
+                vp.push(s[0]);
+                va.push(c.v_mps[i]);
+                ep.push(s[1]);
+                ea.push(c.err_mps[i]);
+            }
+        }
+    }
+    let rmse = metrics::rmse(&vp, &va)?;
+    let n = vp.len();
+    dataset::write_table(
+        &a.out,
+        &[
+            ("run_id", TableColumn::Text(id)),
+            ("t_s", TableColumn::Float(t)),
+            ("step", TableColumn::Int(step)),
+            ("lead_s", TableColumn::Float(lead)),
+            ("v_pred_mps", TableColumn::Float(vp)),
+            ("v_mps", TableColumn::Float(va)),
+            ("err_pred_mps", TableColumn::Float(ep)),
+            ("err_mps", TableColumn::Float(ea)),
+        ],
+    )?;
+    println!(
+        "{}: {n} forecast points, speed RMSE {rmse:.3} m/s",
+        a.out.display()
+    );
+    Ok(())
+}
+
+fn sweep(a: &SweepArgs) -> anyhow::Result<()> {
+    let max_hist = a.history.iter().copied().max().unwrap_or(30);
+    let base = LstmedConfigRaw {
+        epochs: a.data.epochs.unwrap_or(LstmedConfigRaw::default().epochs),
+        seed: a.data.seed,
+        threads: 1,
+        ..LstmedConfigRaw::default()
+    };
+    // Windows cut at the longest history; shorter models drop the oldest samples.
+    let learn = prepare(&a.data, max_hist as f64 * base.sample_step_s)?;
+    let grid = lstmed::grid(&base, &a.n_e, &a.n_d, &a.history)?;
+    let bar = crate::progress::bar((grid.len() * base.epochs) as u64, "sweep");
+    let observer = |_: usize, _: &lstmed::EpochStats| bar.inc(1);
+    let results = lstmed::sweep(
+        &learn.train,
+        &learn.val,
+        &learn.scaler,
+        &grid,
+        &lstmed::SweepOptions { jobs: a.jobs },
+        &observer,
+    )?;
+    bar.finish_and_clear();
+    println!(
+        "{:>5} {:>5} {:>8} {:>12} {:>12} {:>8}",
+        "N_E", "N_D", "history", "val RMSE v", "val RMSE err", "s"
+    );
+    for r in &results {
+        let c = r.config.raw();
+        println!(
+            "{:>5} {:>5} {:>8} {:>12.3} {:>12.3} {:>8.1}",
+            c.n_e, c.n_d, c.history, r.val_rmse_v, r.val_rmse_err, r.seconds
+        );
+    }
+    if let Some(best) = results
+        .iter()
+        .min_by(|x, y| x.val_rmse_v.total_cmp(&y.val_rmse_v))
+    {
+        let c = best.config.raw();
+        println!(
+            "best: N_E = {}, N_D = {}, history = {} (val speed RMSE {:.3} m/s)",
+            c.n_e, c.n_d, c.history, best.val_rmse_v
+        );
+    }
+    if let Some(out) = &a.out {
+        let col = |f: fn(&lstmed::SweepResult) -> f64| {
+            TableColumn::Float(results.iter().map(f).collect())
+        };
+        let int = |f: fn(&lstmed::SweepResult) -> usize| {
+            TableColumn::Int(results.iter().map(|r| f(r) as i64).collect())
+        };
+        dataset::write_table(
+            out,
+            &[
+                ("n_e", int(|r| r.config.raw().n_e)),
+                ("n_d", int(|r| r.config.raw().n_d)),
+                ("history", int(|r| r.config.raw().history)),
+                ("val_rmse_v_mps", col(|r| r.val_rmse_v)),
+                ("val_rmse_err_mps", col(|r| r.val_rmse_err)),
+                ("epochs_run", int(|r| r.epochs_run)),
+                ("seconds", col(|r| r.seconds)),
+            ],
+        )?;
+    }
+    Ok(())
+}

@@ -1,0 +1,128 @@
+//! `cargo xtask study ...`: generate the virtual driving-simulator study; realism statistics of
+//! any trace file.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context as _;
+use clap::{Args, Subcommand};
+use dataset::ReadOptions;
+use dataset::study::{Study, StudyConfigRaw};
+use traces::{Advisory, Route};
+
+/// The study route, compiled in so the study needs no file: `fixtures/route.toml`.
+pub const STUDY_ROUTE_TOML: &str = include_str!("../../fixtures/route.toml");
+
+/// Study commands.
+#[derive(Debug, Subcommand)]
+pub enum StudyCmd {
+    /// Generate the virtual study: DIR/study.parquet (or .csv), DIR/route.toml, DIR/advisories/.
+    Generate(GenerateArgs),
+    /// Realism statistics of a trace file (cruise acceleration spread, sign changes, tracking).
+    Stats(StatsArgs),
+}
+
+/// Arguments of `study generate`.
+#[derive(Debug, Args)]
+pub struct GenerateArgs {
+    /// Seed: same seed, same bytes.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Number of participants (each drives twice).
+    #[arg(long, default_value_t = 36)]
+    participants: usize,
+    /// Output folder.
+    #[arg(long)]
+    out: PathBuf,
+    /// Write CSV instead of Parquet.
+    #[arg(long)]
+    csv: bool,
+}
+
+/// Arguments of `study stats`.
+#[derive(Debug, Args)]
+pub struct StatsArgs {
+    /// Trace file.
+    file: PathBuf,
+    /// Route file, when the trace leaves route channels out.
+    #[arg(long)]
+    route: Option<PathBuf>,
+}
+
+/// The study route.
+pub fn study_route() -> anyhow::Result<Route> {
+    Ok(dataset::parse_route(
+        Path::new("fixtures/route.toml"),
+        STUDY_ROUTE_TOML,
+    )?)
+}
+
+/// The ten EDM advisory profiles of the study, in calibration order.
+pub fn study_advisories(route: &Route) -> anyhow::Result<Vec<Advisory>> {
+    edm::calibrations()
+        .iter()
+        .map(|c| {
+            edm::advisory_for_route(route, &c.params, 0.1)
+                .with_context(|| format!("advisory of calibration {}", c.name))
+        })
+        .collect()
+}
+
+/// Generates the study on `route` with the EDM advisories.
+pub fn generate_study(route: &Route, participants: usize, seed: u64) -> anyhow::Result<Study> {
+    let advisories = study_advisories(route)?;
+    let config = StudyConfigRaw {
+        participants,
+        ..StudyConfigRaw::default()
+    }
+    .check()?;
+    Ok(dataset::study::generate(route, &advisories, &config, seed)?)
+}
+
+/// Runs a study subcommand.
+pub fn run(cmd: StudyCmd) -> anyhow::Result<()> {
+    match cmd {
+        StudyCmd::Generate(a) => {
+            let started = std::time::Instant::now();
+            let route = study_route()?;
+            let study = generate_study(&route, a.participants, a.seed)?;
+            let secs = started.elapsed().as_secs_f64();
+            std::fs::create_dir_all(&a.out)
+                .with_context(|| format!("creating {}", a.out.display()))?;
+            let traces = a
+                .out
+                .join(if a.csv { "study.csv" } else { "study.parquet" });
+            dataset::write_runs(&traces, &study.runs)?;
+            dataset::write_route(a.out.join("route.toml"), &route)?;
+            let adv_dir = a.out.join("advisories");
+            std::fs::create_dir_all(&adv_dir)?;
+            for (c, adv) in edm::calibrations().iter().zip(study_advisories(&route)?) {
+                dataset::write_advisory(adv_dir.join(format!("{}.csv", c.name)), &adv)?;
+            }
+            let raw = study.assignments.len();
+            println!(
+                "{}: {} runs kept of {} raw ({} participants), generated in {:.2} s",
+                traces.display(),
+                study.runs.len(),
+                raw,
+                study.participants.len(),
+                secs
+            );
+            for r in &study.removed {
+                println!("removed {}: {}", r.run_id, r.reason);
+            }
+            Ok(())
+        }
+        StudyCmd::Stats(a) => {
+            let route = a.route.as_ref().map(dataset::read_route).transpose()?;
+            let runs = dataset::read_runs(
+                &a.file,
+                &ReadOptions {
+                    route: route.as_ref(),
+                    ..ReadOptions::default()
+                },
+            )?;
+            print!("{}", dataset::study::stats::realism(&runs));
+            Ok(())
+        }
+    }
+}

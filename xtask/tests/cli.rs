@@ -1,0 +1,129 @@
+//! The command line end to end on the fixtures: exit codes and what it prints.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn xtask() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_xtask"))
+}
+
+fn fixture(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../fixtures")
+        .join(name)
+}
+
+#[test]
+fn help_lists_every_subcommand() {
+    let out = xtask().arg("--help").output().unwrap();
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    for sub in ["traces", "edm", "calibrate", "study", "lstmed", "reproduce"] {
+        assert!(text.contains(sub), "{sub} missing from:\n{text}");
+    }
+}
+
+#[test]
+fn traces_check_accepts_the_fixtures() {
+    let out = xtask()
+        .args(["traces", "check"])
+        .arg(fixture("traces-small.csv"))
+        .arg(fixture("traces-small.parquet"))
+        .arg("--route")
+        .arg(fixture("route.toml"))
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text}");
+    assert!(text.contains("5 stops (3 lights): ok"), "{text}");
+    assert_eq!(
+        text.matches("2 runs, 2 valid, 0 invalid").count(),
+        2,
+        "{text}"
+    );
+    // Samples, duration, distance, speed range of the first run.
+    assert!(
+        text.contains("demo-r1               610     60.9 s     609.0 m"),
+        "{text}"
+    );
+}
+
+#[test]
+fn traces_check_fails_on_a_bad_cell_and_names_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("bad.csv");
+    let text = std::fs::read_to_string(fixture("traces-small.csv")).unwrap();
+    let mut lines: Vec<String> = text.lines().map(str::to_owned).collect();
+    let v = lines[0].split(',').position(|c| c == "v_mps").unwrap();
+    let mut cells: Vec<String> = lines[7].split(',').map(str::to_owned).collect();
+    cells[v] = "NaN".into();
+    lines[7] = cells.join(",");
+    std::fs::write(&bad, lines.join("\n")).unwrap();
+    let out = xtask()
+        .args(["traces", "check"])
+        .arg(&bad)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("run demo-r1, row 7, column v_mps"), "{err}");
+}
+
+#[test]
+fn edm_calibrations_lists_ten_names_first() {
+    let out = xtask().args(["edm", "calibrations"]).output().unwrap();
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    let names: Vec<&str> = text
+        .lines()
+        .filter_map(|l| l.split_whitespace().next())
+        .collect();
+    assert_eq!(names.len(), 10, "{text}");
+    assert_eq!(names[0], "gentle");
+    assert_eq!(names[9], "aggressive");
+}
+
+#[test]
+fn edm_advisory_then_simulate_gives_a_checkable_trace() {
+    let dir = tempfile::tempdir().unwrap();
+    let adv = dir.path().join("adv.csv");
+    let out = xtask()
+        .args(["edm", "advisory", "--calibration", "moderate", "--route"])
+        .arg(fixture("route.toml"))
+        .arg("--out")
+        .arg(&adv)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let trace = dir.path().join("sim.parquet");
+    let out = xtask()
+        .args(["edm", "simulate", "--calibration", "brisk", "--route"])
+        .arg(fixture("route.toml"))
+        .arg("--advisory")
+        .arg(&adv)
+        .arg("--out")
+        .arg(&trace)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let out = xtask()
+        .args(["traces", "check"])
+        .arg(&trace)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success() && text.contains("1 runs, 1 valid"),
+        "{text}"
+    );
+    // The whole route is driven: about 8 km.
+    assert!(text.contains("8046") || text.contains("8047"), "{text}");
+}
