@@ -214,6 +214,19 @@ pub fn render(r: &Results) -> String {
         rows,
     );
 
+    if let (Some(l), Some(e)) = (
+        r.protocol3.get("LSTM-ED"),
+        r.protocol3.get("EDM (calibrated)"),
+    ) {
+        let _ = writeln!(
+            s,
+            "\nClosed-loop speed RMSE of the LSTM below the EDM's: {}. A model trained on 5-s \
+             forecasts from recorded history is not trained to drive on its own output; where it \
+             drifts (for example, never pulling away after a stop, a situation the rolling stops \
+             of the data rarely show), it shows here and not in protocols 1–2.",
+            verdict(l.v_rmse < e.v_rmse)
+        );
+    }
     let _ = writeln!(s, "\n## EDM calibration (all runs)\n");
     let rows = r
         .calibration
