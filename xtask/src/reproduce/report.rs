@@ -221,9 +221,9 @@ pub fn render(r: &Results) -> String {
         let _ = writeln!(
             s,
             "\nClosed-loop speed RMSE of the LSTM below the EDM's: {}. A model trained on 5-s \
-             forecasts from recorded history is not trained to drive on its own output; where it \
-             drifts (for example, never pulling away after a stop, a situation the rolling stops \
-             of the data rarely show), it shows here and not in protocols 1–2.",
+             forecasts from recorded history is never trained on its own output: errors that feed \
+             back through its history (stop-and-go oscillation and overshoot, in the rollouts \
+             looked at so far) show here and not in protocols 1–2.",
             verdict(l.v_rmse < e.v_rmse)
         );
     }
