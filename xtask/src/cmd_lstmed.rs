@@ -187,27 +187,13 @@ fn train(a: &TrainArgs) -> anyhow::Result<()> {
         ..base
     }
     .check()?;
-    let bar = crate::progress::bar(cfg.raw().epochs as u64, "train");
-    let mut observer = |s: &lstmed::EpochStats| {
-        bar.inc(1);
-        bar.set_message(format!(
-            "train {:.5} val {}",
-            s.train_loss,
-            s.val_loss.map_or("-".into(), |v| format!("{v:.5}"))
-        ));
-        std::ops::ControlFlow::Continue(())
-    };
-    let trained = lstmed::train_with_validation(
+    let trained = train_with_progress(
         &cfg,
-        &learn.scaler,
-        &learn.train,
-        &learn.val,
+        &learn,
         &lstmed::TrainOptions {
             checkpoint_dir: Some(a.out.join("checkpoint")),
         },
-        &mut observer,
     )?;
-    bar.finish_and_clear();
     trained.save(&a.out)?;
     for e in &trained.log {
         println!(
@@ -239,6 +225,35 @@ fn train(a: &TrainArgs) -> anyhow::Result<()> {
         learn.split.test.len()
     );
     Ok(())
+}
+
+/// Trains on the learning data's training windows, validating on its validation windows, with
+/// a progress bar of the epochs.
+pub fn train_with_progress(
+    cfg: &lstmed::LstmedConfig,
+    learn: &LearningData,
+    opts: &lstmed::TrainOptions,
+) -> anyhow::Result<lstmed::Trained> {
+    let bar = crate::progress::bar(cfg.raw().epochs as u64, "train");
+    let mut observer = |s: &lstmed::EpochStats| {
+        bar.inc(1);
+        bar.set_message(format!(
+            "train {:.5} val {}",
+            s.train_loss,
+            s.val_loss.map_or("-".into(), |v| format!("{v:.5}"))
+        ));
+        std::ops::ControlFlow::Continue(())
+    };
+    let trained = lstmed::train_with_validation(
+        cfg,
+        &learn.scaler,
+        &learn.train,
+        &learn.val,
+        opts,
+        &mut observer,
+    )?;
+    bar.finish_and_clear();
+    Ok(trained)
 }
 
 fn predict(a: &PredictArgs) -> anyhow::Result<()> {

@@ -373,25 +373,8 @@ fn train_lstm(
         ..lstmed::LstmedConfigRaw::default()
     }
     .check()?;
-    let bar = crate::progress::bar(plan.epochs as u64, "train");
-    let mut observer = |s: &lstmed::EpochStats| {
-        bar.inc(1);
-        bar.set_message(format!(
-            "train {:.5} val {}",
-            s.train_loss,
-            s.val_loss.map_or("-".to_owned(), |v| format!("{v:.5}"))
-        ));
-        std::ops::ControlFlow::Continue(())
-    };
-    let trained = lstmed::train_with_validation(
-        &cfg,
-        &learn.scaler,
-        &learn.train,
-        &learn.val,
-        &lstmed::TrainOptions::default(),
-        &mut observer,
-    )?;
-    bar.finish_and_clear();
+    let trained =
+        crate::cmd_lstmed::train_with_progress(&cfg, learn, &lstmed::TrainOptions::default())?;
     trained.save(dir)?;
     let summary = TrainingSummary {
         epochs: trained.log.len(),
