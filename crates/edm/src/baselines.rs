@@ -5,7 +5,7 @@
 use traces::{Advisory, Route};
 
 use crate::engine::{REST_SPEED_MPS, Start};
-use crate::law::{EdmLaw, IdmLaw, IdmParams};
+use crate::law::{EdmLaw, IdmLaw, IdmParams, Law};
 use crate::reference::{AdvisoryRef, Lead, Reference};
 use crate::simulate::{State, check_state, steps_for, trajectory};
 use crate::{EdmError, EdmParams};
@@ -60,6 +60,32 @@ pub fn rest_since(start: &State, history: &[State]) -> Option<f64> {
     Some(since)
 }
 
+/// Speeds of a driving law restarted from `start` (with the rest time read from `history`).
+fn law_speeds<L: Law>(
+    law: L,
+    ctx: &PredictContext<'_>,
+    start: &State,
+    history: &[State],
+    steps: usize,
+    dt_s: f64,
+) -> Result<Vec<f64>, EdmError> {
+    check(start, steps, dt_s)?;
+    let st = Start {
+        state: *start,
+        rest_since_s: rest_since(start, history),
+    };
+    let tr = trajectory(
+        ctx.route,
+        law,
+        ctx.advisory,
+        ctx.lead,
+        &st,
+        steps as f64 * dt_s,
+        dt_s,
+    )?;
+    Ok(tr.v_mps)
+}
+
 /// The EDM, restarted from the state (see [`crate::simulate_from`]); history only tells how
 /// long the vehicle has been at rest.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -81,22 +107,7 @@ impl Predictor for EdmPredictor {
         steps: usize,
         dt_s: f64,
     ) -> Result<Vec<f64>, EdmError> {
-        check(start, steps, dt_s)?;
-        let st = Start {
-            state: *start,
-            rest_since_s: rest_since(start, history),
-        };
-        let law = EdmLaw::new(&self.params);
-        let tr = trajectory(
-            ctx.route,
-            law,
-            ctx.advisory,
-            ctx.lead,
-            &st,
-            steps as f64 * dt_s,
-            dt_s,
-        )?;
-        Ok(tr.v_mps)
+        law_speeds(EdmLaw::new(&self.params), ctx, start, history, steps, dt_s)
     }
 }
 
@@ -121,21 +132,7 @@ impl Predictor for IdmPredictor {
         steps: usize,
         dt_s: f64,
     ) -> Result<Vec<f64>, EdmError> {
-        check(start, steps, dt_s)?;
-        let st = Start {
-            state: *start,
-            rest_since_s: rest_since(start, history),
-        };
-        let tr = trajectory(
-            ctx.route,
-            IdmLaw::new(&self.params),
-            ctx.advisory,
-            ctx.lead,
-            &st,
-            steps as f64 * dt_s,
-            dt_s,
-        )?;
-        Ok(tr.v_mps)
+        law_speeds(IdmLaw::new(&self.params), ctx, start, history, steps, dt_s)
     }
 }
 

@@ -253,6 +253,25 @@ pub enum TraceError {
     Learn(String),
 }
 
+/// Matches every variant that names a row, binding it (by reference) to `$row`: the one list
+/// of such variants, for reading and for rewriting the row.
+macro_rules! with_row {
+    ($e:expr, $row:ident => $out:expr) => {
+        match $e {
+            Self::NotFinite { row: $row, .. }
+            | Self::NegativeSpeed { row: $row, .. }
+            | Self::Negative { row: $row, .. }
+            | Self::DuplicateSample { row: $row, .. }
+            | Self::TimeNotIncreasing { row: $row, .. }
+            | Self::UnevenStep { row: $row, .. }
+            | Self::ErrorInconsistent { row: $row, .. }
+            | Self::BadPhase { row: $row, .. }
+            | Self::LightMismatch { row: $row, .. } => Some($out),
+            _ => None,
+        }
+    };
+}
+
 impl TraceError {
     /// Rewrites the row this error names, if any, for example from a run's sample row to the
     /// file row where that sample was read.
@@ -266,18 +285,7 @@ impl TraceError {
 
     /// The row this error names, if any (from 1).
     pub fn row(&self) -> Option<usize> {
-        match self {
-            Self::NotFinite { row, .. }
-            | Self::NegativeSpeed { row, .. }
-            | Self::Negative { row, .. }
-            | Self::DuplicateSample { row, .. }
-            | Self::TimeNotIncreasing { row, .. }
-            | Self::UnevenStep { row, .. }
-            | Self::ErrorInconsistent { row, .. }
-            | Self::BadPhase { row, .. }
-            | Self::LightMismatch { row, .. } => Some(*row),
-            _ => None,
-        }
+        with_row!(self, row => *row)
     }
 
     /// The column this error names, if any.
@@ -298,17 +306,6 @@ impl TraceError {
     }
 
     fn row_mut(&mut self) -> Option<&mut usize> {
-        match self {
-            Self::NotFinite { row, .. }
-            | Self::NegativeSpeed { row, .. }
-            | Self::Negative { row, .. }
-            | Self::DuplicateSample { row, .. }
-            | Self::TimeNotIncreasing { row, .. }
-            | Self::UnevenStep { row, .. }
-            | Self::ErrorInconsistent { row, .. }
-            | Self::BadPhase { row, .. }
-            | Self::LightMismatch { row, .. } => Some(row),
-            _ => None,
-        }
+        with_row!(self, row => row)
     }
 }
