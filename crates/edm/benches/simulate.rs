@@ -39,6 +39,15 @@ fn bench(c: &mut Criterion) {
     g.bench_function("fit_cost_real_delta", |b| {
         b.iter(|| fit.cost(black_box(&real)))
     });
+    // The parts of `simulate_run` beyond the integration, to see where its time goes.
+    let ch = run.channels();
+    g.bench_function("route_channels", |b| {
+        b.iter(|| traces::derive::route_channels(black_box(&route), &ch.t_s, &ch.x_m))
+    });
+    g.bench_function("run_validate", |b| {
+        b.iter(|| traces::Run::new("edm", "edm", black_box(ch.clone()), &opts.rules))
+    });
+    g.bench_function("channels_clone", |b| b.iter(|| black_box(ch.clone())));
     g.bench_function("advisory_for_route", |b| {
         b.iter(|| advisory_for_route(black_box(&route), &cal.params, 0.1))
     });

@@ -5,7 +5,7 @@ use traces::{Advisory, AdvisoryBasis, Route};
 
 use crate::law::EdmLaw;
 use crate::reference::LimitRef;
-use crate::simulate::{State, check_dt, run_channels};
+use crate::simulate::{check_dt, run_path};
 use crate::{EdmError, EdmParams, EdmParamsRaw};
 
 /// A calibration with a name, for the advisory profiles and the command line.
@@ -132,27 +132,25 @@ pub fn advisory_for_route(
     dt_s: f64,
 ) -> Result<Advisory, EdmError> {
     check_dt(dt_s)?;
-    let ch = run_channels(
+    let path = run_path(
         route,
         EdmLaw::new(calibration),
         LimitRef::new(route.zones()),
-        None,
-        State::default(),
         dt_s,
         ADVISORY_MAX_S,
     );
-    let n = ch.t_s.len();
-    let (t_end, x_end) = (ch.t_s[n - 1], ch.x_m[n - 1]);
+    let n = path.x_m.len();
+    let x_end = path.x_m[n - 1];
     if x_end < route.length_m() {
         return Err(EdmError::DidNotFinish {
-            t_s: t_end,
+            t_s: path.t_end_s,
             x_m: x_end,
             length_m: route.length_m(),
         });
     }
     let mut knots = Vec::with_capacity(n);
     let mut speeds = Vec::with_capacity(n);
-    for (&x, &v) in ch.x_m.iter().zip(&ch.v_mps) {
+    for (&x, &v) in path.x_m.iter().zip(&path.v_mps) {
         if knots.last().is_none_or(|&last| x > last) {
             knots.push(x);
             speeds.push(v);

@@ -1,7 +1,7 @@
 //! The simulation API: a whole run into the `traces` types, a short trajectory from any state,
 //! and rebuilding a run's displayed advisory.
 
-use traces::{Advisory, AdvisoryBasis, Channels, Route, Run, RunRules, derive};
+use traces::{Advisory, AdvisoryBasis, Route, RouteCursor, Run, RunBuilder, RunRules, Sample};
 
 use crate::engine::{Engine, Sink, Start};
 use crate::law::{EdmLaw, Law};
@@ -144,25 +144,62 @@ pub(crate) fn steps_for(horizon_s: f64, dt_s: f64) -> Result<usize, EdmError> {
     Ok(steps as usize)
 }
 
-/// Collects a whole run until the route's end or the time budget.
-struct RunSink {
-    ch: Channels,
+/// Builds a whole run until the route's end or the time budget: every channel, the route's
+/// and the validation in the same pass as the integration (whose latency-bound arithmetic
+/// leaves room for them).
+struct RunSink<'a> {
+    run: RunBuilder,
+    route: RouteCursor<'a>,
     t0: f64,
     end_x: f64,
     max_duration_s: f64,
 }
 
-impl Sink for RunSink {
+impl Sink for RunSink<'_> {
+    #[inline(always)]
     fn sample(&mut self, _k: usize, t: f64, x: f64, v: f64, a: f64, v_ref: f64) -> bool {
-        let c = &mut self.ch;
-        c.t_s.push(t);
-        c.x_m.push(x);
-        c.v_mps.push(v);
-        c.a_mps2.push(a);
-        c.v_ref_mps.push(v_ref);
-        c.err_mps.push(v - v_ref);
+        let (d_tl_m, tl_phase) = self.route.light_ahead(x, t);
+        self.run.push(Sample {
+            t_s: t,
+            x_m: x,
+            v_mps: v,
+            a_mps2: a,
+            v_ref_mps: v_ref,
+            v_limit_mps: self.route.speed_limit_at(x),
+            d_tl_m,
+            tl_phase,
+            err_mps: v - v_ref,
+        });
         x < self.end_x && t - self.t0 < self.max_duration_s
     }
+}
+
+/// Collects the `(x, v)` of a whole run until the route's end or the time budget.
+pub(crate) struct PathSink {
+    /// Positions, m.
+    pub x_m: Vec<f64>,
+    /// Speeds, m/s.
+    pub v_mps: Vec<f64>,
+    /// Time of the last sample, s.
+    pub t_end_s: f64,
+    end_x: f64,
+    max_duration_s: f64,
+}
+
+impl Sink for PathSink {
+    #[inline(always)]
+    fn sample(&mut self, _k: usize, t: f64, x: f64, v: f64, _a: f64, _v_ref: f64) -> bool {
+        self.x_m.push(x);
+        self.v_mps.push(v);
+        self.t_end_s = t;
+        x < self.end_x && t < self.max_duration_s
+    }
+}
+
+/// Samples a whole run at an average of 8 m/s would take, capped by the time budget.
+fn capacity(route: &Route, dt_s: f64, max_duration_s: f64) -> usize {
+    let guess = (route.length_m() / 8.0 / dt_s).min(max_duration_s / dt_s) as usize + 2;
+    guess.min(MAX_STEPS)
 }
 
 /// Collects `steps` samples after the start.
@@ -183,27 +220,26 @@ impl Sink for TrajSink {
     }
 }
 
-/// Runs any law/reference pair over a whole route into channels (route channels left empty).
-pub(crate) fn run_channels<L: Law, R: Reference>(
+/// Runs any law/reference pair from rest at x = 0, t = 0 over a whole route, collecting its
+/// positions and speeds.
+pub(crate) fn run_path<L: Law, R: Reference>(
     route: &Route,
     law: L,
     reference: R,
-    lead: Option<&Lead>,
-    initial: State,
     dt_s: f64,
     max_duration_s: f64,
-) -> Channels {
-    let (mut eng, v0) = Engine::new(route, law, reference, lead, &initial.into());
-    // Capacity for the route at an average of 8 m/s, capped by the time budget.
-    let guess = (route.length_m() / 8.0 / dt_s).min(max_duration_s / dt_s) as usize + 2;
-    let mut sink = RunSink {
-        ch: Channels::with_capacity(guess.min(MAX_STEPS)),
-        t0: initial.t_s,
+) -> PathSink {
+    let (mut eng, v0) = Engine::new(route, law, reference, None, &State::default().into());
+    let n = capacity(route, dt_s, max_duration_s);
+    let mut sink = PathSink {
+        x_m: Vec::with_capacity(n),
+        v_mps: Vec::with_capacity(n),
+        t_end_s: 0.0,
         end_x: route.length_m(),
         max_duration_s,
     };
-    eng.run(initial.t_s, initial.x_m, v0, dt_s, &mut sink);
-    sink.ch
+    eng.run(0.0, 0.0, v0, dt_s, &mut sink);
+    sink
 }
 
 /// Simulates a whole run: from `opts.initial` (default at rest at x = 0) at step `opts.dt_s`
@@ -234,25 +270,28 @@ pub fn simulate_run(
         });
     }
     let slopes = slopes(advisory);
-    let mut ch = run_channels(
+    let (mut eng, v0) = Engine::new(
         route,
         EdmLaw::new(params),
         AdvisoryRef::with_slopes(advisory, &slopes),
         opts.lead.as_ref(),
-        opts.initial,
-        opts.dt_s,
-        opts.max_duration_s,
+        &opts.initial.into(),
     );
-    let (limit, d_tl, phase) = derive::route_channels(route, &ch.t_s, &ch.x_m);
-    ch.v_limit_mps = limit;
-    ch.d_tl_m = d_tl;
-    ch.tl_phase = phase;
-    Ok(Run::new(
-        opts.run_id.clone(),
-        opts.driver_id.clone(),
-        ch,
-        &opts.rules,
-    )?)
+    let mut sink = RunSink {
+        run: RunBuilder::with_capacity(
+            capacity(route, opts.dt_s, opts.max_duration_s),
+            &opts.rules,
+        ),
+        route: route.cursor(),
+        t0: opts.initial.t_s,
+        end_x: route.length_m(),
+        max_duration_s: opts.max_duration_s,
+    };
+    let (t0, x0) = (opts.initial.t_s, opts.initial.x_m);
+    eng.run(t0, x0, v0, opts.dt_s, &mut sink);
+    Ok(sink
+        .run
+        .finish(opts.run_id.clone(), opts.driver_id.clone())?)
 }
 
 /// Simulates `horizon_s` ahead of `start` at step `dt_s` (`round(horizon/dt)` steps), for

@@ -41,15 +41,15 @@ pub fn route_channels(
     t: &[f64],
     x: &[f64],
 ) -> (Vec<f64>, Vec<Option<f64>>, Vec<Phase>) {
-    let mut limit = Vec::with_capacity(t.len());
-    let mut d = Vec::with_capacity(t.len());
-    let mut phase = Vec::with_capacity(t.len());
-    for (&ti, &xi) in t.iter().zip(x) {
-        limit.push(route.speed_limit_at(xi));
-        let (dd, p) = route.light_ahead(xi, ti);
-        d.push(dd);
-        phase.push(p);
-    }
+    let n = t.len().min(x.len());
+    let (t, x) = (&t[..n], &x[..n]);
+    let mut cursor = route.cursor();
+    let limit = x.iter().map(|&x| cursor.speed_limit_at(x)).collect();
+    let (d, phase) = t
+        .iter()
+        .zip(x)
+        .map(|(&t, &x)| cursor.light_ahead(x, t))
+        .unzip();
     (limit, d, phase)
 }
 

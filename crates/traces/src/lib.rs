@@ -21,7 +21,7 @@ mod run;
 pub use advisory::{Advisory, AdvisoryBasis};
 pub use error::TraceError;
 pub use route::{
-    LightState, MPS_PER_MPH, Route, RouteSpec, Signal, SignalSpec, Stop, StopKind, StopSignSpec,
-    Zone, ZoneSpec,
+    LightState, MPS_PER_MPH, Route, RouteCursor, RouteSpec, Signal, SignalSpec, Stop, StopKind,
+    StopSignSpec, Zone, ZoneSpec,
 };
-pub use run::{Channels, Phase, Run, RunRules, columns};
+pub use run::{Channels, Phase, Run, RunBuilder, RunRules, Sample, columns};

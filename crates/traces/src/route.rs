@@ -404,6 +404,12 @@ impl Route {
         }
     }
 
+    /// A cursor answering [`Self::speed_limit_at`] and [`Self::light_ahead`] with the same
+    /// results in amortised O(1) per query when queries move forward (as along a run).
+    pub fn cursor(&self) -> RouteCursor<'_> {
+        RouteCursor::new(self)
+    }
+
     /// The raw form, for writing back to a file (limits in m/s).
     pub fn to_spec(&self) -> RouteSpec {
         RouteSpec {
@@ -438,5 +444,109 @@ impl Route {
                 })
                 .collect(),
         }
+    }
+}
+
+/// Sequential queries of one [`Route`]: the speed limit and the light ahead along a trajectory.
+///
+/// Gives exactly what [`Route::speed_limit_at`] and [`Route::light_ahead`] give, for queries in
+/// any order; it is fast when position and time mostly move forward, as along a run, because it
+/// walks from the previous answer instead of searching, and reuses the light's phase while the
+/// query time stays safely inside the phase it last computed.
+#[derive(Debug, Clone)]
+pub struct RouteCursor<'a> {
+    route: &'a Route,
+    /// Zone of the last limit query.
+    zone: usize,
+    /// First stop strictly ahead of the last light query's position.
+    stop: usize,
+    /// First light at or after `stop`: (stop index, signal index).
+    light: Option<(usize, usize)>,
+    /// Last phase computed: signal index, the time it was computed at, the open interval of
+    /// later times over which it certainly holds, and the phase.
+    clock: Option<(usize, f64, f64, f64, Phase)>,
+}
+
+impl<'a> RouteCursor<'a> {
+    fn new(route: &'a Route) -> Self {
+        let mut c = Self {
+            route,
+            zone: 0,
+            stop: 0,
+            light: None,
+            clock: None,
+        };
+        c.find_light();
+        c
+    }
+
+    fn find_light(&mut self) {
+        let from = self.stop;
+        self.light = self.route.stops[from..]
+            .iter()
+            .enumerate()
+            .find_map(|(k, s)| match s.kind {
+                StopKind::Signal(i) => Some((from + k, i)),
+                StopKind::Sign => None,
+            });
+    }
+
+    /// Speed limit at `x`, m/s (as [`Route::speed_limit_at`]).
+    #[inline]
+    pub fn speed_limit_at(&mut self, x: f64) -> f64 {
+        if x.is_nan() {
+            return self.route.speed_limit_at(x);
+        }
+        let z = &self.route.zones;
+        // The zone is the first whose end lies beyond `x`, or the last one.
+        while self.zone + 1 < z.len() && z[self.zone].end_m <= x {
+            self.zone += 1;
+        }
+        while self.zone > 0 && z[self.zone - 1].end_m > x {
+            self.zone -= 1;
+        }
+        z[self.zone].limit_mps
+    }
+
+    /// Distance to and phase of the next light at `(x, t)` (as [`Route::light_ahead`]).
+    #[inline]
+    pub fn light_ahead(&mut self, x: f64, t: f64) -> (Option<f64>, Phase) {
+        if x.is_nan() {
+            return self.route.light_ahead(x, t);
+        }
+        let stops = &self.route.stops;
+        let before = self.stop;
+        while self.stop < stops.len() && stops[self.stop].x_m <= x {
+            self.stop += 1;
+        }
+        while self.stop > 0 && stops[self.stop - 1].x_m > x {
+            self.stop -= 1;
+        }
+        if self.stop != before {
+            self.find_light();
+        }
+        let Some((li, si)) = self.light else {
+            return (None, Phase::None);
+        };
+        (Some(stops[li].x_m - x), self.phase(si, t))
+    }
+
+    #[inline]
+    fn phase(&mut self, si: usize, t: f64) -> Phase {
+        if let Some((ci, at, lo, hi, phase)) = self.clock
+            && ci == si
+            && (t == at || (t > lo && t < hi))
+        {
+            return phase;
+        }
+        let sig = &self.route.signals[si];
+        let st = sig.state_at(t);
+        let change = t + st.time_to_change_s;
+        // Away from both ends of the phase a fresh computation cannot differ: the slack covers
+        // the rounding of `t − offset` in `Signal::state_at` anywhere in the interval.
+        let slack = 1e-6
+            + 8.0 * f64::EPSILON * (t.abs() + change.abs() + sig.offset_s.abs() + sig.cycle_s());
+        self.clock = Some((si, t, t + slack, change - slack, st.phase));
+        st.phase
     }
 }

@@ -119,6 +119,110 @@ impl Channels {
     }
 }
 
+/// One sample of every channel (a row of a trace file).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sample {
+    /// Time, s.
+    pub t_s: f64,
+    /// Position along the route, m.
+    pub x_m: f64,
+    /// Speed, m/s.
+    pub v_mps: f64,
+    /// Acceleration, m/s².
+    pub a_mps2: f64,
+    /// Advisory speed, m/s.
+    pub v_ref_mps: f64,
+    /// Speed limit, m/s.
+    pub v_limit_mps: f64,
+    /// Distance to the next light, m (`None`: no light ahead).
+    pub d_tl_m: Option<f64>,
+    /// Phase of that light.
+    pub tl_phase: Phase,
+    /// Tracking error `v − v_ref`, m/s.
+    pub err_mps: f64,
+}
+
+/// Builds a [`Run`] one sample at a time, checking each sample as it arrives.
+///
+/// Gives exactly what [`Run::new`] gives for the same samples (the same run, or the same
+/// error), but a producer that writes samples in a loop, such as a simulator, pays for the
+/// check in the same pass instead of a second one over the finished channels.
+#[derive(Debug, Clone)]
+pub struct RunBuilder {
+    ch: Channels,
+    rules: RunRules,
+    /// The run's step (its first one) and the allowed deviation, once two samples are in.
+    dt: f64,
+    tol: f64,
+    /// False once any sample breaks a rule; [`Self::finish`] then finds and names it.
+    ok: bool,
+}
+
+impl RunBuilder {
+    /// An empty run with room for `n` samples, to be checked against `rules`.
+    pub fn with_capacity(n: usize, rules: &RunRules) -> Self {
+        Self {
+            ch: Channels::with_capacity(n),
+            rules: *rules,
+            dt: 0.0,
+            tol: 0.0,
+            ok: true,
+        }
+    }
+
+    /// Appends one sample.
+    #[inline]
+    pub fn push(&mut self, s: Sample) {
+        let c = &mut self.ch;
+        let prev = c.t_s.last().copied();
+        if c.t_s.len() == 1 {
+            self.dt = s.t_s - c.t_s[0];
+            self.tol = self.rules.step_tolerance * self.dt.abs();
+        }
+        self.ok &= sample_ok(&s, prev, self.dt, self.tol, self.rules.err_tolerance_mps);
+        c.t_s.push(s.t_s);
+        c.x_m.push(s.x_m);
+        c.v_mps.push(s.v_mps);
+        c.a_mps2.push(s.a_mps2);
+        c.v_ref_mps.push(s.v_ref_mps);
+        c.v_limit_mps.push(s.v_limit_mps);
+        c.d_tl_m.push(s.d_tl_m);
+        c.tl_phase.push(s.tl_phase);
+        c.err_mps.push(s.err_mps);
+    }
+
+    /// Samples so far.
+    pub fn len(&self) -> usize {
+        self.ch.len()
+    }
+
+    /// True before the first sample.
+    pub fn is_empty(&self) -> bool {
+        self.ch.is_empty()
+    }
+
+    /// The run, or the error [`Run::new`] would give for these samples.
+    pub fn finish(
+        self,
+        run_id: impl Into<String>,
+        driver_id: impl Into<String>,
+    ) -> Result<Run, TraceError> {
+        if !self.ok {
+            return Run::new(run_id, driver_id, self.ch, &self.rules);
+        }
+        let (run_id, driver_id) = (run_id.into(), driver_id.into());
+        check_ids(&run_id, &driver_id)?;
+        // Every sample passed; the channels have equal lengths by construction.
+        let dt_s = mean_step(&run_id, &self.ch.t_s, &self.rules)?;
+        Ok(Run {
+            run_id,
+            driver_id,
+            dt_s,
+            ch: self.ch,
+        })
+    }
+}
+
 /// What [`Run::new`] accepts. The defaults suit 10 Hz simulator or logger data.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RunRules {
@@ -163,12 +267,7 @@ impl Run {
     ) -> Result<Self, TraceError> {
         let run_id = run_id.into();
         let driver_id = driver_id.into();
-        if run_id.is_empty() {
-            return Err(TraceError::EmptyId { what: "run" });
-        }
-        if driver_id.is_empty() {
-            return Err(TraceError::EmptyId { what: "driver" });
-        }
+        check_ids(&run_id, &driver_id)?;
         let dt_s = validate(&run_id, &channels, rules)?;
         Ok(Self {
             run_id,
@@ -240,6 +339,16 @@ impl Run {
     }
 }
 
+fn check_ids(run_id: &str, driver_id: &str) -> Result<(), TraceError> {
+    if run_id.is_empty() {
+        return Err(TraceError::EmptyId { what: "run" });
+    }
+    if driver_id.is_empty() {
+        return Err(TraceError::EmptyId { what: "driver" });
+    }
+    Ok(())
+}
+
 fn validate(run: &str, c: &Channels, rules: &RunRules) -> Result<f64, TraceError> {
     let n = c.t_s.len();
     let lens: [(&'static str, usize); 8] = [
@@ -264,101 +373,41 @@ fn validate(run: &str, c: &Channels, rules: &RunRules) -> Result<f64, TraceError
     }
     let dt = if n >= 2 { c.t_s[1] - c.t_s[0] } else { 0.0 };
     let tol = rules.step_tolerance * dt.abs();
-    for i in 0..n {
-        let row = i + 1;
-        let finite = [
-            (columns::T, c.t_s[i]),
-            (columns::X, c.x_m[i]),
-            (columns::V, c.v_mps[i]),
-            (columns::A, c.a_mps2[i]),
-            (columns::V_REF, c.v_ref_mps[i]),
-            (columns::V_LIMIT, c.v_limit_mps[i]),
-            (columns::D_TL, c.d_tl_m[i].unwrap_or(0.0)),
-            (columns::ERR, c.err_mps[i]),
-        ];
-        for (column, value) in finite {
-            if !value.is_finite() {
-                return Err(TraceError::NotFinite {
-                    run: run.to_owned(),
-                    row,
-                    column,
-                    value,
-                });
+    // A cheap branch-free pass decides whether each block of rows is valid; only a failing
+    // block is re-scanned row by row through the detailed check that builds the error (the
+    // same conditions, so the same verdict and the same first failing row).
+    let cols = Cols {
+        t: &c.t_s[..n],
+        x: &c.x_m[..n],
+        v: &c.v_mps[..n],
+        a: &c.a_mps2[..n],
+        v_ref: &c.v_ref_mps[..n],
+        v_lim: &c.v_limit_mps[..n],
+        err: &c.err_mps[..n],
+        d_tl: &c.d_tl_m[..n],
+        phase: &c.tl_phase[..n],
+        dt,
+        tol,
+        err_tol: rules.err_tolerance_mps,
+    };
+    const BLOCK: usize = 64;
+    for start in (0..n).step_by(BLOCK) {
+        let end = (start + BLOCK).min(n);
+        if !(start..end).fold(true, |ok, i| ok & cols.row_ok(i)) {
+            for i in start..end {
+                if !cols.row_ok(i) {
+                    check_row(run, c, i, dt, tol, rules)?;
+                }
             }
-        }
-        for (column, value) in [
-            (columns::V, c.v_mps[i]),
-            (columns::V_REF, c.v_ref_mps[i]),
-            (columns::V_LIMIT, c.v_limit_mps[i]),
-        ] {
-            if value < 0.0 {
-                return Err(TraceError::NegativeSpeed {
-                    run: run.to_owned(),
-                    row,
-                    column,
-                    value,
-                });
-            }
-        }
-        match (c.d_tl_m[i], c.tl_phase[i]) {
-            (Some(d), _) if d < 0.0 => {
-                return Err(TraceError::Negative {
-                    run: run.to_owned(),
-                    row,
-                    column: columns::D_TL,
-                    value: d,
-                });
-            }
-            (Some(_), Phase::None) | (None, Phase::Green | Phase::Yellow | Phase::Red) => {
-                return Err(TraceError::LightMismatch {
-                    run: run.to_owned(),
-                    row,
-                    d: c.d_tl_m[i].map_or_else(|| "empty".to_owned(), |d| format!("{d} m")),
-                    phase: c.tl_phase[i].code(),
-                });
-            }
-            _ => {}
-        }
-        if i > 0 {
-            let (prev, t) = (c.t_s[i - 1], c.t_s[i]);
-            if t == prev {
-                return Err(TraceError::DuplicateSample {
-                    run: run.to_owned(),
-                    row,
-                    t,
-                });
-            }
-            if t < prev {
-                return Err(TraceError::TimeNotIncreasing {
-                    run: run.to_owned(),
-                    row,
-                    prev,
-                    t,
-                });
-            }
-            let step = t - prev;
-            if (step - dt).abs() > tol {
-                return Err(TraceError::UnevenStep {
-                    run: run.to_owned(),
-                    row,
-                    step,
-                    dt,
-                    tolerance: tol,
-                });
-            }
-        }
-        let expected = c.v_mps[i] - c.v_ref_mps[i];
-        if (c.err_mps[i] - expected).abs() > rules.err_tolerance_mps {
-            return Err(TraceError::ErrorInconsistent {
-                run: run.to_owned(),
-                row,
-                value: c.err_mps[i],
-                expected,
-                tolerance: rules.err_tolerance_mps,
-            });
         }
     }
-    let duration_s = if n >= 2 { c.t_s[n - 1] - c.t_s[0] } else { 0.0 };
+    mean_step(run, &c.t_s, rules)
+}
+
+/// The run's mean step, once the run is known to be long enough.
+fn mean_step(run: &str, t: &[f64], rules: &RunRules) -> Result<f64, TraceError> {
+    let n = t.len();
+    let duration_s = if n >= 2 { t[n - 1] - t[0] } else { 0.0 };
     if n < 2 || duration_s < rules.min_duration_s {
         return Err(TraceError::TooShort {
             run: run.to_owned(),
@@ -368,4 +417,171 @@ fn validate(run: &str, c: &Channels, rules: &RunRules) -> Result<f64, TraceError
         });
     }
     Ok(duration_s / (n - 1) as f64)
+}
+
+/// The channels of a run of `n` samples, each sliced to `n`, with the step rules.
+struct Cols<'a> {
+    t: &'a [f64],
+    x: &'a [f64],
+    v: &'a [f64],
+    a: &'a [f64],
+    v_ref: &'a [f64],
+    v_lim: &'a [f64],
+    err: &'a [f64],
+    d_tl: &'a [Option<f64>],
+    phase: &'a [Phase],
+    dt: f64,
+    tol: f64,
+    err_tol: f64,
+}
+
+impl Cols<'_> {
+    /// Every rule of row `i` at once, without branches or errors.
+    #[inline(always)]
+    fn row_ok(&self, i: usize) -> bool {
+        let prev = if i == 0 { None } else { Some(self.t[i - 1]) };
+        let s = Sample {
+            t_s: self.t[i],
+            x_m: self.x[i],
+            v_mps: self.v[i],
+            a_mps2: self.a[i],
+            v_ref_mps: self.v_ref[i],
+            v_limit_mps: self.v_lim[i],
+            d_tl_m: self.d_tl[i],
+            tl_phase: self.phase[i],
+            err_mps: self.err[i],
+        };
+        sample_ok(&s, prev, self.dt, self.tol, self.err_tol)
+    }
+}
+
+/// Every rule of [`Run::new`] for one sample after `prev_t` (`None`: the first), with the run's
+/// step `dt` and its tolerance `tol`, at once and without branches: the fast verdict that the
+/// detailed checks (which name the failure) only follow when it is false.
+#[inline(always)]
+fn sample_ok(s: &Sample, prev_t: Option<f64>, dt: f64, tol: f64, err_tol: f64) -> bool {
+    let (t, v, v_ref, v_lim, d) = (s.t_s, s.v_mps, s.v_ref_mps, s.v_limit_mps, s.d_tl_m);
+    let finite = t.is_finite()
+        & s.x_m.is_finite()
+        & v.is_finite()
+        & s.a_mps2.is_finite()
+        & v_ref.is_finite()
+        & v_lim.is_finite()
+        & d.unwrap_or(0.0).is_finite()
+        & s.err_mps.is_finite();
+    let speeds = (v >= 0.0) & (v_ref >= 0.0) & (v_lim >= 0.0);
+    let light = match (d, s.tl_phase) {
+        (Some(d), Phase::Green | Phase::Yellow | Phase::Red) => d >= 0.0,
+        (None, Phase::None) => true,
+        _ => false,
+    };
+    let time = prev_t.is_none_or(|prev| (t > prev) & !((t - prev - dt).abs() > tol));
+    let consistent = !((s.err_mps - (v - v_ref)).abs() > err_tol);
+    finite & speeds & light & time & consistent
+}
+
+/// The checks of row `i` one by one, for the error that names the first one failing.
+#[cold]
+#[inline(never)]
+fn check_row(
+    run: &str,
+    c: &Channels,
+    i: usize,
+    dt: f64,
+    tol: f64,
+    rules: &RunRules,
+) -> Result<(), TraceError> {
+    let row = i + 1;
+    let finite = [
+        (columns::T, c.t_s[i]),
+        (columns::X, c.x_m[i]),
+        (columns::V, c.v_mps[i]),
+        (columns::A, c.a_mps2[i]),
+        (columns::V_REF, c.v_ref_mps[i]),
+        (columns::V_LIMIT, c.v_limit_mps[i]),
+        (columns::D_TL, c.d_tl_m[i].unwrap_or(0.0)),
+        (columns::ERR, c.err_mps[i]),
+    ];
+    for (column, value) in finite {
+        if !value.is_finite() {
+            return Err(TraceError::NotFinite {
+                run: run.to_owned(),
+                row,
+                column,
+                value,
+            });
+        }
+    }
+    for (column, value) in [
+        (columns::V, c.v_mps[i]),
+        (columns::V_REF, c.v_ref_mps[i]),
+        (columns::V_LIMIT, c.v_limit_mps[i]),
+    ] {
+        if value < 0.0 {
+            return Err(TraceError::NegativeSpeed {
+                run: run.to_owned(),
+                row,
+                column,
+                value,
+            });
+        }
+    }
+    match (c.d_tl_m[i], c.tl_phase[i]) {
+        (Some(d), _) if d < 0.0 => {
+            return Err(TraceError::Negative {
+                run: run.to_owned(),
+                row,
+                column: columns::D_TL,
+                value: d,
+            });
+        }
+        (Some(_), Phase::None) | (None, Phase::Green | Phase::Yellow | Phase::Red) => {
+            return Err(TraceError::LightMismatch {
+                run: run.to_owned(),
+                row,
+                d: c.d_tl_m[i].map_or_else(|| "empty".to_owned(), |d| format!("{d} m")),
+                phase: c.tl_phase[i].code(),
+            });
+        }
+        _ => {}
+    }
+    if i > 0 {
+        let (prev, t) = (c.t_s[i - 1], c.t_s[i]);
+        if t == prev {
+            return Err(TraceError::DuplicateSample {
+                run: run.to_owned(),
+                row,
+                t,
+            });
+        }
+        if t < prev {
+            return Err(TraceError::TimeNotIncreasing {
+                run: run.to_owned(),
+                row,
+                prev,
+                t,
+            });
+        }
+        let step = t - prev;
+        if (step - dt).abs() > tol {
+            return Err(TraceError::UnevenStep {
+                run: run.to_owned(),
+                row,
+                step,
+                dt,
+                tolerance: tol,
+            });
+        }
+    }
+    let expected = c.v_mps[i] - c.v_ref_mps[i];
+    if (c.err_mps[i] - expected).abs() > rules.err_tolerance_mps {
+        return Err(TraceError::ErrorInconsistent {
+            run: run.to_owned(),
+            row,
+            value: c.err_mps[i],
+            expected,
+            tolerance: rules.err_tolerance_mps,
+        });
+    }
+    Ok(())
 }

@@ -269,3 +269,111 @@ proptest! {
         }
     }
 }
+
+/// Positions and times on and around every zone end, stop line and phase change of
+/// [`route`], so that the cursor is tested exactly at the edges.
+fn edge_values() -> (Vec<f64>, Vec<f64>) {
+    let mut xs = vec![-50.0, 0.0, 1000.0, 1200.0];
+    for e in [300.0, 400.0, 700.0] {
+        xs.extend([e - 1e-9, e, e + 1e-9, e - 0.05, e + 0.05]);
+    }
+    let mut ts = vec![-100.0, 0.0];
+    for k in -2..6 {
+        let c = 10.0 + 60.0 * f64::from(k);
+        for e in [c, c + 30.0, c + 34.0] {
+            ts.extend([e - 1e-9, e, e + 1e-9, e - 0.1, e + 0.1]);
+        }
+    }
+    (xs, ts)
+}
+
+proptest! {
+    #[test]
+    fn cursor_matches_route_queries(
+        steps in prop::collection::vec((-3.0f64..12.0, 0.0f64..0.5, 0usize..40, 0usize..60, 0u8..10), 1..400),
+    ) {
+        let r = route();
+        let (xs, ts) = edge_values();
+        let mut cursor = r.cursor();
+        let (mut x, mut t) = (-20.0, -5.0);
+        for (dx, dt, xi, ti, kind) in steps {
+            // Mostly forward, as along a run; sometimes a jump anywhere or onto an edge.
+            match kind {
+                0 => x = xs[xi % xs.len()],
+                1 => t = ts[ti % ts.len()],
+                2 => (x, t) = (xs[xi % xs.len()], ts[ti % ts.len()]),
+                3 => x -= 40.0 * dx.abs(),
+                _ => (x, t) = (x + dx, t + dt),
+            }
+            prop_assert_eq!(cursor.speed_limit_at(x).to_bits(), r.speed_limit_at(x).to_bits());
+            prop_assert_eq!(cursor.light_ahead(x, t), r.light_ahead(x, t), "x {} t {}", x, t);
+        }
+    }
+
+    #[test]
+    fn validation_accepts_exactly_the_valid_rows(
+        n in 2usize..40,
+        faults in prop::collection::vec((0usize..40, 0u8..9), 0..3),
+    ) {
+        let mut c = Channels {
+            t_s: (0..n).map(|i| i as f64 * 0.1).collect(),
+            x_m: (0..n).map(|i| i as f64).collect(),
+            v_mps: vec![10.0; n],
+            a_mps2: vec![0.0; n],
+            v_ref_mps: vec![9.0; n],
+            v_limit_mps: vec![20.0; n],
+            d_tl_m: (0..n).map(|i| Some(100.0 - i as f64)).collect(),
+            tl_phase: vec![Phase::Green; n],
+            err_mps: vec![1.0; n],
+        };
+        for (row, kind) in &faults {
+            let i = row % n;
+            match kind {
+                0 => c.v_mps[i] = -0.5,
+                1 => c.a_mps2[i] = f64::NAN,
+                2 => c.d_tl_m[i] = None,
+                3 => c.tl_phase[i] = Phase::None,
+                4 => c.d_tl_m[i] = Some(-1.0),
+                5 => c.err_mps[i] = 2.0,
+                6 => c.t_s[i] += 0.05,
+                7 => c.v_limit_mps[i] = f64::INFINITY,
+                _ => c.v_ref_mps[i] = -1.0,
+            }
+        }
+        // The first row breaking any rule, written out independently of the validator (the
+        // run's step is its first one, each step within 2 % of it).
+        let step = c.t_s[1] - c.t_s[0];
+        let bad = |i: usize| {
+            let finite = [c.t_s[i], c.x_m[i], c.v_mps[i], c.a_mps2[i], c.v_ref_mps[i],
+                c.v_limit_mps[i], c.d_tl_m[i].unwrap_or(0.0), c.err_mps[i]]
+                .iter().all(|v| v.is_finite());
+            let speeds = c.v_mps[i] >= 0.0 && c.v_ref_mps[i] >= 0.0 && c.v_limit_mps[i] >= 0.0;
+            let light = match c.d_tl_m[i] {
+                Some(d) => d >= 0.0 && c.tl_phase[i] != Phase::None,
+                None => c.tl_phase[i] == Phase::None,
+            };
+            let time = i == 0
+                || (c.t_s[i] > c.t_s[i - 1] && (c.t_s[i] - c.t_s[i - 1] - step).abs() <= 0.02 * step.abs());
+            let err = (c.err_mps[i] - (c.v_mps[i] - c.v_ref_mps[i])).abs() <= 0.01;
+            !(finite && speeds && light && time && err)
+        };
+        let first_bad = (0..n).find(|&i| bad(i));
+        let rules = RunRules { min_duration_s: 0.0, ..RunRules::default() };
+        // Built sample by sample, the run (or the error) is the same.
+        let mut b = RunBuilder::with_capacity(0, &rules);
+        for i in 0..n {
+            b.push(Sample {
+                t_s: c.t_s[i], x_m: c.x_m[i], v_mps: c.v_mps[i], a_mps2: c.a_mps2[i],
+                v_ref_mps: c.v_ref_mps[i], v_limit_mps: c.v_limit_mps[i], d_tl_m: c.d_tl_m[i],
+                tl_phase: c.tl_phase[i], err_mps: c.err_mps[i],
+            });
+        }
+        let built = b.finish("p", "d").map_err(|e| e.to_string());
+        prop_assert_eq!(&built, &Run::new("p", "d", c.clone(), &rules).map_err(|e| e.to_string()));
+        match (Run::new("p", "d", c.clone(), &rules), first_bad) {
+            (Ok(_), None) => {}
+            (Err(e), Some(i)) => prop_assert_eq!(e.row(), Some(i + 1), "{}", e),
+            (got, want) => prop_assert!(false, "validator {:?}, first bad row {:?}", got.err(), want),
+        }
+    }
+}
