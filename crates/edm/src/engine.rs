@@ -107,6 +107,8 @@ pub(crate) struct Engine<'a, L, R> {
     rest_at: Option<f64>,
     yellow: Option<Yellow>,
     departing: bool,
+    /// The free law alone never needs the safety net (its bound is within the hard cap).
+    free_in_cap: bool,
 }
 
 impl<'a, L: Law, R: Reference> Engine<'a, L, R> {
@@ -123,7 +125,6 @@ impl<'a, L: Law, R: Reference> Engine<'a, L, R> {
         let mut e = Self {
             stops: route.stops(),
             signals: route.signals(),
-            law,
             reference,
             lead: lead.map(LeadCursor::new),
             position_based,
@@ -136,6 +137,8 @@ impl<'a, L: Law, R: Reference> Engine<'a, L, R> {
             rest_at: None,
             yellow: None,
             departing: false,
+            free_in_cap: law.free_bound() <= HARD_DECEL_CAP_MPS2,
+            law,
         };
         let (t, x) = (start.state.t_s, start.state.x_m);
         e.next = e.stops.partition_point(|s| s.x_m <= x);
@@ -356,6 +359,15 @@ impl<'a, L: Law, R: Reference> Engine<'a, L, R> {
             };
         }
         let (mut f, target) = self.law.free(v, v_r, fr.departing);
+        if self.free_in_cap && fr.target_line.is_none() && fr.clear.is_none() && self.lead.is_none()
+        {
+            // Free road: the safety net below would leave `f` as it is, so skip its latency.
+            return Accel {
+                f,
+                target,
+                free_binding: true,
+            };
+        }
         let mut free_binding = true;
         if let Some(line) = fr.target_line {
             let s_line = line - x;

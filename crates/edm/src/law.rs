@@ -98,6 +98,9 @@ pub(crate) trait Law {
     fn launch_mps(&self) -> f64;
     /// The speed the free law settles at for reference `v_r` (may be ≤ 0).
     fn target(&self, v_r: f64) -> f64;
+    /// A bound on the free law's magnitude: `|free(..).0| ≤ free_bound()` always, and the free
+    /// law never brakes at rest.
+    fn free_bound(&self) -> f64;
 }
 
 /// The EDM with per-run constants cached.
@@ -155,14 +158,16 @@ impl Law for EdmLaw {
             return (self.a, vt);
         }
         // Both ratios are > 0 here, so the power is always of a positive number.
-        let f = if v < v_r {
-            self.a * (1.0 - self.pow.of(v / vt))
-        } else {
-            -self.b * (1.0 - self.pow.of(vt / v))
-        };
         // Off-design corners (v between v_r − θ0 and v_r, or far below a raised target) would
-        // otherwise exceed the driver's own limits.
-        (f.clamp(-self.b, self.a), vt)
+        // otherwise exceed the driver's own limits. Each branch can leave them on one side
+        // only (a power is ≥ 0, so a·(1 − p) ≤ a and −b·(1 − q) ≥ −b), so one bound each
+        // gives the two-sided clamp's result with half its latency.
+        let f = if v < v_r {
+            (self.a * (1.0 - self.pow.of(v / vt))).max(-self.b)
+        } else {
+            (-self.b * (1.0 - self.pow.of(vt / v))).min(self.a)
+        };
+        (f, vt)
     }
 
     #[inline(always)]
@@ -211,6 +216,9 @@ impl Law for EdmLaw {
     #[inline(always)]
     fn target(&self, v_r: f64) -> f64 {
         v_r - self.theta0
+    }
+    fn free_bound(&self) -> f64 {
+        self.a.max(self.b)
     }
 }
 
@@ -369,6 +377,9 @@ impl Law for IdmLaw {
     }
     fn target(&self, v_r: f64) -> f64 {
         v_r
+    }
+    fn free_bound(&self) -> f64 {
+        self.p.a.max(self.p.b)
     }
 }
 

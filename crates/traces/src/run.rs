@@ -455,6 +455,13 @@ impl Cols<'_> {
     }
 }
 
+/// `!(x > limit)`, as the detailed checks test it (so a NaN limit rejects nothing).
+#[inline(always)]
+#[allow(clippy::neg_cmp_op_on_partial_ord)]
+fn not_above(x: f64, limit: f64) -> bool {
+    !(x > limit)
+}
+
 /// Every rule of [`Run::new`] for one sample after `prev_t` (`None`: the first), with the run's
 /// step `dt` and its tolerance `tol`, at once and without branches: the fast verdict that the
 /// detailed checks (which name the failure) only follow when it is false.
@@ -475,8 +482,8 @@ fn sample_ok(s: &Sample, prev_t: Option<f64>, dt: f64, tol: f64, err_tol: f64) -
         (None, Phase::None) => true,
         _ => false,
     };
-    let time = prev_t.is_none_or(|prev| (t > prev) & !((t - prev - dt).abs() > tol));
-    let consistent = !((s.err_mps - (v - v_ref)).abs() > err_tol);
+    let time = prev_t.is_none_or(|prev| (t > prev) & not_above((t - prev - dt).abs(), tol));
+    let consistent = not_above((s.err_mps - (v - v_ref)).abs(), err_tol);
     finite & speeds & light & time & consistent
 }
 
