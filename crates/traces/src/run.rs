@@ -455,7 +455,8 @@ impl Cols<'_> {
     }
 }
 
-/// `!(x > limit)`, as the detailed checks test it (so a NaN limit rejects nothing).
+/// `!(x > limit)`, as the detailed checks test it (so a NaN limit rejects nothing); written
+/// with `!` because `partial_cmp` compiles to a branch here that costs a tenth of a simulation.
 #[inline(always)]
 #[allow(clippy::neg_cmp_op_on_partial_ord)]
 fn not_above(x: f64, limit: f64) -> bool {
