@@ -1,12 +1,16 @@
 //! Whole-route simulation speed on `fixtures/route.toml` at 10 Hz, reported as model steps
-//! per second (criterion "elements"): the full run into `traces::Run`, the calibration cost
-//! (simulation plus error, no output), and advisory generation. Target ≥ 20 M steps/s.
+//! per second (criterion "elements"): the full run into `traces::Run` (fresh and into reused
+//! buffers), the calibration cost (simulation plus error, no output), advisory generation, and
+//! for scale the separate-pass route channels and validation. Target ≥ 20 M steps/s; results
+//! in docs/edm.md.
 
 use std::hint::black_box;
 
 use calibrate::Problem;
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use edm::{EdmFit, SimOptions, advisory_for_route, calibration, simulate_run};
+use edm::{
+    EdmFit, SimOptions, advisory_for_route, calibration, simulate_run, simulate_run_reusing,
+};
 use traces::{Route, RouteSpec};
 
 fn route() -> Route {
@@ -28,6 +32,23 @@ fn bench(c: &mut Criterion) {
     g.throughput(Throughput::Elements(steps));
     g.bench_function("simulate_run", |b| {
         b.iter(|| simulate_run(black_box(&route), black_box(&adv), &cal.params, &opts))
+    });
+    // The steady state of simulating many runs: each run writes into the previous one's
+    // buffers, so the time is the model's and not the allocator's (see docs/edm.md).
+    let mut spare = Some(run.clone().into_channels());
+    g.bench_function("simulate_run_reusing", |b| {
+        b.iter(|| {
+            let buffers = spare.take().unwrap_or_default();
+            let r = simulate_run_reusing(
+                black_box(&route),
+                black_box(&adv),
+                &cal.params,
+                &opts,
+                buffers,
+            )
+            .map(|r| black_box(r).into_channels());
+            spare = r.ok();
+        })
     });
     let fit = EdmFit::new(&route, &adv, &run, cal.params);
     let genome = cal.params.to_genome();

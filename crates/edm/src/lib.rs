@@ -43,7 +43,7 @@ pub use params::{EdmParams, EdmParamsRaw, GENES, N_PARAMS, PARAM_TABLE, ParamInf
 pub use reference::Lead;
 pub use simulate::{
     MAX_STEPS, SimOptions, State, Trajectory, advisory_from_run, simulate_from,
-    simulate_from_following, simulate_run,
+    simulate_from_following, simulate_run, simulate_run_reusing,
 };
 
 /// Hard physical limit on any commanded deceleration (and acceleration), m/s² (about 0.9 g).

@@ -1,7 +1,9 @@
 //! The simulation API: a whole run into the `traces` types, a short trajectory from any state,
 //! and rebuilding a run's displayed advisory.
 
-use traces::{Advisory, AdvisoryBasis, Route, RouteCursor, Run, RunBuilder, RunRules, Sample};
+use traces::{
+    Advisory, AdvisoryBasis, Channels, Route, RouteCursor, Run, RunBuilder, RunRules, Sample,
+};
 
 use crate::engine::{Engine, Sink, Start};
 use crate::law::{EdmLaw, Law};
@@ -252,6 +254,20 @@ pub fn simulate_run(
     advisory: &Advisory,
     params: &EdmParams,
     opts: &SimOptions,
+) -> Result<Run, EdmError> {
+    simulate_run_reusing(route, advisory, params, opts, Channels::default())
+}
+
+/// [`simulate_run`] writing into `buffers`, the channels of a run no longer needed
+/// ([`Run::into_channels`]): the same run, without allocating (and first touching) fresh memory
+/// for it. When many whole runs are simulated one after another this is worth a third of the
+/// time; see the `simulate_run_reusing` benchmark in `docs/edm.md`.
+pub fn simulate_run_reusing(
+    route: &Route,
+    advisory: &Advisory,
+    params: &EdmParams,
+    opts: &SimOptions,
+    buffers: Channels,
 ) -> Result<Run, EdmError> {
     check_dt(opts.dt_s)?;
     check_state(&opts.initial)?;

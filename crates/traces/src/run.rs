@@ -161,8 +161,29 @@ pub struct RunBuilder {
 impl RunBuilder {
     /// An empty run with room for `n` samples, to be checked against `rules`.
     pub fn with_capacity(n: usize, rules: &RunRules) -> Self {
+        Self::reusing(Channels::with_capacity(n), n, rules)
+    }
+
+    /// An empty run that writes into `buffers` (for example [`Run::into_channels`] of a run no
+    /// longer needed), keeping their allocations, with room for at least `n` samples.
+    pub fn reusing(mut buffers: Channels, n: usize, rules: &RunRules) -> Self {
+        let c = &mut buffers;
+        macro_rules! reset {
+            ($($v:ident),*) => {$( c.$v.clear(); c.$v.reserve(n); )*};
+        }
+        reset!(
+            t_s,
+            x_m,
+            v_mps,
+            a_mps2,
+            v_ref_mps,
+            v_limit_mps,
+            d_tl_m,
+            tl_phase,
+            err_mps
+        );
         Self {
-            ch: Channels::with_capacity(n),
+            ch: buffers,
             rules: *rules,
             dt: 0.0,
             tol: 0.0,
