@@ -294,7 +294,8 @@ pub fn simulate_run_reusing(
         &opts.initial.into(),
     );
     let mut sink = RunSink {
-        run: RunBuilder::with_capacity(
+        run: RunBuilder::reusing(
+            buffers,
             capacity(route, opts.dt_s, opts.max_duration_s),
             &opts.rules,
         ),
