@@ -3,10 +3,10 @@
 
 mod common;
 
-use common::{constant, road};
+use common::{constant, fixture_route, road};
 use edm::{
     EdmError, SimOptions, Start, State, advisory_for_route, advisory_from_run, calibration,
-    simulate_from, simulate_run,
+    simulate_from, simulate_run, simulate_run_reusing,
 };
 use traces::AdvisoryBasis;
 
@@ -172,4 +172,33 @@ fn advisory_for_route_is_a_position_profile_with_stops_at_the_lines() {
         }
     }
     assert!(advisory_for_route(&route, &calibration("gentle").unwrap().params, 0.0).is_err());
+}
+
+#[test]
+fn reusing_buffers_gives_the_same_run_in_the_same_memory() {
+    let route = fixture_route();
+    let p = calibration("moderate").unwrap().params;
+    let adv = advisory_for_route(&route, &p, 0.1).unwrap();
+    let opts = SimOptions::default();
+    let fresh = simulate_run(&route, &adv, &p, &opts).unwrap();
+    // A spent run of another calibration, longer or shorter: its buffers are cleared and kept.
+    let mild = calibration("gentle").unwrap().params;
+    let spent = simulate_run(&route, &adv, &mild, &opts)
+        .unwrap()
+        .into_channels();
+    let (ptr, cap) = (spent.x_m.as_ptr(), spent.x_m.capacity());
+    let reused = simulate_run_reusing(&route, &adv, &p, &opts, spent).unwrap();
+    assert_eq!(reused, fresh);
+    if cap >= reused.len() {
+        assert_eq!(reused.channels().x_m.as_ptr(), ptr);
+    }
+    // A bad option is reported the same way.
+    let bad = SimOptions {
+        dt_s: 0.0,
+        ..SimOptions::default()
+    };
+    assert!(matches!(
+        simulate_run_reusing(&route, &adv, &p, &bad, reused.into_channels()),
+        Err(EdmError::Option { field: "dt_s", .. })
+    ));
 }

@@ -377,3 +377,47 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn builder_reports_what_run_new_reports() {
+    let sample = |t: f64| Sample {
+        t_s: t,
+        x_m: 10.0 * t,
+        v_mps: 10.0,
+        a_mps2: 0.0,
+        v_ref_mps: 10.0,
+        v_limit_mps: 20.0,
+        d_tl_m: None,
+        tl_phase: Phase::None,
+        err_mps: 0.0,
+    };
+    // 30 s of samples against the default 60 s minimum: too short, as `Run::new` says.
+    let mut b = RunBuilder::with_capacity(4, &RunRules::default());
+    assert!(b.is_empty());
+    for k in 0..=300 {
+        b.push(sample(f64::from(k) * 0.1));
+    }
+    assert_eq!(b.len(), 301);
+    let err = b.clone().finish("r", "d").unwrap_err();
+    assert!(
+        matches!(err, TraceError::TooShort { samples: 301, .. }),
+        "{err}"
+    );
+    assert!(matches!(
+        b.clone().finish("", "d"),
+        Err(TraceError::EmptyId { what: "run" })
+    ));
+    // Long enough, into buffers that held other samples: they are cleared first.
+    let spent = Channels {
+        t_s: vec![5.0; 9],
+        v_mps: vec![-1.0; 3],
+        ..Channels::default()
+    };
+    let mut b = RunBuilder::reusing(spent, 0, &RunRules::default());
+    for k in 0..=700 {
+        b.push(sample(f64::from(k) * 0.1));
+    }
+    let run = b.finish("r", "d").unwrap();
+    assert_eq!(run.len(), 701);
+    assert!((run.dt_s() - 0.1).abs() < 1e-12);
+}
