@@ -2,6 +2,10 @@
 //! were driven on ([`Route`]), the speed advisory shown to the driver ([`Advisory`]), and the
 //! learning windows and scaler that the learned model consumes ([`learn`]).
 //!
+//! Producers that write a run sample by sample (a simulator) use [`RunBuilder`], which applies
+//! [`Run::new`]'s rules in the same pass, and [`RouteCursor`] for the route's channels along
+//! the way.
+//!
 //! Every quantity is SI (m, s, m/s, m/s²). Tracking error is `v − v_ref`: positive means the
 //! driver is faster than advised.
 //!
