@@ -56,6 +56,10 @@ pub struct TrainArgs {
     /// Also feed the decoder the advisory and phase of the horizon.
     #[arg(long)]
     decoder_known: bool,
+    /// Noise on the scaled speed, acceleration and error inputs while training (0: none);
+    /// 0.03 makes closed-loop rollouts stable at some cost in 5-s accuracy (docs/lstmed.md).
+    #[arg(long, default_value_t = 0.0)]
+    input_noise: f64,
 }
 
 /// Arguments of `lstmed predict`.
@@ -183,6 +187,7 @@ fn train(a: &TrainArgs) -> anyhow::Result<()> {
     let cfg = LstmedConfigRaw {
         epochs: a.data.epochs.unwrap_or(base.epochs),
         decoder_known: a.decoder_known,
+        input_noise: a.input_noise,
         seed: a.data.seed,
         ..base
     }

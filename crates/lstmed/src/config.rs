@@ -77,6 +77,11 @@ pub struct LstmedConfigRaw {
     pub horizon: usize,
     /// Dropout probability on the encoder's final hidden state (training only).
     pub dropout: f64,
+    /// Standard deviation of Gaussian noise added to the scaled speed, acceleration and
+    /// tracking-error inputs of every training window, drawn afresh each epoch (training only;
+    /// 0 turns it off). It trades open-loop accuracy for closed-loop stability: see
+    /// `docs/lstmed.md`.
+    pub input_noise: f64,
     /// Feed the decoder the advisory and light phase of each horizon step beside its previous
     /// prediction.
     pub decoder_known: bool,
@@ -115,6 +120,7 @@ impl Default for LstmedConfigRaw {
             history: 30,
             horizon: 5,
             dropout: 0.2,
+            input_noise: 0.0,
             decoder_known: false,
             epochs: 60,
             batch: 64,
@@ -169,6 +175,7 @@ impl LstmedConfigRaw {
         in_range("history", self.history, 1, 600)?;
         in_range("horizon", self.horizon, 1, 120)?;
         finite_in("dropout", self.dropout, 0.0, 1.0, true)?;
+        finite_in("input_noise", self.input_noise, 0.0, 1.0, false)?;
         in_range("epochs", self.epochs, 1, 100_000)?;
         in_range("batch", self.batch, 1, 65_536)?;
         if !(self.lr.is_finite() && self.lr > 0.0 && self.lr <= 1.0) {

@@ -1,6 +1,7 @@
 //! Training windows checked against a configuration and cropped to its history.
 
-use traces::learn::{N_INPUTS, N_KNOWN, N_OUTPUTS, WindowSet, WindowSpec};
+use rand::{Rng, RngCore};
+use traces::learn::{F_A, F_ERR, F_V, N_INPUTS, N_KNOWN, N_OUTPUTS, WindowSet, WindowSpec};
 
 use crate::graph::Batch;
 use crate::{LstmedConfig, LstmedError, Result};
@@ -118,6 +119,19 @@ impl Windows {
 
     /// The windows at `idx` as a batch.
     pub fn batch(&self, idx: &[usize], use_known: bool) -> Result<Batch> {
+        self.batch_with_noise(idx, use_known, 0.0, None)
+    }
+
+    /// [`Self::batch`] with Gaussian noise of standard deviation `sigma` added to the speed,
+    /// acceleration and tracking-error inputs (scaled units), drawn from `rng`; with
+    /// `sigma = 0` or no `rng` nothing is drawn and the batch is [`Self::batch`]'s.
+    pub fn batch_with_noise(
+        &self,
+        idx: &[usize],
+        use_known: bool,
+        sigma: f64,
+        rng: Option<&mut dyn RngCore>,
+    ) -> Result<Batch> {
         let (xl, yl, kl) = (
             self.history * N_INPUTS,
             self.horizon * N_OUTPUTS,
@@ -131,6 +145,17 @@ impl Windows {
             y.extend_from_slice(&self.y[i * yl..(i + 1) * yl]);
             if use_known {
                 known.extend_from_slice(&self.known[i * kl..(i + 1) * kl]);
+            }
+        }
+        if let Some(rng) = rng
+            && sigma > 0.0
+        {
+            // The channels the model itself drives in closed loop; distance, advisory and
+            // phase come from the route and the display, so they stay exact.
+            for row in x.chunks_exact_mut(N_INPUTS) {
+                for f in [F_V, F_A, F_ERR] {
+                    row[f] += (sigma * gaussian(rng)) as f32;
+                }
             }
         }
         Ok(Batch::new(
@@ -187,4 +212,12 @@ impl Fnv {
         h.write(bytes);
         format!("{:016x}", h.finish())
     }
+}
+
+/// A standard normal draw (Box–Muller; one of the pair).
+fn gaussian(rng: &mut dyn RngCore) -> f64 {
+    // u1 in (0, 1] so that the logarithm is finite.
+    let u1 = 1.0 - rng.random::<f64>();
+    let u2 = rng.random::<f64>();
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
 }

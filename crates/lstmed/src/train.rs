@@ -421,10 +421,16 @@ impl Session {
     fn shards(&self, idx: &[usize], rng: &mut ChaCha8Rng) -> Result<(Vec<Batch>, Vec<u64>)> {
         let k = self.cfg.threads.min(idx.len()).max(1);
         let size = idx.len().div_ceil(k);
-        let batches = idx
-            .chunks(size)
-            .map(|c| self.train.batch(c, self.cfg.decoder_known))
-            .collect::<Result<Vec<_>>>()?;
+        let sigma = self.cfg.input_noise;
+        let mut batches = Vec::with_capacity(k);
+        for c in idx.chunks(size) {
+            // No draw at all without noise, so that the epoch's random stream is unchanged.
+            let noise = (sigma > 0.0).then_some(&mut *rng as &mut dyn rand::RngCore);
+            batches.push(
+                self.train
+                    .batch_with_noise(c, self.cfg.decoder_known, sigma, noise)?,
+            );
+        }
         let seeds = batches.iter().map(|_| rng.random::<u64>()).collect();
         Ok((batches, seeds))
     }

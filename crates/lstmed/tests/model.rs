@@ -85,6 +85,20 @@ fn bad_config_fields_are_named() {
             },
         ),
         (
+            "input_noise",
+            LstmedConfigRaw {
+                input_noise: -0.01,
+                ..base.clone()
+            },
+        ),
+        (
+            "input_noise",
+            LstmedConfigRaw {
+                input_noise: f64::NAN,
+                ..base.clone()
+            },
+        ),
+        (
             "lr",
             LstmedConfigRaw {
                 lr: f64::NAN,

@@ -226,6 +226,35 @@ fn teacher_forcing_changes_training_and_observer_can_stop() {
 }
 
 #[test]
+fn input_noise_is_seeded_and_changes_training() {
+    let runs = synthetic_runs(6, 4);
+    let (set, scaler) = scaled_set(&runs);
+    let with = |input_noise: f64| {
+        let cfg = LstmedConfigRaw {
+            epochs: 2,
+            input_noise,
+            ..tiny_raw()
+        }
+        .check()
+        .unwrap();
+        train(&cfg, &scaler, &set, &TrainOptions::default(), &mut go).unwrap()
+    };
+    let (off, on, again) = (with(0.0), with(0.05), with(0.05));
+    // The same seed draws the same noise; noise changes what is learnt.
+    assert_eq!(
+        bits(&on.model.weights().encoder),
+        bits(&again.model.weights().encoder)
+    );
+    assert_ne!(
+        bits(&off.model.weights().encoder),
+        bits(&on.model.weights().encoder)
+    );
+    // Noisy inputs are harder to fit: the training loss (on noisy windows) is higher.
+    assert!(on.log.iter().all(|e| e.train_loss.is_finite()));
+    assert!(on.log[1].train_loss > off.log[1].train_loss);
+}
+
+#[test]
 fn resume_continues_exactly_and_checks_the_data() {
     let runs = synthetic_runs(6, 5);
     let (set, scaler) = scaled_set(&runs);

@@ -45,6 +45,10 @@ pub struct ReproduceArgs {
     /// Seed of everything random (study, split, GA, training).
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Noise on the LSTM's training inputs (scaled units; 0, the paper's setting, by default):
+    /// 0.03 makes its closed loop stable at some cost in open-loop accuracy (docs/lstmed.md).
+    #[arg(long, default_value_t = 0.0)]
+    input_noise: f64,
 }
 
 /// The sizes of one reproduction.
@@ -159,6 +163,8 @@ pub struct TrainingSummary {
     pub best_val_loss: Option<f64>,
     /// Final training loss (scaled MSE).
     pub final_train_loss: f64,
+    /// Noise on the training inputs (`LstmedConfigRaw::input_noise`).
+    pub input_noise: f64,
 }
 
 /// Protocol 1 figures.
@@ -207,6 +213,12 @@ pub struct ClosedLoop {
 /// Runs `reproduce`.
 pub fn run(a: &ReproduceArgs) -> anyhow::Result<std::process::ExitCode> {
     let plan = Plan::new(a.quick);
+    if (a.check || a.bless) && a.input_noise != 0.0 {
+        anyhow::bail!(
+            "--check and --bless concern the default configuration; drop --input-noise {}",
+            a.input_noise
+        );
+    }
     let mut timings = BTreeMap::new();
     let all = Instant::now();
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
@@ -247,7 +259,7 @@ pub fn run(a: &ReproduceArgs) -> anyhow::Result<std::process::ExitCode> {
 
     // 4. LSTM training.
     let t0 = Instant::now();
-    let (model, training) = train_lstm(&learn, &plan, a.seed, &a.out.join("model"))?;
+    let (model, training) = train_lstm(&learn, &plan, a, &a.out.join("model"))?;
     timings.insert("3 training".to_owned(), t0.elapsed().as_secs_f64());
 
     // 5. Evaluation on the test runs.
@@ -364,12 +376,13 @@ fn load_data(a: &ReproduceArgs, plan: &Plan) -> anyhow::Result<Loaded> {
 fn train_lstm(
     learn: &LearningData,
     plan: &Plan,
-    seed: u64,
+    a: &ReproduceArgs,
     dir: &Path,
 ) -> anyhow::Result<(lstmed::Lstmed, TrainingSummary)> {
     let cfg = lstmed::LstmedConfigRaw {
         epochs: plan.epochs,
-        seed,
+        seed: a.seed,
+        input_noise: a.input_noise,
         ..lstmed::LstmedConfigRaw::default()
     }
     .check()?;
@@ -385,6 +398,7 @@ fn train_lstm(
             .filter_map(|e| e.val_loss)
             .min_by(f64::total_cmp),
         final_train_loss: trained.log.last().map_or(f64::NAN, |e| e.train_loss),
+        input_noise: a.input_noise,
     };
     Ok((trained.model, summary))
 }

@@ -239,11 +239,16 @@ pub fn render(r: &Results) -> String {
     let t = &r.training;
     let _ = writeln!(
         s,
-        "\n## LSTM training\n\n{} epochs, best epoch {}, best validation loss {}, final training loss {} (scaled MSE).\n",
+        "\n## LSTM training\n\n{} epochs, best epoch {}, best validation loss {}, final training loss {} (scaled MSE); input noise {}.\n",
         t.epochs,
         t.best_epoch.map_or("-".into(), |e| e.to_string()),
         t.best_val_loss.map_or("-".into(), |v| fmt_num(v, 5)),
-        fmt_num(t.final_train_loss, 5)
+        fmt_num(t.final_train_loss, 5),
+        if t.input_noise > 0.0 {
+            format!("σ = {}", t.input_noise)
+        } else {
+            "none".to_owned()
+        }
     );
 
     let _ = writeln!(s, "## Figures\n");
