@@ -127,3 +127,18 @@ fn edm_advisory_then_simulate_gives_a_checkable_trace() {
     // The whole route is driven: about 8 km.
     assert!(text.contains("8046") || text.contains("8047"), "{text}");
 }
+
+#[test]
+fn reproduce_check_refuses_a_non_default_input_noise_before_any_work() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = xtask()
+        .args(["reproduce", "--quick", "--check", "--input-noise", "0.01", "--out"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(text.contains("drop --input-noise 0.01"), "{text}");
+    // Nothing was written: the refusal comes before the data stage.
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+}

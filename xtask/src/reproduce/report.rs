@@ -223,8 +223,19 @@ pub fn render(r: &Results) -> String {
             "\nClosed-loop speed RMSE of the LSTM below the EDM's: {}. A model trained on 5-s \
              forecasts from recorded history is never trained on its own output: errors that feed \
              back through its history (stop-and-go oscillation and overshoot, in the rollouts \
-             looked at so far) show here and not in protocols 1–2.",
-            verdict(l.v_rmse < e.v_rmse)
+             looked at so far) show here and not in protocols 1–2. {}",
+            verdict(l.v_rmse < e.v_rmse),
+            if r.training.input_noise > 0.0 {
+                format!(
+                    "This model was trained with input noise σ = {} (`--input-noise`), which \
+                     trades 5-s accuracy for closed-loop stability (docs/lstmed.md).",
+                    r.training.input_noise
+                )
+            } else {
+                "Training with noise on the history inputs (`--input-noise 0.03`) halves the \
+                 closed-loop error at some cost in 5-s accuracy (docs/lstmed.md)."
+                    .to_owned()
+            }
         );
     }
     let _ = writeln!(s, "\n## EDM calibration (all runs)\n");
