@@ -132,7 +132,14 @@ fn edm_advisory_then_simulate_gives_a_checkable_trace() {
 fn reproduce_check_refuses_a_non_default_input_noise_before_any_work() {
     let dir = tempfile::tempdir().unwrap();
     let out = xtask()
-        .args(["reproduce", "--quick", "--check", "--input-noise", "0.01", "--out"])
+        .args([
+            "reproduce",
+            "--quick",
+            "--check",
+            "--input-noise",
+            "0.01",
+            "--out",
+        ])
         .arg(dir.path())
         .output()
         .unwrap();
