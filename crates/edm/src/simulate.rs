@@ -260,8 +260,8 @@ pub fn simulate_run(
 
 /// [`simulate_run`] writing into `buffers`, the channels of a run no longer needed
 /// ([`Run::into_channels`]): the same run, without allocating (and first touching) fresh memory
-/// for it. When many whole runs are simulated one after another this is worth a third of the
-/// time; see the `simulate_run_reusing` benchmark in `docs/edm.md`.
+/// for it. When many whole runs are simulated one after another and the allocator returns freed
+/// memory to the kernel, this saves up to a quarter of the time (`docs/edm.md`, Performance).
 pub fn simulate_run_reusing(
     route: &Route,
     advisory: &Advisory,
