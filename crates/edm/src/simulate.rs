@@ -198,10 +198,12 @@ impl Sink for PathSink {
     }
 }
 
-/// Samples a whole run at an average of 8 m/s would take, capped by the time budget.
+/// Room to reserve up front: the samples a whole run at an average of 8 m/s would take, capped
+/// by the time budget and at a million (about 80 MB of channels; longer runs grow as needed, so
+/// a long route at a tiny step does not reserve gigabytes before the first step).
 fn capacity(route: &Route, dt_s: f64, max_duration_s: f64) -> usize {
     let guess = (route.length_m() / 8.0 / dt_s).min(max_duration_s / dt_s) as usize + 2;
-    guess.min(MAX_STEPS)
+    guess.min(1_000_000)
 }
 
 /// Collects `steps` samples after the start.
@@ -381,7 +383,7 @@ pub(crate) fn trajectory<L: Law>(
     }
     let (mut eng, v0) = Engine::new(route, law, AdvisoryRef::new(advisory), lead, start);
     let mut sink = TrajSink {
-        traj: Trajectory::with_capacity(steps),
+        traj: Trajectory::with_capacity(steps.min(1_000_000)),
         steps,
     };
     eng.run(start.state.t_s, start.state.x_m, v0, dt_s, &mut sink);
