@@ -24,18 +24,7 @@ const fn cal(name: &'static str, description: &'static str, v: [f64; 10]) -> Nam
     NamedCalibration {
         name,
         description,
-        params: EdmParams::from_trusted(EdmParamsRaw {
-            a: v[0],
-            b: v[1],
-            delta: v[2],
-            theta0: v[3],
-            c1: v[4],
-            dwell_s: v[5],
-            time_gap_s: v[6],
-            min_gap_m: v[7],
-            stop_margin_m: v[8],
-            launch_mps: v[9],
-        }),
+        params: EdmParams::from_trusted(EdmParamsRaw::from_values(v)),
     }
 }
 

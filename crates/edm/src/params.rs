@@ -179,7 +179,8 @@ impl Default for EdmParamsRaw {
 }
 
 impl EdmParamsRaw {
-    fn values(&self) -> [f64; N_PARAMS] {
+    /// The values in [`PARAM_TABLE`] order.
+    pub fn values(&self) -> [f64; N_PARAMS] {
         [
             self.a,
             self.b,
@@ -194,7 +195,8 @@ impl EdmParamsRaw {
         ]
     }
 
-    fn from_values(v: [f64; N_PARAMS]) -> Self {
+    /// Parameters from values in [`PARAM_TABLE`] order (unchecked, like every raw form).
+    pub const fn from_values(v: [f64; N_PARAMS]) -> Self {
         Self {
             a: v[0],
             b: v[1],

@@ -4,7 +4,7 @@
 //! stops, and in free driving never exceeds the advisory plus the offset.
 
 use edm::{
-    EdmParams, EdmParamsRaw, PARAM_TABLE, STOP_ZONE_M, SimOptions, advisory_for_route,
+    EdmParams, EdmParamsRaw, N_PARAMS, PARAM_TABLE, STOP_ZONE_M, SimOptions, advisory_for_route,
     calibrations, simulate_run,
 };
 use proptest::prelude::*;
@@ -20,20 +20,8 @@ const FREE_TOL_MPS: f64 = 1e-6;
 fn params() -> impl Strategy<Value = EdmParams> {
     let ranges: Vec<_> = PARAM_TABLE.iter().map(|p| p.min..=p.max).collect();
     ranges.prop_map(|v| {
-        EdmParamsRaw {
-            a: v[0],
-            b: v[1],
-            delta: v[2],
-            theta0: v[3],
-            c1: v[4],
-            dwell_s: v[5],
-            time_gap_s: v[6],
-            min_gap_m: v[7],
-            stop_margin_m: v[8],
-            launch_mps: v[9],
-        }
-        .check()
-        .unwrap()
+        let v: [f64; N_PARAMS] = v.try_into().expect("one range per parameter");
+        EdmParamsRaw::from_values(v).check().unwrap()
     })
 }
 
