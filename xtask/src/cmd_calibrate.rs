@@ -4,7 +4,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context as _;
 use clap::{Args, ValueEnum};
-use dataset::{ReadOptions, TableColumn};
+use dataset::ReadOptions;
 use edm::{EdmParams, RunFit};
 use traces::{AdvisoryBasis, Route, Run};
 
@@ -115,42 +115,8 @@ pub fn calibrate_all(
 
 /// Writes one row per run: ids, every calibrated parameter, fit RMSE, GA effort.
 pub fn write_fits(path: &Path, fits: &[RunFit]) -> anyhow::Result<()> {
-    let gene =
-        |g: usize| TableColumn::Float(fits.iter().map(|f| f.params.to_genome()[g]).collect());
-    let mut cols: Vec<(&str, TableColumn)> = vec![
-        (
-            "run_id",
-            TableColumn::Text(fits.iter().map(|f| f.run_id.clone()).collect()),
-        ),
-        (
-            "driver_id",
-            TableColumn::Text(fits.iter().map(|f| f.driver_id.clone()).collect()),
-        ),
-    ];
-    for (g, name) in edm::GENES.iter().enumerate() {
-        cols.push((name, gene(g)));
-    }
-    cols.push((
-        "rmse_mps",
-        TableColumn::Float(fits.iter().map(|f| f.rmse_mps).collect()),
-    ));
-    cols.push((
-        "generations",
-        TableColumn::Int(fits.iter().map(|f| f.generations as i64).collect()),
-    ));
-    cols.push((
-        "evaluations",
-        TableColumn::Int(fits.iter().map(|f| f.evaluations as i64).collect()),
-    ));
-    cols.push((
-        "stop",
-        TableColumn::Text(
-            fits.iter()
-                .map(|f| format!("{:?}", f.stop).to_lowercase())
-                .collect(),
-        ),
-    ));
-    dataset::write_table(path, &cols)?;
+    let table = pipeline::Calibration::from_fits(fits.to_vec())?.table();
+    dataset::write_table(path, &table)?;
     Ok(())
 }
 

@@ -157,7 +157,7 @@ pub fn run(cmd: LstmedCmd) -> anyhow::Result<()> {
             let model = Lstmed::load(&a.model)?;
             let route = dataset::read_route(&a.route)?;
             let advisory = dataset::read_advisory(&a.advisory)?;
-            let dt = model.config().sample_step_s;
+            let dt = model.config().sample_step_s();
             let run = lstmed::rollout(
                 &model,
                 &route,
@@ -232,21 +232,24 @@ fn train(a: &TrainArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Trains on the learning data's training windows, validating on its validation windows, with
-/// a progress bar of the epochs.
+/// Trains on the learning data's training windows, validating on its validation windows,
+/// showing the epochs' progress.
 pub fn train_with_progress(
     cfg: &lstmed::LstmedConfig,
     learn: &LearningData,
     opts: &lstmed::TrainOptions,
 ) -> anyhow::Result<lstmed::Trained> {
-    let bar = crate::progress::bar(cfg.raw().epochs as u64, "train");
+    let mut progress = crate::progress::Reporter::new();
+    progress.begin("train", cfg.raw().epochs as u64);
     let mut observer = |s: &lstmed::EpochStats| {
-        bar.inc(1);
-        bar.set_message(format!(
-            "train {:.5} val {}",
-            s.train_loss,
-            s.val_loss.map_or("-".into(), |v| format!("{v:.5}"))
-        ));
+        progress.step(
+            1,
+            &format!(
+                "train {:.5} val {}",
+                s.train_loss,
+                s.val_loss.map_or("-".into(), |v| format!("{v:.5}"))
+            ),
+        );
         std::ops::ControlFlow::Continue(())
     };
     let trained = lstmed::train_with_validation(
@@ -257,14 +260,14 @@ pub fn train_with_progress(
         opts,
         &mut observer,
     )?;
-    bar.finish_and_clear();
+    progress.end("");
     Ok(trained)
 }
 
 fn predict(a: &PredictArgs) -> anyhow::Result<()> {
     let model = Lstmed::load(&a.model)?;
     let (_, runs) = load(&a.data, a.route.as_ref())?;
-    let dt = model.config().sample_step_s;
+    let dt = model.config().sample_step_s();
     let hist = model.spec().history;
     let (mut id, mut t, mut step, mut lead) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let (mut vp, mut va, mut ep, mut ea) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
@@ -319,8 +322,15 @@ fn sweep(a: &SweepArgs) -> anyhow::Result<()> {
     // Windows cut at the longest history; shorter models drop the oldest samples.
     let learn = prepare(&a.data, max_hist as f64 * base.sample_step_s)?;
     let grid = lstmed::grid(&base, &a.n_e, &a.n_d, &a.history)?;
-    let bar = crate::progress::bar((grid.len() * base.epochs) as u64, "sweep");
-    let observer = |_: usize, _: &lstmed::EpochStats| bar.inc(1);
+    let progress = std::sync::Mutex::new(crate::progress::Reporter::new());
+    if let Ok(mut p) = progress.lock() {
+        p.begin("sweep", (grid.len() * base.epochs) as u64);
+    }
+    let observer = |_: usize, _: &lstmed::EpochStats| {
+        if let Ok(mut p) = progress.lock() {
+            p.step(1, "");
+        }
+    };
     let results = lstmed::sweep(
         &learn.train,
         &learn.val,
@@ -329,7 +339,9 @@ fn sweep(a: &SweepArgs) -> anyhow::Result<()> {
         &lstmed::SweepOptions { jobs: a.jobs },
         &observer,
     )?;
-    bar.finish_and_clear();
+    if let Ok(mut p) = progress.lock() {
+        p.end("");
+    }
     println!(
         "{:>5} {:>5} {:>8} {:>12} {:>12} {:>8}",
         "N_E", "N_D", "history", "val RMSE v", "val RMSE err", "s"

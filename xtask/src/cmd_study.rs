@@ -1,25 +1,13 @@
 //! `cargo xtask study ...`: generate the virtual driving-simulator study; realism statistics of
 //! any trace file.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::Context as _;
 use clap::{Args, Subcommand};
 use dataset::ReadOptions;
 use dataset::study::{Study, StudyConfigRaw};
 use traces::{Advisory, Route};
-
-/// The study route, compiled in so the study needs no file: `fixtures/route.toml`.
-pub const STUDY_ROUTE_TOML: &str = include_str!("../../fixtures/route.toml");
-
-/// Study commands.
-#[derive(Debug, Subcommand)]
-pub enum StudyCmd {
-    /// Generate the virtual study: DIR/study.parquet (or .csv), DIR/route.toml, DIR/advisories/.
-    Generate(GenerateArgs),
-    /// Realism statistics of a trace file (cruise acceleration spread, sign changes, tracking).
-    Stats(StatsArgs),
-}
 
 /// Arguments of `study generate`.
 #[derive(Debug, Args)]
@@ -48,28 +36,12 @@ pub struct StatsArgs {
     route: Option<PathBuf>,
 }
 
-/// The study route.
-pub fn study_route() -> anyhow::Result<Route> {
-    Ok(dataset::parse_route(
-        Path::new("fixtures/route.toml"),
-        STUDY_ROUTE_TOML,
-    )?)
-}
-
-/// The ten EDM advisory profiles of the study, in calibration order.
-pub fn study_advisories(route: &Route) -> anyhow::Result<Vec<Advisory>> {
-    edm::calibrations()
-        .iter()
-        .map(|c| {
-            edm::advisory_for_route(route, &c.params, 0.1)
-                .with_context(|| format!("advisory of calibration {}", c.name))
-        })
-        .collect()
-}
-
 /// Generates the study on `route` with the EDM advisories.
-pub fn generate_study(route: &Route, participants: usize, seed: u64) -> anyhow::Result<Study> {
-    let advisories = study_advisories(route)?;
+fn generate_study(route: &Route, participants: usize, seed: u64) -> anyhow::Result<Study> {
+    let advisories: Vec<Advisory> = pipeline::data::study_advisories(route)?
+        .into_iter()
+        .map(|(_, a)| a)
+        .collect();
     let config = StudyConfigRaw {
         participants,
         ..StudyConfigRaw::default()
@@ -83,7 +55,7 @@ pub fn run(cmd: StudyCmd) -> anyhow::Result<()> {
     match cmd {
         StudyCmd::Generate(a) => {
             let started = std::time::Instant::now();
-            let route = study_route()?;
+            let route = pipeline::data::study_route()?;
             let study = generate_study(&route, a.participants, a.seed)?;
             let secs = started.elapsed().as_secs_f64();
             std::fs::create_dir_all(&a.out)
@@ -95,8 +67,8 @@ pub fn run(cmd: StudyCmd) -> anyhow::Result<()> {
             dataset::write_route(a.out.join("route.toml"), &route)?;
             let adv_dir = a.out.join("advisories");
             std::fs::create_dir_all(&adv_dir)?;
-            for (c, adv) in edm::calibrations().iter().zip(study_advisories(&route)?) {
-                dataset::write_advisory(adv_dir.join(format!("{}.csv", c.name)), &adv)?;
+            for (name, adv) in pipeline::data::study_advisories(&route)? {
+                dataset::write_advisory(adv_dir.join(format!("{name}.csv")), &adv)?;
             }
             let raw = study.assignments.len();
             println!(

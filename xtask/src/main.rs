@@ -6,6 +6,7 @@ mod cmd_edm;
 mod cmd_lstmed;
 mod cmd_study;
 mod cmd_traces;
+mod output;
 mod progress;
 mod reproduce;
 

@@ -1,10 +1,126 @@
-//! Progress bars: one style for every long stage, hidden when stderr is not a terminal so logs
-//! stay clean.
+//! Progress display: a bar per stage on a terminal, plain progress lines otherwise (a log or
+//! CI), so a long stage is never silent.
+
+use std::io::IsTerminal as _;
+use std::time::{Duration, Instant};
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
+/// Without a terminal, a line at least this often while a stage runs…
+const LINE_EVERY: Duration = Duration::from_secs(15);
+/// …and at every tenth of its work.
+const LINE_FRACTION: u64 = 10;
+
+struct Active {
+    what: String,
+    total: u64,
+    done: u64,
+    started: Instant,
+    last_line: Instant,
+    last_tenth: u64,
+    bar: Option<ProgressBar>,
+}
+
+/// Shows the progress of one stage at a time, on stderr.
+pub struct Reporter {
+    tty: bool,
+    active: Option<Active>,
+}
+
+impl Reporter {
+    /// Bars when stderr is a terminal, lines otherwise.
+    pub fn new() -> Self {
+        Self {
+            tty: std::io::stderr().is_terminal(),
+            active: None,
+        }
+    }
+
+    /// A stage `what` of `total` units begins (0: unknown).
+    pub fn begin(&mut self, what: &str, total: u64) {
+        self.end("");
+        let bar = (self.tty && total > 0).then(|| bar(total, what));
+        if !self.tty {
+            eprintln!("{what}: started{}", if total > 0 { format!(", {total} units") } else { String::new() });
+        }
+        let now = Instant::now();
+        self.active = Some(Active {
+            what: what.to_owned(),
+            total,
+            done: 0,
+            started: now,
+            last_line: now,
+            last_tenth: 0,
+            bar,
+        });
+    }
+
+    /// `units` more are done.
+    pub fn step(&mut self, units: u64, message: &str) {
+        let Some(a) = &mut self.active else { return };
+        a.done += units;
+        if let Some(b) = &a.bar {
+            b.inc(units);
+            if !message.is_empty() {
+                b.set_message(message.to_owned());
+            }
+            return;
+        }
+        let tenth = if a.total > 0 {
+            a.done * LINE_FRACTION / a.total
+        } else {
+            0
+        };
+        if tenth > a.last_tenth || a.last_line.elapsed() >= LINE_EVERY {
+            a.last_tenth = tenth;
+            a.last_line = Instant::now();
+            let pct = if a.total > 0 {
+                format!(" ({:.0} %)", 100.0 * a.done as f64 / a.total as f64)
+            } else {
+                String::new()
+            };
+            let total = if a.total > 0 { format!("/{}", a.total) } else { String::new() };
+            let msg = if message.is_empty() { String::new() } else { format!(", {message}") };
+            eprintln!(
+                "{}: {}{total}{pct}{msg}, {:.0} s",
+                a.what,
+                a.done,
+                a.started.elapsed().as_secs_f64()
+            );
+        }
+    }
+
+    /// The stage ends.
+    pub fn end(&mut self, summary: &str) {
+        let Some(a) = self.active.take() else { return };
+        if let Some(b) = &a.bar {
+            b.finish_and_clear();
+        }
+        let tail = if summary.is_empty() { String::new() } else { format!(": {summary}") };
+        eprintln!(
+            "{}: done in {:.1} s{tail}",
+            a.what,
+            a.started.elapsed().as_secs_f64()
+        );
+    }
+}
+
+impl pipeline::Progress for Reporter {
+    fn start(&mut self, stage: pipeline::Stage, total: u64) {
+        self.begin(stage.name(), total);
+    }
+
+    fn advance(&mut self, _stage: pipeline::Stage, units: u64, message: &str) {
+        self.step(units, message);
+    }
+
+    fn finish(&mut self, _stage: pipeline::Stage, _seconds: f64, summary: &str) {
+        self.end(summary);
+    }
+}
+
 /// A bar of `len` steps labelled `what`.
-pub fn bar(len: u64, what: &str) -> ProgressBar {
+fn bar(len: u64, what: &str) -> ProgressBar {
     let pb = ProgressBar::with_draw_target(Some(len), ProgressDrawTarget::stderr());
     pb.set_style(
         ProgressStyle::with_template(
@@ -17,27 +133,29 @@ pub fn bar(len: u64, what: &str) -> ProgressBar {
     pb
 }
 
-/// Cohort calibration progress: one bar over every run's generation budget.
+/// Cohort calibration progress: one unit per generation of every run.
 pub struct CalibrationProgress {
-    bar: ProgressBar,
+    reporter: Reporter,
     budget: u64,
     done: Vec<u64>,
 }
 
 impl CalibrationProgress {
-    /// A bar for `runs` runs of at most `generations` generations each.
+    /// Progress of `runs` runs of at most `generations` generations each.
     pub fn new(runs: usize, generations: usize) -> Self {
         let budget = generations as u64 + 1;
+        let mut reporter = Reporter::new();
+        reporter.begin("calibrate", runs as u64 * budget);
         Self {
-            bar: bar(runs as u64 * budget, "calibrate"),
+            reporter,
             budget,
             done: vec![0; runs],
         }
     }
 
-    /// Ends the bar.
-    pub fn finish(&self) {
-        self.bar.finish_and_clear();
+    /// Ends the display.
+    pub fn finish(&mut self) {
+        self.reporter.end("");
     }
 }
 
@@ -45,9 +163,8 @@ impl calibrate::ManyObserver for CalibrationProgress {
     fn on_generation(&mut self, problem: usize, stats: &calibrate::GenerationStats) {
         if let Some(d) = self.done.get_mut(problem) {
             *d += 1;
-            self.bar.inc(1);
-            self.bar
-                .set_message(format!("best {:.3} m/s", stats.best_cost));
+            self.reporter
+                .step(1, &format!("best {:.3} m/s", stats.best_cost));
         }
     }
 
@@ -58,8 +175,9 @@ impl calibrate::ManyObserver for CalibrationProgress {
     ) {
         // A run that stopped early gives back the rest of its budget.
         if let Some(d) = self.done.get_mut(problem) {
-            self.bar.inc(self.budget.saturating_sub(*d));
+            let rest = self.budget.saturating_sub(*d);
             *d = self.budget;
+            self.reporter.step(rest, "");
         }
     }
 }

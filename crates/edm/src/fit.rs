@@ -139,7 +139,7 @@ pub struct RunFit {
 ///
 /// Run `i` uses the GA seed `calibrate::derive_seed(seed, i)`, so results do not depend on the
 /// thread count. A run whose advisory cannot be rebuilt, or whose GA fails, gives its error in
-/// its slot; the others still finish.
+/// its slot; the others still finish. [`calibrate_pairs`] takes the advisories as given.
 pub fn calibrate_runs(
     route: &Route,
     runs: &[Run],
@@ -153,28 +153,54 @@ pub fn calibrate_runs(
         .iter()
         .map(|r| crate::advisory_from_run(r, basis))
         .collect();
-    // Problems only for runs with an advisory; `slot[k]` maps problem k back to its run.
+    // Pairs only for runs with an advisory; `slot[k]` maps pair k back to its run.
     let mut slot = Vec::with_capacity(runs.len());
-    let mut problems = Vec::with_capacity(runs.len());
+    let mut pairs = Vec::with_capacity(runs.len());
     for (i, (run, adv)) in runs.iter().zip(&advisories).enumerate() {
         if let Ok(adv) = adv {
             slot.push(i);
-            problems.push(EdmFit::new(route, adv, run, *base));
+            pairs.push((run, adv));
         }
     }
     let mut remap = RemapObserver {
         inner: observer,
         slot: &slot,
     };
-    let solutions = calibrate::minimize_many(&problems, ga, seed, &mut remap);
-    // Problems were made in run order for exactly the runs with an advisory.
-    let mut solved = solutions.into_iter().zip(&problems);
+    let mut solved = calibrate_pairs(route, &pairs, base, ga, seed, &mut remap).into_iter();
+    // Pairs were made in run order for exactly the runs with an advisory; the GA seeds follow
+    // the pair index, which equals the run index whenever every advisory could be rebuilt.
     advisories
         .iter()
-        .zip(runs)
-        .map(|(adv, run)| {
+        .map(|adv| {
             adv.as_ref().map_err(Clone::clone)?;
-            let (sol, problem) = solved.next().expect("one solution per problem");
+            solved.next().expect("one fit per pair")
+        })
+        .collect()
+}
+
+/// Calibrates the EDM to every `(run, advisory)` pair, in parallel, each against the advisory
+/// it was shown (for example the study's own profile, carried with the run).
+///
+/// Pair `i` uses the GA seed `calibrate::derive_seed(seed, i)`; the observer sees pair indices.
+/// A pair whose GA fails gives its error in its slot; the others still finish.
+pub fn calibrate_pairs(
+    route: &Route,
+    pairs: &[(&Run, &Advisory)],
+    base: &EdmParams,
+    ga: &calibrate::GaConfig,
+    seed: u64,
+    observer: &mut (impl calibrate::ManyObserver + Send),
+) -> Vec<Result<RunFit, EdmError>> {
+    let problems: Vec<EdmFit<'_>> = pairs
+        .iter()
+        .map(|(run, adv)| EdmFit::new(route, adv, run, *base))
+        .collect();
+    let solutions = calibrate::minimize_many(&problems, ga, seed, observer);
+    solutions
+        .into_iter()
+        .zip(&problems)
+        .zip(pairs)
+        .map(|((sol, problem), (run, _))| {
             let s = sol?;
             Ok(RunFit {
                 run_id: run.run_id().to_owned(),

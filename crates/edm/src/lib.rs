@@ -37,7 +37,7 @@ pub use baselines::{
 pub use calibrations::{NamedCalibration, advisory_for_route, calibration, calibrations};
 pub use engine::{REST_SPEED_MPS, Start};
 pub use error::EdmError;
-pub use fit::{EdmFit, RunFit, calibrate_runs, default_ga};
+pub use fit::{EdmFit, RunFit, calibrate_pairs, calibrate_runs, default_ga};
 pub use law::{IDM_DWELL_S, IDM_LAUNCH_MPS, IdmParams};
 pub use params::{EdmParams, EdmParamsRaw, GENES, N_PARAMS, PARAM_TABLE, ParamInfo, gene_bounds};
 pub use reference::Lead;

@@ -1,0 +1,121 @@
+//! Stage 5, evaluation: the test runs joined with everything earlier stages made for them,
+//! then one module per protocol.
+//!
+//! - [`protocol1`]: the paper's Table 1, the LSTM's 5-s forecasts beside the EDM's whole-run
+//!   drive (a view of protocols 2 and 3: nothing is measured twice).
+//! - [`protocol2`]: like for like, every model forecasting the same windows from the same
+//!   recorded state.
+//! - [`protocol3`]: closed loop, each model driving the whole run on its own.
+
+pub mod forecasts;
+pub mod protocol1;
+pub mod protocol2;
+pub mod protocol3;
+
+use edm::EdmParams;
+use lstmed::Lstmed;
+use traces::{Advisory, Route, Run};
+
+use crate::calibration::Calibration;
+use crate::data::StudyData;
+use crate::learning::Learning;
+use crate::progress::{Progress, Stage};
+use crate::{PipelineError, Result};
+
+pub use forecasts::{CaseForecasts, Origin, Paired, RunForecasts};
+pub use protocol1::{Protocol1, Table1Run};
+pub use protocol2::{Protocol2, RunScore, RunScores, Scores};
+pub use protocol3::{CaseDrives, ClosedLoop, ClosedLoopRun, Drive, DistributionScores, Protocol3};
+
+/// One test run with everything the protocols need, found by its id in each stage's output.
+#[derive(Debug, Clone)]
+pub struct TestCase<'a> {
+    /// The run's id.
+    pub id: &'a str,
+    /// The run at its recorded rate.
+    pub run: &'a Run,
+    /// The same run at the model rate.
+    pub run_1hz: &'a Run,
+    /// The advisory it was driven against.
+    pub advisory: &'a Advisory,
+    /// The EDM calibrated to it.
+    pub params: EdmParams,
+    /// Its windows, as indices into the learning stage's test set, in time order.
+    pub windows: Vec<usize>,
+}
+
+/// The test runs of the split, each joined by id with its data, 1 Hz run, fit and windows.
+pub fn test_cases<'a>(
+    data: &'a StudyData,
+    learning: &'a Learning,
+    calibration: &'a Calibration,
+) -> Result<Vec<TestCase<'a>>> {
+    let missing = |id: &str, what| PipelineError::Missing {
+        stage: Stage::Evaluation,
+        run_id: id.to_owned(),
+        what,
+    };
+    learning
+        .test_ids()
+        .into_iter()
+        .map(|id| {
+            let sr = data.run(id).ok_or_else(|| missing(id, "recorded run"))?;
+            Ok(TestCase {
+                id: sr.id(),
+                run: &sr.run,
+                run_1hz: learning.run(id).ok_or_else(|| missing(id, "1 Hz run"))?,
+                advisory: &sr.advisory,
+                params: calibration
+                    .of(id)
+                    .ok_or_else(|| missing(id, "calibration"))?
+                    .params,
+                windows: learning.test_windows_of(id),
+            })
+        })
+        .collect()
+}
+
+/// What the evaluation produces: the scores, and the forecasts and drives behind them (for
+/// the figures).
+#[derive(Debug, Clone)]
+pub struct Evaluation {
+    /// Protocol 2 scores.
+    pub protocol2: Protocol2,
+    /// Protocol 3 scores.
+    pub protocol3: Protocol3,
+    /// Per test run, every model's forecasts.
+    pub forecasts: Vec<CaseForecasts>,
+    /// Per test run, every model's whole-run drive.
+    pub drives: Vec<CaseDrives>,
+}
+
+/// Runs protocols 2 and 3 on every test case (one progress unit per case); protocol 1 is
+/// [`protocol1::table`] of their scores.
+pub fn evaluate(
+    route: &Route,
+    model: &Lstmed,
+    learning: &Learning,
+    cases: &[TestCase<'_>],
+    progress: &mut impl Progress,
+) -> Result<Evaluation> {
+    if cases.is_empty() {
+        return Err(PipelineError::Empty {
+            stage: Stage::Evaluation,
+            what: "no test run".to_owned(),
+        });
+    }
+    let mut forecasts = Vec::with_capacity(cases.len());
+    let mut drives = Vec::with_capacity(cases.len());
+    for case in cases {
+        forecasts.push(forecasts::all_models(route, model, learning, case)?);
+        drives.push(protocol3::drives(route, model, case)?);
+        progress.advance(Stage::Evaluation, 1, case.id);
+    }
+    let horizon = model.spec().horizon;
+    Ok(Evaluation {
+        protocol2: protocol2::score(&forecasts, horizon)?,
+        protocol3: protocol3::score(&drives)?,
+        forecasts,
+        drives,
+    })
+}

@@ -1,0 +1,245 @@
+//! Protocol 3, closed loop: the calibrated EDM and the LSTM each drive the whole test run on
+//! their own from its recorded start, against the run's advisory and the route's lights;
+//! scored at the recorded 1 Hz times both cover, by arrival time and by the distances between
+//! the model's and the data's distributions.
+
+use std::collections::BTreeMap;
+
+use edm::{SimOptions, State};
+use lstmed::{Lstmed, SeedHistory};
+use serde::{Deserialize, Serialize};
+use traces::{Route, Run};
+
+use super::TestCase;
+use crate::{ModelId, Result};
+
+/// A model's longest drive, in multiples of the recorded run's duration.
+pub const MAX_DURATION_FACTOR: f64 = 3.0;
+
+/// A whole-run drive sampled at the recorded run's model-rate times, over the span both cover.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Drive {
+    /// Times, s.
+    pub t_s: Vec<f64>,
+    /// The model's speed, m/s.
+    pub v: Vec<f64>,
+    /// The model's tracking error against the advisory at its own position, m/s.
+    pub err: Vec<f64>,
+    /// Recorded speed at the same times, m/s.
+    pub v_rec: Vec<f64>,
+    /// Recorded tracking error, m/s.
+    pub err_rec: Vec<f64>,
+    /// Time the model took to reach the end of the route, s.
+    pub duration_s: f64,
+    /// Time the recorded driver took, s.
+    pub recorded_duration_s: f64,
+}
+
+impl Drive {
+    /// Samples `model` (a drive at any step) at the times of `recorded` up to the model's end:
+    /// each recorded time takes the model's last sample at or before it.
+    pub fn align(model: &Run, recorded: &Run, recorded_duration_s: f64) -> Self {
+        let (m, r) = (model.channels(), recorded.channels());
+        let mut d = Drive {
+            duration_s: model.duration_s(),
+            recorded_duration_s,
+            ..Drive::default()
+        };
+        let t_end = m.t_s[m.t_s.len() - 1];
+        let mut j = 0;
+        for i in 0..recorded.len() {
+            let t = r.t_s[i];
+            if t > t_end + 1e-9 {
+                break;
+            }
+            while j + 1 < m.t_s.len() && m.t_s[j + 1] <= t + 1e-9 {
+                j += 1;
+            }
+            d.t_s.push(t);
+            d.v.push(m.v_mps[j]);
+            d.err.push(m.err_mps[j]);
+            d.v_rec.push(r.v_mps[i]);
+            d.err_rec.push(r.err_mps[i]);
+        }
+        d
+    }
+}
+
+/// Every closed-loop model's drive of one test run: the simulated run and its alignment.
+#[derive(Debug, Clone)]
+pub struct CaseDrives {
+    /// The run.
+    pub run_id: String,
+    /// By model.
+    pub by_model: BTreeMap<ModelId, (Run, Drive)>,
+}
+
+/// The calibrated EDM and the LSTM driving one test run.
+pub fn drives(route: &Route, model: &Lstmed, case: &TestCase<'_>) -> Result<CaseDrives> {
+    let c = case.run.channels();
+    let max = MAX_DURATION_FACTOR * case.run.duration_s();
+    let opts = SimOptions {
+        dt_s: case.run.dt_s(),
+        initial: State {
+            t_s: c.t_s[0],
+            x_m: c.x_m[0],
+            v_mps: c.v_mps[0],
+        },
+        max_duration_s: max,
+        run_id: format!("{}-edm", case.id),
+        driver_id: case.run.driver_id().to_owned(),
+        ..SimOptions::default()
+    };
+    let edm = edm::simulate_run(route, case.advisory, &case.params, &opts)?;
+    let lstm = lstmed::rollout(
+        model,
+        route,
+        case.advisory,
+        SeedHistory::Recorded(case.run_1hz),
+        case.run_1hz.dt_s(),
+        max,
+    )?;
+    let recorded = case.run.duration_s();
+    let mut by_model = BTreeMap::new();
+    for (id, sim) in [(ModelId::EdmCalibrated, edm), (ModelId::LstmEd, lstm)] {
+        let d = Drive::align(&sim, case.run_1hz, recorded);
+        by_model.insert(id, (sim, d));
+    }
+    Ok(CaseDrives {
+        run_id: case.id.to_owned(),
+        by_model,
+    })
+}
+
+/// Distances between a model's and the data's distributions.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DistributionScores {
+    /// Wasserstein-1 distance of speeds, m/s.
+    pub v_w1: f64,
+    /// Kolmogorov–Smirnov statistic of speeds.
+    pub v_ks: f64,
+    /// Wasserstein-1 distance of tracking errors, m/s.
+    pub err_w1: f64,
+    /// Kolmogorov–Smirnov statistic of tracking errors.
+    pub err_ks: f64,
+    /// Mean speed of the model, m/s.
+    pub v_mean: f64,
+    /// Mean tracking error of the model, m/s.
+    pub err_mean: f64,
+    /// Standard deviation of the model's tracking error, m/s.
+    pub err_std: f64,
+}
+
+impl DistributionScores {
+    /// Distances of the `(v, err)` samples from the data's.
+    pub fn between(v: &[f64], err: &[f64], v_data: &[f64], err_data: &[f64]) -> Result<Self> {
+        let dv = metrics::Distances::between(v, v_data)?;
+        let de = metrics::Distances::between(err, err_data)?;
+        let n = err.len().max(1) as f64;
+        let err_mean = err.iter().sum::<f64>() / n;
+        Ok(Self {
+            v_w1: dv.wasserstein1,
+            v_ks: dv.ks,
+            err_w1: de.wasserstein1,
+            err_ks: de.ks,
+            v_mean: v.iter().sum::<f64>() / v.len().max(1) as f64,
+            err_mean,
+            err_std: (err.iter().map(|e| (e - err_mean).powi(2)).sum::<f64>() / n).sqrt(),
+        })
+    }
+}
+
+/// One model's closed loop over the test runs, pooled.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ClosedLoop {
+    /// Speed RMSE over the common time span, m/s.
+    pub v_rmse: f64,
+    /// Tracking-error RMSE over the common time span, m/s.
+    pub err_rmse: f64,
+    /// Mean |arrival time − recorded|, s.
+    pub arrival_abs_s: f64,
+    /// Distances of its speed and error distributions to the data's.
+    pub distributions: DistributionScores,
+}
+
+/// One model's closed loop on one run.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ClosedLoopRun {
+    /// Speed RMSE over the common time span, m/s.
+    pub v_rmse: f64,
+    /// Tracking-error RMSE over the common time span, m/s.
+    pub err_rmse: f64,
+    /// Arrival time − recorded (positive: the model is slower), s.
+    pub arrival_delta_s: f64,
+}
+
+/// Every closed-loop model on one run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunClosedLoop {
+    /// The run.
+    pub run_id: String,
+    /// By model.
+    pub models: BTreeMap<ModelId, ClosedLoopRun>,
+}
+
+/// Protocol 3's results.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Protocol3 {
+    /// Pooled over the test runs, by model.
+    pub pooled: BTreeMap<ModelId, ClosedLoop>,
+    /// Per test run, in split order.
+    pub per_run: Vec<RunClosedLoop>,
+}
+
+/// Scores the drives, pooled (all runs' aligned samples together) and per run.
+pub fn score(cases: &[CaseDrives]) -> Result<Protocol3> {
+    let mut pooled: BTreeMap<ModelId, Vec<&Drive>> = BTreeMap::new();
+    let mut per_run = Vec::with_capacity(cases.len());
+    for case in cases {
+        let mut models = BTreeMap::new();
+        for (&id, (_, d)) in &case.by_model {
+            models.insert(
+                id,
+                ClosedLoopRun {
+                    v_rmse: metrics::rmse(&d.v, &d.v_rec)?,
+                    err_rmse: metrics::rmse(&d.err, &d.err_rec)?,
+                    arrival_delta_s: d.duration_s - d.recorded_duration_s,
+                },
+            );
+            pooled.entry(id).or_default().push(d);
+        }
+        per_run.push(RunClosedLoop {
+            run_id: case.run_id.clone(),
+            models,
+        });
+    }
+    let pooled = pooled
+        .into_iter()
+        .map(|(id, drives)| {
+            let cat = |f: fn(&Drive) -> &Vec<f64>| -> Vec<f64> {
+                drives.iter().flat_map(|d| f(d).iter().copied()).collect()
+            };
+            let (v, e, vr, er) = (
+                cat(|d| &d.v),
+                cat(|d| &d.err),
+                cat(|d| &d.v_rec),
+                cat(|d| &d.err_rec),
+            );
+            let arrival = drives
+                .iter()
+                .map(|d| (d.duration_s - d.recorded_duration_s).abs())
+                .sum::<f64>()
+                / drives.len().max(1) as f64;
+            Ok((
+                id,
+                ClosedLoop {
+                    v_rmse: metrics::rmse(&v, &vr)?,
+                    err_rmse: metrics::rmse(&e, &er)?,
+                    arrival_abs_s: arrival,
+                    distributions: DistributionScores::between(&v, &e, &vr, &er)?,
+                },
+            ))
+        })
+        .collect::<Result<_>>()?;
+    Ok(Protocol3 { pooled, per_run })
+}

@@ -1,0 +1,220 @@
+//! Stage 6, figures: the paper's Figs. 3, 4, 6, 7, 8–9 and the RMSE per horizon step, each
+//! rendered in memory as PNG and SVG (the caller writes them).
+
+use metrics::figure::{self as fig, Parameter, RunSeries, Sample, Trajectory, Xy};
+use metrics::{Bins, Figure, FigureSize};
+
+use crate::calibration::Calibration;
+use crate::data::StudyData;
+use crate::eval::{Evaluation, TestCase};
+use crate::progress::Stage;
+use crate::{ModelId, PipelineError, Result};
+
+/// One figure with its file stem (`fig3_run` → `fig3_run.png`, `fig3_run.svg`).
+#[derive(Debug, Clone)]
+pub struct NamedFigure {
+    /// File stem, one of `report::FIGURES`.
+    pub name: &'static str,
+    /// The rendered figure.
+    pub figure: Figure,
+}
+
+/// Renders every figure of the report, in `report::FIGURES` order.
+pub fn render(
+    data: &StudyData,
+    calibration: &Calibration,
+    cases: &[TestCase<'_>],
+    ev: &Evaluation,
+) -> Result<Vec<NamedFigure>> {
+    let size = FigureSize::DEFAULT;
+    let (Some(first), Some(f0), Some(d0)) = (cases.first(), ev.forecasts.first(), ev.drives.first())
+    else {
+        return Err(PipelineError::Empty {
+            stage: Stage::Figures,
+            what: "no test run to draw".to_owned(),
+        });
+    };
+    let mut out = Vec::new();
+    let mut push = |name, figure| out.push(NamedFigure { name, figure });
+
+    // Fig. 3: one run against its advisory.
+    push(
+        "fig3_run",
+        fig::run_figure(
+            &format!(
+                "Run {}: speed and tracking error against the advisory",
+                first.id
+            ),
+            &RunSeries::from_run(first.run),
+            size,
+        )?,
+    );
+
+    // Fig. 4: every run over position with the speed limit.
+    let runs: Vec<traces::Run> = data.bare_runs().cloned().collect();
+    push(
+        "fig4_cohort",
+        fig::cohort_speed_figure_for(
+            &format!(
+                "{} runs: speed over position and the speed limit",
+                runs.len()
+            ),
+            &runs,
+            &data.route,
+            size,
+        )?,
+    );
+
+    // Fig. 6: calibrated parameter distributions.
+    let fits = calibration.fits();
+    let genes: Vec<Vec<f64>> = (0..edm::GENES.len())
+        .map(|g| fits.iter().map(|f| f.params.to_genome()[g]).collect())
+        .collect();
+    let rmse: Vec<f64> = fits.iter().map(|f| f.rmse_mps).collect();
+    let units = ["m/s²", "m/s²", "-", "m/s", "-"];
+    let names = ["a", "b", "δ", "θ0", "C1"];
+    let mut params: Vec<Parameter<'_>> = (0..edm::GENES.len())
+        .map(|g| Parameter {
+            name: names[g],
+            unit: units[g],
+            values: &genes[g],
+        })
+        .collect();
+    params.push(Parameter {
+        name: "fit RMSE",
+        unit: "m/s",
+        values: &rmse,
+    });
+    push(
+        "fig6_parameters",
+        fig::parameter_distributions(
+            &format!("Calibrated EDM parameters over {} runs", fits.len()),
+            &params,
+            12,
+            size,
+        )?,
+    );
+
+    // Fig. 7: EDM and LSTM against the data for the first test run.
+    let lstm = f0.by_model.get(&ModelId::LstmEd).ok_or(PipelineError::Missing {
+        stage: Stage::Figures,
+        run_id: first.id.to_owned(),
+        what: "LSTM forecasts",
+    })?;
+    let drive = |id: ModelId| {
+        d0.by_model.get(&id).map(|(r, _)| r).ok_or(PipelineError::Missing {
+            stage: Stage::Figures,
+            run_id: first.id.to_owned(),
+            what: "closed-loop drive",
+        })
+    };
+    let dt = first.run_1hz.dt_s();
+    let horizon = lstm.horizon;
+    let (t1, v1, e1) = lstm.step(0, dt);
+    let (t5, v5, e5) = lstm.step(horizon - 1, dt);
+    let lead = format!("LSTM-ED, {horizon} s ahead");
+    let c1 = first.run_1hz.channels();
+    let preds = [
+        Trajectory::from_run("EDM, whole run (protocol 1)", drive(ModelId::EdmCalibrated)?),
+        Trajectory::from_run("LSTM-ED, closed loop (protocol 3)", drive(ModelId::LstmEd)?),
+        Trajectory {
+            name: "LSTM-ED, 1 s ahead",
+            t_s: &t1,
+            v_mps: &v1,
+            err_mps: &e1,
+        },
+        Trajectory {
+            name: &lead,
+            t_s: &t5,
+            v_mps: &v5,
+            err_mps: &e5,
+        },
+    ];
+    push(
+        "fig7_predictions",
+        fig::prediction_figure(
+            &format!("Test run {}: predictions against the data", first.id),
+            &Trajectory::from_run("data", first.run_1hz),
+            Some(Xy::new(&c1.t_s, &c1.v_ref_mps)),
+            &preds,
+            size,
+        )?,
+    );
+
+    // Figs. 8–9: distributions of speed and tracking error on the test runs.
+    let cat = |f: fn(&traces::Channels) -> &[f64]| -> Vec<f64> {
+        cases
+            .iter()
+            .flat_map(|c| f(c.run_1hz.channels()).iter().copied())
+            .collect()
+    };
+    let data_v = cat(|c| &c.v_mps);
+    let data_e = cat(|c| &c.err_mps);
+    let of_lstm = |f: fn(&crate::eval::RunForecasts) -> &[f64]| -> Vec<f64> {
+        ev.forecasts
+            .iter()
+            .filter_map(|c| c.by_model.get(&ModelId::LstmEd))
+            .flat_map(|r| f(r).iter().copied())
+            .collect()
+    };
+    let lstm_v = of_lstm(|r| &r.v.pred);
+    let lstm_e = of_lstm(|r| &r.err.pred);
+    let of_edm = |f: fn(&traces::Run) -> &[f64]| -> Vec<f64> {
+        ev.drives
+            .iter()
+            .filter_map(|c| c.by_model.get(&ModelId::EdmCalibrated))
+            .flat_map(|(r, _)| f(r).iter().copied())
+            .collect()
+    };
+    let edm_v = of_edm(|r| &r.channels().v_mps);
+    let edm_e = of_edm(|r| &r.channels().err_mps);
+    for (name, title, desc, d, l, e) in [
+        (
+            "fig8_speed_hist",
+            "Speed on the test runs",
+            "speed (m/s)",
+            &data_v,
+            &lstm_v,
+            &edm_v,
+        ),
+        (
+            "fig9_error_hist",
+            "Tracking error on the test runs",
+            "tracking error v − v_ref (m/s)",
+            &data_e,
+            &lstm_e,
+            &edm_e,
+        ),
+    ] {
+        let bins = Bins::covering(&[d, l, e], 40)?;
+        let samples = [
+            Sample::new("data", d),
+            Sample::new("LSTM-ED (5-s forecasts)", l),
+            Sample::new("EDM (whole run)", e),
+        ];
+        push(
+            name,
+            fig::histogram_comparison(title, desc, &samples, &bins, size)?,
+        );
+    }
+
+    // RMSE per horizon step, protocol 2.
+    let series: Vec<(&str, &Vec<f64>)> = ev
+        .protocol2
+        .pooled
+        .iter()
+        .map(|(k, s)| (k.label(), &s.v_rmse_per_step))
+        .collect();
+    let samples: Vec<Sample<'_>> = series.iter().map(|(k, v)| Sample::new(k, v)).collect();
+    push(
+        "horizon_rmse",
+        fig::horizon_rmse_figure(
+            "Speed RMSE per horizon step, like-for-like forecasts (protocol 2)",
+            "speed RMSE (m/s)",
+            dt,
+            &samples,
+            size,
+        )?,
+    );
+    Ok(out)
+}

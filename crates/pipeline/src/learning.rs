@@ -1,0 +1,82 @@
+//! Stage 2, learning data: every run resampled to the model rate once, the seeded split, the
+//! scaler fitted on the training runs, and the windows cut once. Later stages look runs up by
+//! id here instead of recomputing features.
+
+use std::collections::BTreeMap;
+
+use dataset::learning::LearningData;
+use traces::Run;
+
+use crate::data::StudyData;
+use crate::progress::Stage;
+use crate::{PipelineError, Plan, Result};
+
+/// The output of the learning stage.
+#[derive(Debug, Clone)]
+pub struct Learning {
+    /// Runs at the model rate, split, scaler and scaled windows (`dataset`'s own type).
+    pub data: LearningData,
+    /// Run id → index into `data.runs` (the data stage's order).
+    index: BTreeMap<String, usize>,
+}
+
+impl Learning {
+    /// The run `id` at the model rate.
+    pub fn run(&self, id: &str) -> Option<&Run> {
+        self.index.get(id).map(|&i| &self.data.runs[i])
+    }
+
+    /// Ids of the test runs, in split order.
+    pub fn test_ids(&self) -> Vec<&str> {
+        self.ids(&self.data.split.test)
+    }
+
+    /// Ids of the training runs.
+    pub fn train_ids(&self) -> Vec<&str> {
+        self.ids(&self.data.split.train)
+    }
+
+    /// Ids of the validation runs.
+    pub fn val_ids(&self) -> Vec<&str> {
+        self.ids(&self.data.split.val)
+    }
+
+    fn ids(&self, idx: &[usize]) -> Vec<&str> {
+        idx.iter().map(|&i| self.data.runs[i].run_id()).collect()
+    }
+
+    /// Indices into `data.test` of the windows cut from test run `id`, in time order.
+    pub fn test_windows_of(&self, id: &str) -> Vec<usize> {
+        let Some(&run) = self.index.get(id) else {
+            return Vec::new();
+        };
+        let Some(k) = self.data.split.test.iter().position(|&i| i == run) else {
+            return Vec::new();
+        };
+        (0..self.data.test.len())
+            .filter(|&w| self.data.test.origin[w].run == k)
+            .collect()
+    }
+}
+
+/// Runs the learning stage on the data stage's runs.
+pub fn prepare(plan: &Plan, data: &StudyData) -> Result<Learning> {
+    let runs: Vec<Run> = data.bare_runs().cloned().collect();
+    let learning = LearningData::prepare(&runs, plan.learning(), plan.seed())?;
+    if learning.split.test.is_empty() {
+        return Err(PipelineError::Empty {
+            stage: Stage::Learning,
+            what: "no test run".to_owned(),
+        });
+    }
+    let index = learning
+        .runs
+        .iter()
+        .enumerate()
+        .map(|(i, r)| (r.run_id().to_owned(), i))
+        .collect();
+    Ok(Learning {
+        data: learning,
+        index,
+    })
+}

@@ -1,0 +1,172 @@
+//! The study as a library: the reproduction of the paper as typed stages, each a function from
+//! the earlier stages' outputs to its own.
+//!
+//! | stage | function | output |
+//! |---|---|---|
+//! | plan | [`PlanRaw::check`] | [`Plan`] (every sub-configuration checked up front) |
+//! | 1 data | [`data::load`] | [`StudyData`]: runs, each with the advisory it was shown |
+//! | 2 learning data | [`learning::prepare`] | [`Learning`]: 1 Hz runs, split, scaler, windows |
+//! | 3 calibration | [`calibration::run`] | [`Calibration`]: the EDM fitted to every run |
+//! | 4 training | [`training::run`] | [`Training`]: the LSTM encoder-decoder |
+//! | 5 evaluation | [`eval::test_cases`], [`eval::evaluate`] | [`eval::Evaluation`]: protocols 2 and 3 (protocol 1 is a view of them) |
+//! | results | [`Results`] | the versioned schema of `results.json` |
+//! | report, figures | [`report::render`], [`figures::render`] | markdown, PNG and SVG in memory |
+//! | check | [`check::against_expected`] | every field against an expected file |
+//!
+//! [`run`] chains them. Stages find runs by id, never by position in a parallel vector, and
+//! models by [`ModelId`], never by name. Nothing here writes a file: the caller (`cargo xtask
+//! reproduce`) writes the outcome, and shows the [`Progress`] it is given.
+//!
+//! ```no_run
+//! // The quick configuration, programmatically (about 20 s on 2 cores).
+//! let plan = pipeline::PlanRaw::quick().check()?;
+//! let outcome = pipeline::run(&plan, &mut pipeline::Silent)?;
+//! let p2 = &outcome.results.protocol2.pooled;
+//! println!(
+//!     "LSTM speed RMSE {:.2} m/s, EDM {:.2} m/s",
+//!     p2[&pipeline::ModelId::LstmEd].v_rmse,
+//!     p2[&pipeline::ModelId::EdmCalibrated].v_rmse
+//! );
+//! print!("{}", outcome.report);
+//! # Ok::<(), pipeline::PipelineError>(())
+//! ```
+//!
+//! Invariant: no file is written and no global state is touched; the same plan gives the same
+//! results on the same machine and thread count.
+
+#![warn(missing_docs)]
+
+pub mod calibration;
+pub mod check;
+pub mod data;
+mod error;
+pub mod eval;
+pub mod figures;
+pub mod learning;
+mod model_id;
+pub mod plan;
+pub mod progress;
+pub mod report;
+pub mod results;
+pub mod training;
+
+use std::time::Instant;
+
+pub use calibration::Calibration;
+pub use data::{StudyData, StudyRun};
+pub use error::{PipelineError, Result};
+pub use learning::Learning;
+pub use model_id::ModelId;
+pub use plan::{DataSource, Plan, PlanRaw};
+pub use progress::{Progress, Recorder, Silent, Stage};
+pub use results::{DataSummary, Results, SCHEMA_VERSION, Timings};
+pub use training::Training;
+
+/// Everything a reproduction produces.
+#[derive(Debug)]
+pub struct Outcome {
+    /// Every number.
+    pub results: Results,
+    /// `report.md`.
+    pub report: String,
+    /// The report's figures.
+    pub figures: Vec<figures::NamedFigure>,
+    /// The EDM fits (`calibration.csv`: [`Calibration::table`]).
+    pub calibration: Calibration,
+    /// The trained LSTM and its log.
+    pub training: Training,
+}
+
+/// Runs every stage of `plan` in order, reporting to `progress`.
+pub fn run(plan: &Plan, progress: &mut impl Progress) -> Result<Outcome> {
+    let started = Instant::now();
+    let mut timings = Timings::default();
+    let data = timed(progress, &mut timings, Stage::Data, 0, |_| data::load(plan))?;
+    run_on(plan, data, progress, started, timings)
+}
+
+/// Runs every stage after the data stage on `data` (runs you loaded or made yourself).
+pub fn run_with_data(
+    plan: &Plan,
+    data: StudyData,
+    progress: &mut impl Progress,
+) -> Result<Outcome> {
+    run_on(plan, data, progress, Instant::now(), Timings::default())
+}
+
+fn run_on(
+    plan: &Plan,
+    data: StudyData,
+    progress: &mut impl Progress,
+    started: Instant,
+    mut timings: Timings,
+) -> Result<Outcome> {
+    let t = &mut timings;
+    let learning = timed(progress, t, Stage::Learning, 0, |_| {
+        learning::prepare(plan, &data)
+    })?;
+    let units = calibration::progress_units(plan, data.runs.len());
+    let calibration = timed(progress, t, Stage::Calibration, units, |p| {
+        calibration::run(plan, &data, p)
+    })?;
+    let epochs = plan.lstm().raw().epochs as u64;
+    let training = timed(progress, t, Stage::Training, epochs, |p| {
+        training::run(plan, &learning, p)
+    })?;
+    let cases = eval::test_cases(&data, &learning, &calibration)?;
+    let model = &training.trained.model;
+    let evaluation = timed(progress, t, Stage::Evaluation, cases.len() as u64, |p| {
+        eval::evaluate(&data.route, model, &learning, &cases, p)
+    })?;
+    let figures = timed(progress, t, Stage::Figures, 0, |_| {
+        figures::render(&data, &calibration, &cases, &evaluation)
+    })?;
+    timings.total = started.elapsed().as_secs_f64();
+    let d = &learning.data;
+    let ids = |v: Vec<&str>| v.into_iter().map(str::to_owned).collect::<Vec<_>>();
+    let results = Results {
+        schema_version: SCHEMA_VERSION,
+        plan: plan.raw().clone(),
+        data: DataSummary {
+            source: data.source.clone(),
+            runs: data.runs.len(),
+            removed: data.removed.clone(),
+            test_runs: ids(learning.test_ids()),
+            val_runs: ids(learning.val_ids()),
+            train_runs: d.split.train.len(),
+            train_windows: d.train.len(),
+            val_windows: d.val.len(),
+            test_windows: d.test.len(),
+        },
+        calibration: calibration.summary(),
+        training: training.summary.clone(),
+        protocol2: evaluation.protocol2,
+        protocol3: evaluation.protocol3,
+        timings_s: Some(timings),
+    };
+    let report = report::render(&results)?;
+    Ok(Outcome {
+        results,
+        report,
+        figures,
+        calibration,
+        training,
+    })
+}
+
+/// Runs one stage between `start` and `finish` calls and records its wall time.
+fn timed<P: Progress, T>(
+    progress: &mut P,
+    timings: &mut Timings,
+    stage: Stage,
+    units: u64,
+    f: impl FnOnce(&mut P) -> Result<T>,
+) -> Result<T> {
+    let t0 = Instant::now();
+    progress.start(stage, units);
+    let out = f(progress)?;
+    let secs = t0.elapsed().as_secs_f64();
+    timings.stages.insert(stage, secs);
+    progress.finish(stage, secs, "");
+    Ok(out)
+}

@@ -1,0 +1,322 @@
+//! What one reproduction does: [`PlanRaw`] (the form a user writes or a command line fills),
+//! [`PlanRaw::check`] into [`Plan`], the only form the stages accept. Every sub-configuration
+//! (study, learning data, GA, LSTM) is checked here, before any stage runs.
+
+use std::path::PathBuf;
+
+use calibrate::GaConfig;
+use dataset::learning::{LearningConfig, LearningConfigRaw, SplitSpec};
+use dataset::study::{StudyConfig, StudyConfigRaw};
+use edm::EdmParams;
+use lstmed::{LstmedConfig, LstmedConfigRaw};
+use serde::{Deserialize, Serialize};
+
+use crate::{PipelineError, Result};
+
+/// Where the runs come from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DataSource {
+    /// The built-in virtual driving-simulator study on the study route, seeded by the plan.
+    VirtualStudy {
+        /// Participants (each drives twice).
+        participants: usize,
+    },
+    /// Recorded runs in a trace file (Parquet or CSV) on the road of a route file.
+    Files {
+        /// The trace file.
+        runs: PathBuf,
+        /// The route file.
+        route: PathBuf,
+    },
+}
+
+/// A reproduction's settings, unchecked. [`PlanRaw::full`] is the paper-sized study,
+/// [`PlanRaw::quick`] the reduced one CI runs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlanRaw {
+    /// Name shown in the report (`full`, `quick`, or your own).
+    pub name: String,
+    /// The data.
+    pub source: DataSource,
+    /// Seed of everything random (study, split, GA, training).
+    pub seed: u64,
+    /// Test runs (held out of training and scored).
+    pub n_test: usize,
+    /// Validation runs (for early stopping), taken from the training side.
+    pub n_val: usize,
+    /// GA population.
+    pub population: usize,
+    /// GA generations at most.
+    pub generations: usize,
+    /// Training epochs at most.
+    pub epochs: usize,
+    /// Gaussian noise on the LSTM's scaled training inputs (0: the paper's setting).
+    pub input_noise: f64,
+}
+
+impl PlanRaw {
+    /// The paper-sized study: 36 virtual participants, 5 test runs, the default GA budget and
+    /// training epochs.
+    pub fn full() -> Self {
+        let ga = edm::default_ga();
+        Self {
+            name: "full".to_owned(),
+            source: DataSource::VirtualStudy { participants: 36 },
+            seed: 1,
+            n_test: 5,
+            n_val: 6,
+            population: ga.population,
+            generations: ga.generations,
+            epochs: LstmedConfigRaw::default().epochs,
+            input_noise: 0.0,
+        }
+    }
+
+    /// The reduced study CI runs: 12 participants, 3 test and 3 validation runs, population
+    /// 24 for at most 20 generations, 20 epochs.
+    pub fn quick() -> Self {
+        Self {
+            name: "quick".to_owned(),
+            source: DataSource::VirtualStudy { participants: 12 },
+            seed: 1,
+            n_test: 3,
+            n_val: 3,
+            population: 24,
+            generations: 20,
+            epochs: 20,
+            input_noise: 0.0,
+        }
+    }
+
+    /// Checks every field and every sub-configuration.
+    pub fn check(&self) -> Result<Plan> {
+        let bad = |field: &'static str, value: String, reason: &str| PipelineError::Plan {
+            field,
+            value,
+            reason: reason.to_owned(),
+        };
+        if self.name.trim().is_empty() {
+            return Err(bad("name", format!("{:?}", self.name), "must not be empty"));
+        }
+        if self.n_test == 0 {
+            return Err(bad("n_test", "0".into(), "at least one test run"));
+        }
+        let source = match &self.source {
+            DataSource::VirtualStudy { participants } => {
+                let cfg = StudyConfigRaw {
+                    participants: *participants,
+                    ..StudyConfigRaw::default()
+                }
+                .check()?;
+                // Raw runs before outlier removal; the data stage re-checks the kept ones.
+                let raw = participants * cfg.runs_per_participant();
+                if raw < self.n_test + self.n_val + 1 {
+                    return Err(bad(
+                        "source.virtual_study.participants",
+                        participants.to_string(),
+                        &format!(
+                            "{raw} runs cannot hold {} test, {} validation and a training run",
+                            self.n_test, self.n_val
+                        ),
+                    ));
+                }
+                Source::VirtualStudy(cfg)
+            }
+            DataSource::Files { runs, route } => Source::Files {
+                runs: runs.clone(),
+                route: route.clone(),
+            },
+        };
+        let ga = calibrate::GaConfigRaw {
+            population: self.population,
+            generations: self.generations,
+            ..edm::default_ga()
+        }
+        .check()?;
+        let lstm = LstmedConfigRaw {
+            epochs: self.epochs,
+            seed: self.seed,
+            input_noise: self.input_noise,
+            ..LstmedConfigRaw::default()
+        }
+        .check()?;
+        let (history, horizon, step) = {
+            let r = lstm.raw();
+            (r.history, r.horizon, r.sample_step_s)
+        };
+        let learning = LearningConfigRaw {
+            dt_s: step,
+            history_s: history as f64 * step,
+            horizon_s: horizon as f64 * step,
+            split: SplitSpec::Run {
+                n_test: self.n_test,
+                n_val: self.n_val,
+            },
+            ..LearningConfigRaw::default()
+        }
+        .check()?;
+        Ok(Plan {
+            raw: self.clone(),
+            source,
+            learning,
+            ga,
+            lstm,
+            base: edm::calibration("moderate")?.params,
+        })
+    }
+}
+
+/// The data source, checked.
+#[derive(Debug, Clone)]
+pub enum Source {
+    /// The virtual study with its checked configuration.
+    VirtualStudy(StudyConfig),
+    /// Recorded runs (read and checked by the data stage).
+    Files {
+        /// The trace file.
+        runs: PathBuf,
+        /// The route file.
+        route: PathBuf,
+    },
+}
+
+/// A checked plan: the only form the stages accept.
+#[derive(Debug, Clone)]
+pub struct Plan {
+    raw: PlanRaw,
+    source: Source,
+    learning: LearningConfig,
+    ga: GaConfig,
+    lstm: LstmedConfig,
+    base: EdmParams,
+}
+
+impl Plan {
+    /// The settings as given.
+    pub fn raw(&self) -> &PlanRaw {
+        &self.raw
+    }
+
+    /// The seed of everything random.
+    pub fn seed(&self) -> u64 {
+        self.raw.seed
+    }
+
+    /// The data source.
+    pub fn source(&self) -> &Source {
+        &self.source
+    }
+
+    /// Resampling, windows and split.
+    pub fn learning(&self) -> &LearningConfig {
+        &self.learning
+    }
+
+    /// The GA budget of every run's calibration.
+    pub fn ga(&self) -> &GaConfig {
+        &self.ga
+    }
+
+    /// The LSTM's configuration.
+    pub fn lstm(&self) -> &LstmedConfig {
+        &self.lstm
+    }
+
+    /// The EDM parameters that are not calibrated (the `moderate` calibration's).
+    pub fn base_params(&self) -> &EdmParams {
+        &self.base
+    }
+
+    /// True for the default settings of `full` or `quick` on the virtual study, the only
+    /// ones the committed expected results describe.
+    pub fn is_reference(&self) -> bool {
+        self.raw == PlanRaw::full() || self.raw == PlanRaw::quick()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn named_plans_check() {
+        for raw in [PlanRaw::full(), PlanRaw::quick()] {
+            let plan = raw.check().expect("valid");
+            assert!(plan.is_reference());
+            assert_eq!(plan.ga().population(), raw.population);
+            assert_eq!(plan.lstm().raw().epochs, raw.epochs);
+            assert_eq!(plan.learning().windows().history, 30);
+            assert_eq!(plan.learning().windows().horizon, 5);
+        }
+    }
+
+    #[test]
+    fn a_changed_seed_is_not_the_reference() {
+        let raw = PlanRaw {
+            seed: 2,
+            ..PlanRaw::quick()
+        };
+        assert!(!raw.check().expect("valid").is_reference());
+    }
+
+    #[test]
+    fn bad_fields_are_named() {
+        let cases: [(PlanRaw, &str); 4] = [
+            (
+                PlanRaw {
+                    n_test: 0,
+                    ..PlanRaw::quick()
+                },
+                "n_test",
+            ),
+            (
+                PlanRaw {
+                    name: " ".into(),
+                    ..PlanRaw::quick()
+                },
+                "name",
+            ),
+            (
+                PlanRaw {
+                    source: DataSource::VirtualStudy { participants: 2 },
+                    ..PlanRaw::quick()
+                },
+                "source.virtual_study.participants",
+            ),
+            (
+                PlanRaw {
+                    n_test: 30,
+                    ..PlanRaw::quick()
+                },
+                "source.virtual_study.participants",
+            ),
+        ];
+        for (raw, field) in cases {
+            match raw.check() {
+                Err(PipelineError::Plan { field: f, .. }) => assert_eq!(f, field),
+                other => panic!("{field}: {other:?}"),
+            }
+        }
+    }
+
+    #[test]
+    fn sub_configurations_are_checked_up_front() {
+        let raw = PlanRaw {
+            population: 1,
+            ..PlanRaw::quick()
+        };
+        assert!(matches!(raw.check(), Err(PipelineError::Calibrate(_))));
+        let raw = PlanRaw {
+            epochs: 0,
+            ..PlanRaw::quick()
+        };
+        assert!(matches!(raw.check(), Err(PipelineError::Lstmed(_))));
+        let raw = PlanRaw {
+            input_noise: -1.0,
+            ..PlanRaw::quick()
+        };
+        assert!(matches!(raw.check(), Err(PipelineError::Lstmed(_))));
+    }
+}

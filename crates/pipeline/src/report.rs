@@ -1,0 +1,356 @@
+//! `report.md`: the reproduction, readable on its own, rendered from [`Results`] alone (so a
+//! results file can be re-rendered without rerunning anything).
+//!
+//! Every sentence that states a result is computed from the results it is rendered from; the
+//! effect of an option appears only in a report of a run that used it.
+
+use std::fmt::Write as _;
+
+use metrics::{MarkdownTable, Table1Row, fmt_num};
+
+use crate::eval::Protocol1;
+use crate::results::Results;
+use crate::{ModelId, Result};
+
+/// The figures the report links, with what each shows (the files `figures::render` makes).
+pub const FIGURES: [(&str, &str); 7] = [
+    (
+        "fig3_run",
+        "one run's speed and tracking error against the advisory (paper Fig. 3)",
+    ),
+    (
+        "fig4_cohort",
+        "every run's speed over position with the speed limit (Fig. 4)",
+    ),
+    (
+        "fig6_parameters",
+        "calibrated EDM parameter distributions (Fig. 6)",
+    ),
+    (
+        "fig7_predictions",
+        "EDM and LSTM predictions against the data for one test run (Fig. 7)",
+    ),
+    (
+        "fig8_speed_hist",
+        "speed distributions of data, LSTM and EDM (Fig. 8)",
+    ),
+    ("fig9_error_hist", "tracking-error distributions (Fig. 9)"),
+    ("horizon_rmse", "speed RMSE per horizon step, protocol 2"),
+];
+
+fn table(header: &[&str], rows: Vec<Vec<String>>) -> String {
+    let mut t = MarkdownTable::new(header.iter().copied());
+    for row in rows {
+        // Rows are built here with the header's width.
+        let _ = t.push_row(row);
+    }
+    t.render()
+}
+
+fn verdict(yes: bool) -> &'static str {
+    if yes { "yes" } else { "**no**" }
+}
+
+/// Renders the report.
+pub fn render(r: &Results) -> Result<String> {
+    let mut s = String::new();
+    let p1 = r.protocol1()?;
+    let d = &r.data;
+    let _ = writeln!(
+        s,
+        "# Reproduction: LSTM encoder-decoder vs Enhanced Driver Model\n"
+    );
+    let _ = writeln!(
+        s,
+        "Configuration `{}` (seed {}), data: {}. {} runs: {} training, {} validation ({}), {} \
+         test ({}); {} training, {} validation and {} test windows (30 s history, 5 s horizon, \
+         1 Hz).\n",
+        r.plan.name,
+        r.plan.seed,
+        d.source,
+        d.runs,
+        d.train_runs,
+        d.val_runs.len(),
+        d.val_runs.join(", "),
+        d.test_runs.len(),
+        d.test_runs.join(", "),
+        d.train_windows,
+        d.val_windows,
+        d.test_windows
+    );
+    if !d.removed.is_empty() {
+        let _ = writeln!(s, "Removed as outliers: {}.\n", d.removed.join("; "));
+    }
+    protocol1_section(&mut s, &p1);
+    protocol2_section(&mut s, r);
+    protocol3_section(&mut s, r);
+    calibration_section(&mut s, r);
+    training_section(&mut s, r);
+    let _ = writeln!(s, "## Figures\n");
+    for (f, what) in FIGURES {
+        let _ = writeln!(
+            s,
+            "- [{f}](figures/{f}.png) ([svg](figures/{f}.svg)): {what}"
+        );
+    }
+    if let Some(t) = &r.timings_s {
+        let _ = writeln!(s, "\n## Time per stage\n");
+        let mut rows: Vec<Vec<String>> = t
+            .stages
+            .iter()
+            .map(|(k, v)| vec![k.to_string(), fmt_num(*v, 1)])
+            .collect();
+        rows.push(vec!["total".to_owned(), fmt_num(t.total, 1)]);
+        s += &table(&["stage", "seconds"], rows);
+    }
+    Ok(s)
+}
+
+fn protocol1_section(s: &mut String, p1: &Protocol1) {
+    let _ = writeln!(s, "## Table 1 analogue (protocol 1, the paper's)\n");
+    let _ = writeln!(
+        s,
+        "Compared: the calibrated EDM simulated over the whole run against the displayed \
+         advisory (its error: its speed minus the advisory at its own position), and the LSTM \
+         forecasting 5 s ahead from the recorded history (RMSE over every forecast step). The \
+         two columns do not measure the same thing: the EDM drifts over a whole run, the LSTM \
+         restarts from the truth every second (protocol 2 compares like for like). m/s.\n"
+    );
+    let rows: Vec<Table1Row> = p1
+        .runs
+        .iter()
+        .chain(std::iter::once(&p1.pooled))
+        .map(|x| Table1Row {
+            label: x.run_id.clone(),
+            speed_lstm: x.lstm_v,
+            speed_edm: x.edm_v,
+            error_lstm: x.lstm_err,
+            error_edm: x.edm_err,
+        })
+        .collect();
+    match metrics::table1_markdown(&rows, 2) {
+        Ok(t) => *s += &t,
+        Err(e) => {
+            let _ = writeln!(s, "(table unavailable: {e})");
+        }
+    }
+    let _ = writeln!(
+        s,
+        "\nThe paper's published values, for reference (its drivers, its data):\n"
+    );
+    *s += &metrics::paper_table1_markdown();
+    let wins = p1.runs.iter().filter(|x| x.lstm_v < x.edm_v).count();
+    let _ = writeln!(
+        s,
+        "\nLSTM speed RMSE below the EDM's on {wins} of {} test runs: {}.\n",
+        p1.runs.len(),
+        verdict(wins == p1.runs.len())
+    );
+}
+
+fn protocol2_section(s: &mut String, r: &Results) {
+    let p2 = &r.protocol2;
+    let _ = writeln!(s, "## Protocol 2: like for like\n");
+    let _ = writeln!(
+        s,
+        "Compared: every model forecasting the same 5-s windows from the same recorded state \
+         (physical models restarted from the recorded time, position and speed at each window \
+         start). Tracking error of a physical model: its speed minus the advisory at the \
+         position it reaches. m/s.\n"
+    );
+    let horizon = p2
+        .pooled
+        .values()
+        .next()
+        .map_or(0, |x| x.v_rmse_per_step.len());
+    let mut header: Vec<String> = ["model", "speed RMSE", "error RMSE", "speed bias"]
+        .map(String::from)
+        .to_vec();
+    header.extend((1..=horizon).map(|k| format!("speed RMSE {k} s")));
+    let rows = p2
+        .pooled
+        .iter()
+        .map(|(id, x)| {
+            let mut row = vec![
+                id.to_string(),
+                fmt_num(x.v_rmse, 3),
+                fmt_num(x.err_rmse, 3),
+                fmt_num(x.v_bias, 3),
+            ];
+            row.extend(x.v_rmse_per_step.iter().map(|v| fmt_num(*v, 3)));
+            row
+        })
+        .collect();
+    let hdr: Vec<&str> = header.iter().map(String::as_str).collect();
+    *s += &table(&hdr, rows);
+    let cell = |m: &std::collections::BTreeMap<ModelId, crate::eval::RunScore>,
+                id: ModelId,
+                f: fn(&crate::eval::RunScore) -> f64| {
+        m.get(&id).map_or("-".to_owned(), |x| fmt_num(f(x), 2))
+    };
+    let rows = p2
+        .per_run
+        .iter()
+        .map(|x| {
+            vec![
+                x.run_id.clone(),
+                cell(&x.models, ModelId::LstmEd, |s| s.v_rmse),
+                cell(&x.models, ModelId::EdmCalibrated, |s| s.v_rmse),
+                cell(&x.models, ModelId::ConstantSpeed, |s| s.v_rmse),
+                cell(&x.models, ModelId::LstmEd, |s| s.err_rmse),
+                cell(&x.models, ModelId::EdmCalibrated, |s| s.err_rmse),
+            ]
+        })
+        .collect();
+    let _ = writeln!(s, "\nPer test run:\n");
+    *s += &table(
+        &[
+            "run",
+            "speed LSTM",
+            "speed EDM",
+            "speed const.",
+            "error LSTM",
+            "error EDM",
+        ],
+        rows,
+    );
+    let below = |f: fn(&crate::eval::RunScore) -> f64| {
+        p2.per_run
+            .iter()
+            .filter(|x| {
+                match (
+                    x.models.get(&ModelId::LstmEd),
+                    x.models.get(&ModelId::EdmCalibrated),
+                ) {
+                    (Some(l), Some(e)) => f(l) < f(e),
+                    _ => false,
+                }
+            })
+            .count()
+    };
+    let (wv, we, n) = (below(|s| s.v_rmse), below(|s| s.err_rmse), p2.per_run.len());
+    let _ = writeln!(
+        s,
+        "\nLSTM below the EDM on every test run: speed {wv}/{n} ({}), tracking error {we}/{n} ({}).",
+        verdict(wv == n),
+        verdict(we == n)
+    );
+    if let (Some(l), Some(c)) = (
+        p2.pooled.get(&ModelId::LstmEd),
+        p2.pooled.get(&ModelId::ConstantSpeed),
+    ) {
+        let gain_v = 100.0 * (1.0 - l.v_rmse / c.v_rmse);
+        let gain_e = 100.0 * (1.0 - l.err_rmse / c.err_rmse);
+        let _ = writeln!(
+            s,
+            "LSTM vs constant speed, averaged over the horizon: speed RMSE {gain_v:.1} % lower, \
+             tracking-error RMSE {gain_e:.1} % lower (target ≥ 20 %: {}).\n",
+            verdict(gain_v >= 20.0 && gain_e >= 20.0)
+        );
+    }
+}
+
+fn protocol3_section(s: &mut String, r: &Results) {
+    let p3 = &r.protocol3;
+    let _ = writeln!(s, "## Protocol 3: closed loop\n");
+    let _ = writeln!(
+        s,
+        "Compared: each model driving the whole test run on its own (the LSTM on its own \
+         predictions, seeded with the first 30 s of the recording), against the same advisory \
+         and lights. RMSE over the common time span; distances between the model's and the \
+         data's distributions.\n"
+    );
+    let rows = p3
+        .pooled
+        .iter()
+        .map(|(id, x)| {
+            let d = &x.distributions;
+            vec![
+                id.to_string(),
+                fmt_num(x.v_rmse, 2),
+                fmt_num(x.err_rmse, 2),
+                fmt_num(x.arrival_abs_s, 1),
+                fmt_num(d.v_w1, 3),
+                fmt_num(d.v_ks, 3),
+                fmt_num(d.err_w1, 3),
+                fmt_num(d.err_ks, 3),
+                fmt_num(d.err_mean, 2),
+                fmt_num(d.err_std, 2),
+            ]
+        })
+        .collect();
+    *s += &table(
+        &[
+            "model",
+            "speed RMSE",
+            "error RMSE",
+            "|Δ arrival| s",
+            "speed W1",
+            "speed KS",
+            "error W1",
+            "error KS",
+            "error mean",
+            "error sd",
+        ],
+        rows,
+    );
+    if let (Some(l), Some(e)) = (
+        p3.pooled.get(&ModelId::LstmEd),
+        p3.pooled.get(&ModelId::EdmCalibrated),
+    ) {
+        let _ = writeln!(
+            s,
+            "\nClosed-loop speed RMSE of the LSTM below the EDM's: {}. A model trained on 5-s \
+             forecasts from recorded history never sees its own output while training; errors \
+             that feed back through its history show here and not in protocols 1–2. {}",
+            verdict(l.v_rmse < e.v_rmse),
+            if r.training.input_noise > 0.0 {
+                format!(
+                    "This model was trained with input noise σ = {} (`--input-noise`).",
+                    r.training.input_noise
+                )
+            } else {
+                "This model was trained without input noise (the paper's setting); \
+                 `--input-noise` is the option to try (docs/lstmed.md)."
+                    .to_owned()
+            }
+        );
+    }
+}
+
+fn calibration_section(s: &mut String, r: &Results) {
+    let _ = writeln!(s, "\n## EDM calibration (all runs)\n");
+    let rows = r
+        .calibration
+        .stats
+        .iter()
+        .map(|c| {
+            vec![
+                c.name.clone(),
+                fmt_num(c.mean, 3),
+                fmt_num(c.std, 3),
+                fmt_num(c.min, 3),
+                fmt_num(c.max, 3),
+            ]
+        })
+        .collect();
+    *s += &table(&["parameter", "mean", "sd", "min", "max"], rows);
+}
+
+fn training_section(s: &mut String, r: &Results) {
+    let t = &r.training;
+    let _ = writeln!(
+        s,
+        "\n## LSTM training\n\n{} epochs, best epoch {}, best validation loss {}, final training \
+         loss {} (scaled MSE); input noise {}.\n",
+        t.epochs,
+        t.best_epoch.map_or("-".into(), |e| e.to_string()),
+        t.best_val_loss.map_or("-".into(), |v| fmt_num(v, 5)),
+        t.final_train_loss.map_or("-".into(), |v| fmt_num(v, 5)),
+        if t.input_noise > 0.0 {
+            format!("σ = {}", t.input_noise)
+        } else {
+            "none".to_owned()
+        }
+    );
+}

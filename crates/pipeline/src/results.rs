@@ -1,0 +1,117 @@
+//! The results schema: every number of a reproduction, serialised as `results.json`
+//! (documented field by field in `docs/reproduce.md`). What was not measured is `None`
+//! (`null`), never a stand-in number; protocol 1 is derived from protocols 2 and 3 on demand.
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+
+use crate::calibration::CalibrationSummary;
+use crate::eval::{Protocol1, Protocol2, Protocol3, protocol1};
+use crate::plan::PlanRaw;
+use crate::progress::Stage;
+use crate::training::TrainingSummary;
+use crate::{PipelineError, Result};
+
+/// Version of the schema below; bump it on any change of shape or meaning.
+pub const SCHEMA_VERSION: u32 = 2;
+
+/// Every number of one reproduction.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Results {
+    /// [`SCHEMA_VERSION`] of the writer.
+    pub schema_version: u32,
+    /// The plan as given.
+    pub plan: PlanRaw,
+    /// The data.
+    pub data: DataSummary,
+    /// The EDM fitted to every run.
+    pub calibration: CalibrationSummary,
+    /// The LSTM's training.
+    pub training: TrainingSummary,
+    /// Protocol 2: like-for-like forecasts.
+    pub protocol2: Protocol2,
+    /// Protocol 3: closed loop.
+    pub protocol3: Protocol3,
+    /// Wall time of each stage, s (left out of the expected files: machines differ).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub timings_s: Option<Timings>,
+}
+
+/// Wall time per stage and in total, s.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Timings {
+    /// By stage.
+    pub stages: BTreeMap<Stage, f64>,
+    /// The whole pipeline.
+    pub total: f64,
+}
+
+/// What the data were.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DataSummary {
+    /// `virtual study (…)` or the trace file.
+    pub source: String,
+    /// Runs used.
+    pub runs: usize,
+    /// Runs removed as outliers, with the reason.
+    pub removed: Vec<String>,
+    /// Test run ids, in split order.
+    pub test_runs: Vec<String>,
+    /// Validation run ids.
+    pub val_runs: Vec<String>,
+    /// Training runs.
+    pub train_runs: usize,
+    /// Training windows.
+    pub train_windows: usize,
+    /// Validation windows.
+    pub val_windows: usize,
+    /// Test windows.
+    pub test_windows: usize,
+}
+
+impl Results {
+    /// Protocol 1 (the paper's Table 1), from protocols 2 and 3.
+    pub fn protocol1(&self) -> Result<Protocol1> {
+        protocol1::table(&self.protocol2, &self.protocol3)
+    }
+
+    /// `results.json`: pretty JSON with a final newline.
+    pub fn to_json(&self) -> Result<String> {
+        Ok(serde_json::to_string_pretty(self)? + "\n")
+    }
+
+    /// The expected-values file for these results: everything but the timings.
+    pub fn expected_json(&self) -> Result<String> {
+        Self {
+            timings_s: None,
+            ..self.clone()
+        }
+        .to_json()
+    }
+
+    /// Parses results written by [`Results::to_json`] of this schema version; `path` names
+    /// the file in errors.
+    pub fn from_json(text: &str, path: &str) -> Result<Self> {
+        let value: serde_json::Value =
+            serde_json::from_str(text).map_err(|e| PipelineError::Expected {
+                path: path.to_owned(),
+                reason: e.to_string(),
+            })?;
+        let version = value.get("schema_version").and_then(serde_json::Value::as_u64);
+        if version != Some(u64::from(SCHEMA_VERSION)) {
+            return Err(PipelineError::Expected {
+                path: path.to_owned(),
+                reason: format!(
+                    "schema_version {}, this build reads {SCHEMA_VERSION} (re-bless the file)",
+                    version.map_or("missing".to_owned(), |v| v.to_string())
+                ),
+            });
+        }
+        serde_json::from_value(value).map_err(|e| PipelineError::Expected {
+            path: path.to_owned(),
+            reason: e.to_string(),
+        })
+    }
+}

@@ -1,0 +1,249 @@
+//! Every stage on a tiny plan (three virtual participants, one test run, a GA of ten for one
+//! generation, one epoch): what each stage hands the next, the progress it reports, and the
+//! results' schema, determinism and check.
+
+use std::sync::OnceLock;
+
+use pipeline::eval::forecasts::{self, Origin};
+use pipeline::{DataSource, ModelId, Outcome, PlanRaw, Recorder, Stage, StudyData};
+
+fn tiny() -> PlanRaw {
+    PlanRaw {
+        name: "tiny".to_owned(),
+        source: DataSource::VirtualStudy { participants: 3 },
+        n_test: 1,
+        n_val: 1,
+        population: 10,
+        generations: 1,
+        epochs: 1,
+        ..PlanRaw::quick()
+    }
+}
+
+/// One tiny reproduction shared by the tests, with the progress it reported.
+fn outcome() -> &'static (Outcome, Recorder) {
+    static ONCE: OnceLock<(Outcome, Recorder)> = OnceLock::new();
+    ONCE.get_or_init(|| {
+        let plan = tiny().check().expect("valid plan");
+        let mut rec = Recorder::default();
+        let o = pipeline::run(&plan, &mut rec).expect("tiny reproduction");
+        (o, rec)
+    })
+}
+
+#[test]
+fn progress_reports_every_stage_in_order_with_its_units() {
+    let (o, rec) = outcome();
+    let starts: Vec<Stage> = rec
+        .events
+        .iter()
+        .filter(|(_, e)| e.starts_with("start"))
+        .map(|(s, _)| *s)
+        .collect();
+    assert_eq!(starts, Stage::ALL);
+    for stage in Stage::ALL {
+        let mine: Vec<&String> = rec
+            .events
+            .iter()
+            .filter(|(s, _)| *s == stage)
+            .map(|(_, e)| e)
+            .collect();
+        assert!(mine[0].starts_with("start"), "{stage}: {mine:?}");
+        assert_eq!(mine.last().map(|s| s.as_str()), Some("finish"), "{stage}");
+        let total: u64 = mine[0]["start ".len()..].parse().expect("units");
+        let done: u64 = mine
+            .iter()
+            .filter_map(|e| e.strip_prefix("advance "))
+            .map(|n| n.parse::<u64>().expect("units"))
+            .sum();
+        assert_eq!(done, total, "{stage}: advanced {done} of {total}");
+    }
+    // Calibration: (generations + 1) units per run; training: one per epoch.
+    let runs = o.results.data.runs as u64;
+    assert!(
+        rec.events
+            .contains(&(Stage::Calibration, format!("start {}", runs * 2)))
+    );
+    assert!(rec.events.contains(&(Stage::Training, "start 1".to_owned())));
+}
+
+#[test]
+fn stages_hand_forward_what_the_next_needs() {
+    let (o, _) = outcome();
+    let r = &o.results;
+    // 6 raw runs, one planted fault removed.
+    assert_eq!(r.data.runs, 5);
+    assert_eq!(r.data.removed.len(), 1);
+    assert_eq!(r.data.test_runs.len(), 1);
+    assert_eq!(r.data.val_runs.len(), 1);
+    assert_eq!(r.data.train_runs, 3);
+    assert_eq!(o.calibration.fits().len(), 5);
+    assert_eq!(r.calibration.runs.len(), 5);
+    // Every test run has a fit, found by id.
+    for id in &r.data.test_runs {
+        assert!(o.calibration.of(id).is_some(), "{id}");
+    }
+    assert_eq!(r.training.epochs, 1);
+    // Epochs count from 0.
+    assert_eq!(r.training.best_epoch, Some(0));
+    assert!(r.training.final_train_loss.is_some());
+    // Every model of the comparison forecast the same test windows.
+    assert_eq!(r.protocol2.pooled.len(), ModelId::ALL.len());
+    let n = r.protocol2.pooled[&ModelId::LstmEd].n;
+    assert_eq!(n, r.data.test_windows * 5);
+    for (m, s) in &r.protocol2.pooled {
+        assert_eq!(s.n, n, "{m}");
+        assert_eq!(s.v_rmse_per_step.len(), 5, "{m}");
+        assert!(s.v_rmse.is_finite() && s.v_rmse >= 0.0, "{m}");
+    }
+    assert_eq!(r.protocol3.pooled.len(), 2);
+    assert_eq!(o.figures.len(), pipeline::report::FIGURES.len());
+    for (f, (name, _)) in o.figures.iter().zip(pipeline::report::FIGURES) {
+        assert_eq!(f.name, name);
+        assert!(f.figure.png.starts_with(b"\x89PNG"), "{name}");
+        assert!(f.figure.svg.contains("<svg"), "{name}");
+    }
+}
+
+#[test]
+fn protocol1_is_built_from_protocols_2_and_3() {
+    let (o, _) = outcome();
+    let r = &o.results;
+    let p1 = r.protocol1().expect("table 1");
+    assert_eq!(p1.runs.len(), 1);
+    let id = &r.data.test_runs[0];
+    assert_eq!(&p1.runs[0].run_id, id);
+    let l = &r.protocol2.per_run[0].models[&ModelId::LstmEd];
+    let e = &r.protocol3.per_run[0].models[&ModelId::EdmCalibrated];
+    assert_eq!(p1.runs[0].lstm_v, l.v_rmse);
+    assert_eq!(p1.runs[0].edm_v, e.v_rmse);
+    assert_eq!(p1.pooled.lstm_v, r.protocol2.pooled[&ModelId::LstmEd].v_rmse);
+}
+
+#[test]
+fn results_round_trip_and_pass_their_own_check() {
+    let (o, _) = outcome();
+    let r = &o.results;
+    let json = r.to_json().expect("json");
+    let back = pipeline::Results::from_json(&json, "results.json").expect("parse");
+    // serde_json reads a float back to within an ulp; everything else exactly.
+    assert_eq!(back.data, r.data);
+    assert_eq!(back.plan, r.plan);
+    assert_eq!(back.protocol2.per_run.len(), r.protocol2.per_run.len());
+    let ulp = |a: f64, b: f64| (a - b).abs() <= 4.0 * f64::EPSILON * a.abs().max(b.abs());
+    for (m, s) in &r.protocol2.pooled {
+        let b = &back.protocol2.pooled[m];
+        assert!(ulp(b.v_rmse, s.v_rmse) && ulp(b.err_rmse, s.err_rmse), "{m}");
+        assert_eq!(b.n, s.n);
+    }
+    let expected = r.expected_json().expect("expected");
+    assert!(!expected.contains("timings_s"));
+    assert!(
+        pipeline::check::against_expected(r, &expected, "e.json")
+            .expect("check")
+            .is_empty()
+    );
+    // A planted difference in a nested value is found and named.
+    let planted = expected.replacen("\"epochs\": 1", "\"epochs\": 2", 1);
+    let d = pipeline::check::against_expected(r, &planted, "e.json").expect("check");
+    assert_eq!(d.len(), 1, "{d:?}");
+    assert!(d[0].path.ends_with("epochs"), "{}", d[0]);
+    // A file of another schema version is refused with a clear error.
+    let old = expected.replacen(
+        &format!("\"schema_version\": {}", pipeline::SCHEMA_VERSION),
+        "\"schema_version\": 1",
+        1,
+    );
+    let err = pipeline::check::against_expected(r, &old, "old.json").expect_err("version");
+    assert!(err.to_string().contains("old.json"), "{err}");
+    assert!(err.to_string().contains("schema_version 1"), "{err}");
+}
+
+#[test]
+fn the_same_plan_gives_the_same_results() {
+    let (o, _) = outcome();
+    let plan = tiny().check().expect("plan");
+    let again = pipeline::run(&plan, &mut pipeline::Silent).expect("run");
+    assert_eq!(
+        again.results.expected_json().expect("json"),
+        o.results.expected_json().expect("json")
+    );
+    assert_eq!(again.report.lines().count(), o.report.lines().count());
+}
+
+#[test]
+fn the_virtual_study_carries_each_runs_own_advisory() {
+    let plan = tiny().check().expect("plan");
+    let data = pipeline::data::load(&plan).expect("data");
+    let profiles = pipeline::data::study_advisories(&data.route).expect("profiles");
+    for r in &data.runs {
+        assert_eq!(r.origin, pipeline::data::AdvisoryOrigin::Shown);
+        assert!(
+            profiles.iter().any(|(_, a)| *a == r.advisory),
+            "{}: not one of the study's profiles",
+            r.id()
+        );
+        // The recorded advisory channel is the carried profile at the recorded positions.
+        let c = r.run.channels();
+        for i in (0..r.run.len()).step_by(97) {
+            let want = r.advisory.at(c.t_s[i], c.x_m[i]);
+            assert!((c.v_ref_mps[i] - want).abs() < 1e-9, "{} at {i}", r.id());
+        }
+    }
+}
+
+#[test]
+fn recorded_runs_get_a_rebuilt_advisory_and_unique_ids() {
+    let plan = tiny().check().expect("plan");
+    let data = pipeline::data::load(&plan).expect("data");
+    let runs: Vec<traces::Run> = data.bare_runs().cloned().collect();
+    let rec = StudyData::from_recorded(data.route.clone(), runs.clone(), "file").expect("recorded");
+    assert_eq!(rec.runs.len(), runs.len());
+    assert!(
+        rec.runs
+            .iter()
+            .all(|r| r.origin == pipeline::data::AdvisoryOrigin::Rebuilt)
+    );
+    let mut twice = runs.clone();
+    twice.push(runs[0].clone());
+    let err = StudyData::from_recorded(data.route.clone(), twice, "file").expect_err("duplicate");
+    assert!(err.to_string().contains(runs[0].run_id()), "{err}");
+    let err = StudyData::from_recorded(data.route, Vec::new(), "file").expect_err("empty");
+    assert!(err.to_string().contains("no runs"), "{err}");
+}
+
+#[test]
+fn a_physical_forecast_from_a_cruise_is_exact_for_constant_speed() {
+    let (o, _) = outcome();
+    let plan = tiny().check().expect("plan");
+    let data = pipeline::data::load(&plan).expect("data");
+    let learning = pipeline::learning::prepare(&plan, &data).expect("learning");
+    let cases = pipeline::eval::test_cases(&data, &learning, &o.calibration).expect("cases");
+    let case = &cases[0];
+    let c = case.run_1hz.channels();
+    // Origins where the recorded speed holds still for the next 5 s.
+    let origins: Vec<Origin> = (30..c.v_mps.len() - 5)
+        .filter(|&i| (1..=5).all(|k| c.v_mps[i + k] == c.v_mps[i]))
+        .map(|i| Origin {
+            index: i,
+            t_s: c.t_s[i],
+        })
+        .collect();
+    assert!(origins.len() >= 5, "{} still origins", origins.len());
+    let p = ModelId::ConstantSpeed
+        .predictor(case.params)
+        .expect("physical");
+    let f = forecasts::physical(
+        ModelId::ConstantSpeed,
+        p.as_ref(),
+        &data.route,
+        case,
+        &origins,
+        5,
+    )
+    .expect("forecasts");
+    assert_eq!(f.v.pred.len(), origins.len() * 5);
+    for (p, a) in f.v.pred.iter().zip(&f.v.actual) {
+        assert_eq!(p, a);
+    }
+}

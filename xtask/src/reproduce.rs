@@ -1,0 +1,146 @@
+//! `cargo xtask reproduce`: the argument parsing, progress display and file output around
+//! `pipeline::run`, and the regression check against `fixtures/reproduce/`.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context as _;
+use clap::Args;
+use pipeline::{DataSource, PlanRaw};
+
+use crate::output::Staging;
+
+/// Arguments of `reproduce`.
+#[derive(Debug, Args)]
+pub struct ReproduceArgs {
+    /// Recorded runs to use instead of the virtual study (.parquet or .csv).
+    #[arg(long, requires = "route")]
+    data: Option<PathBuf>,
+    /// Route file of the recorded runs.
+    #[arg(long, requires = "data")]
+    route: Option<PathBuf>,
+    /// Output folder (replaced as a whole when the run succeeds).
+    #[arg(long, default_value = "target/reproduce")]
+    out: PathBuf,
+    /// A reduced configuration (fewer participants, generations, epochs) for CI.
+    #[arg(long)]
+    quick: bool,
+    /// Compare results.json with the expected values in fixtures/reproduce/ and fail on a
+    /// difference beyond tolerance.
+    #[arg(long, conflicts_with = "bless")]
+    check: bool,
+    /// Rewrite the expected values in fixtures/reproduce/ from this run.
+    #[arg(long)]
+    bless: bool,
+    /// Seed of everything random (study, split, GA, training).
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Noise on the LSTM's training inputs (scaled units; 0, the paper's setting, by default);
+    /// its measured effect is in docs/lstmed.md.
+    #[arg(long, default_value_t = 0.0)]
+    input_noise: f64,
+}
+
+/// The expected-values file of the quick or the full reference plan.
+pub fn expected_path(quick: bool) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../fixtures/reproduce")
+        .join(if quick {
+            "expected-quick.json"
+        } else {
+            "expected-full.json"
+        })
+}
+
+/// The plan the arguments describe.
+pub fn plan_of(a: &ReproduceArgs) -> PlanRaw {
+    let base = if a.quick {
+        PlanRaw::quick()
+    } else {
+        PlanRaw::full()
+    };
+    let source = match (&a.data, &a.route) {
+        (Some(runs), Some(route)) => DataSource::Files {
+            runs: runs.clone(),
+            route: route.clone(),
+        },
+        _ => base.source.clone(),
+    };
+    PlanRaw {
+        source,
+        seed: a.seed,
+        input_noise: a.input_noise,
+        ..base
+    }
+}
+
+/// Runs `reproduce`.
+pub fn run(a: &ReproduceArgs) -> anyhow::Result<std::process::ExitCode> {
+    let plan = plan_of(a).check()?;
+    if (a.check || a.bless) && !plan.is_reference() {
+        anyhow::bail!(
+            "--check and --bless concern the reference plans only (the virtual study, seed 1, \
+             no input noise); drop --data/--route, --seed or --input-noise"
+        );
+    }
+    let mut progress = crate::progress::Reporter::new();
+    let outcome = pipeline::run(&plan, &mut progress)?;
+
+    let staging = Staging::new(&a.out)?;
+    write_outcome(staging.dir(), &outcome)?;
+    let out = staging.commit()?;
+    println!("{}: report.md, results.json and figures written", out.display());
+
+    let expected = expected_path(a.quick);
+    if a.bless {
+        dataset::atomic::write_bytes_atomic(
+            &expected,
+            outcome.results.expected_json()?.as_bytes(),
+        )?;
+        println!("blessed {}", expected.display());
+    }
+    if a.check {
+        let want = std::fs::read_to_string(&expected)
+            .with_context(|| format!("reading {}", expected.display()))?;
+        let diffs = pipeline::check::against_expected(
+            &outcome.results,
+            &want,
+            &expected.display().to_string(),
+        )?;
+        if diffs.is_empty() {
+            println!(
+                "check: results match {} within tolerance",
+                expected.display()
+            );
+        } else {
+            eprintln!(
+                "check: {} values differ from {}:",
+                diffs.len(),
+                expected.display()
+            );
+            for d in &diffs {
+                eprintln!("  {d}");
+            }
+            return Ok(std::process::ExitCode::FAILURE);
+        }
+    }
+    Ok(std::process::ExitCode::SUCCESS)
+}
+
+/// Writes every file of a reproduction into `dir`.
+fn write_outcome(dir: &Path, o: &pipeline::Outcome) -> anyhow::Result<()> {
+    let write = |name: &str, bytes: &[u8]| -> anyhow::Result<()> {
+        dataset::atomic::write_bytes_atomic(&dir.join(name), bytes)
+            .with_context(|| format!("writing {name}"))
+    };
+    write("results.json", o.results.to_json()?.as_bytes())?;
+    write("report.md", o.report.as_bytes())?;
+    dataset::write_table(dir.join("calibration.csv"), &o.calibration.table())?;
+    o.training.trained.save(&dir.join("model"))?;
+    let figures = dir.join("figures");
+    std::fs::create_dir_all(&figures)?;
+    for f in &o.figures {
+        write(&format!("figures/{}.png", f.name), &f.figure.png)?;
+        write(&format!("figures/{}.svg", f.name), f.figure.svg.as_bytes())?;
+    }
+    Ok(())
+}
