@@ -38,7 +38,7 @@ pub trait Predictor: Send + Sync {
     ) -> Result<Vec<f64>, EdmError>;
 }
 
-fn check(start: &State, steps: usize, dt_s: f64) -> Result<(), EdmError> {
+fn validate_request(start: &State, steps: usize, dt_s: f64) -> Result<(), EdmError> {
     check_state(start)?;
     steps_for(steps as f64 * dt_s, dt_s)?;
     Ok(())
@@ -69,7 +69,7 @@ fn law_speeds<L: Law>(
     steps: usize,
     dt_s: f64,
 ) -> Result<Vec<f64>, EdmError> {
-    check(start, steps, dt_s)?;
+    validate_request(start, steps, dt_s)?;
     let st = Start {
         state: *start,
         rest_since_s: rest_since(start, history),
@@ -153,7 +153,7 @@ impl Predictor for ConstantSpeed {
         steps: usize,
         dt_s: f64,
     ) -> Result<Vec<f64>, EdmError> {
-        check(start, steps, dt_s)?;
+        validate_request(start, steps, dt_s)?;
         Ok(vec![start.v_mps; steps])
     }
 }
@@ -200,7 +200,7 @@ impl Predictor for ConstantAcceleration {
         steps: usize,
         dt_s: f64,
     ) -> Result<Vec<f64>, EdmError> {
-        check(start, steps, dt_s)?;
+        validate_request(start, steps, dt_s)?;
         let a = self.acceleration(start, history);
         Ok((1..=steps)
             .map(|k| (start.v_mps + a * k as f64 * dt_s).max(0.0))
@@ -222,7 +222,7 @@ impl PerfectFollower {
         steps: usize,
         dt_s: f64,
     ) -> Result<(Vec<f64>, Vec<f64>), EdmError> {
-        check(start, steps, dt_s)?;
+        validate_request(start, steps, dt_s)?;
         let mut r = AdvisoryRef::new(ctx.advisory);
         let (mut x, mut v) = (start.x_m, start.v_mps);
         let mut xs = Vec::with_capacity(steps);
