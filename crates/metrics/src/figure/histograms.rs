@@ -122,7 +122,7 @@ pub fn parameter_distributions(
         });
     }
     for p in params {
-        p.check()?;
+        p.validate()?;
     }
     render(title, size, &ParameterFigure { params, bins })
 }
@@ -205,7 +205,7 @@ pub fn histogram_comparison(
         return Err(MetricsError::empty("samples"));
     }
     for s in samples {
-        s.check()?;
+        s.validate()?;
     }
     render(
         title,

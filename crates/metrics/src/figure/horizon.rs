@@ -109,7 +109,7 @@ pub fn horizon_rmse_figure(
         });
     }
     for s in models {
-        s.check()?;
+        s.validate()?;
         if s.values.len() != first.values.len() {
             return Err(MetricsError::lengths(
                 format!("steps of '{}' vs '{}'", s.name, first.name),

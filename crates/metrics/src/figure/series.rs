@@ -81,7 +81,7 @@ impl<'a> RunSeries<'a> {
         }
     }
 
-    pub(crate) fn check(&self) -> Result<(), MetricsError> {
+    pub(crate) fn validate(&self) -> Result<(), MetricsError> {
         check_xy("speed", self.t_s, self.v_mps)?;
         check_xy("advisory", self.t_s, self.v_ref_mps)?;
         check_xy("tracking error", self.t_s, self.err_mps)?;
@@ -120,7 +120,7 @@ impl<'a> Trajectory<'a> {
         }
     }
 
-    pub(crate) fn check(&self) -> Result<(), MetricsError> {
+    pub(crate) fn validate(&self) -> Result<(), MetricsError> {
         check_xy(&format!("speed of '{}'", self.name), self.t_s, self.v_mps)?;
         check_xy(
             &format!("tracking error of '{}'", self.name),
@@ -145,7 +145,7 @@ impl<'a> Sample<'a> {
         Self { name, values }
     }
 
-    pub(crate) fn check(&self) -> Result<(), MetricsError> {
+    pub(crate) fn validate(&self) -> Result<(), MetricsError> {
         check_sample(&format!("sample '{}'", self.name), self.values)
     }
 }
@@ -162,7 +162,7 @@ pub struct Parameter<'a> {
 }
 
 impl Parameter<'_> {
-    pub(crate) fn check(&self) -> Result<(), MetricsError> {
+    pub(crate) fn validate(&self) -> Result<(), MetricsError> {
         check_sample(&format!("parameter '{}'", self.name), self.values)
     }
 }

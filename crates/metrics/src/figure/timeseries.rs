@@ -126,7 +126,7 @@ pub fn run_figure(
     run: &RunSeries<'_>,
     size: FigureSize,
 ) -> Result<Figure, MetricsError> {
-    run.check()?;
+    run.validate()?;
     render(title, size, &RunFigure(run))
 }
 
@@ -283,9 +283,9 @@ pub fn prediction_figure(
     predictions: &[Trajectory<'_>],
     size: FigureSize,
 ) -> Result<Figure, MetricsError> {
-    data.check()?;
+    data.validate()?;
     for p in predictions {
-        p.check()?;
+        p.validate()?;
     }
     if let Some(a) = advisory {
         check_xy("advisory", a.x, a.y)?;
