@@ -86,7 +86,7 @@ fn heavy_dependencies_stay_in_their_crate() {
     let mut bad = Vec::new();
     for m in &ws.members {
         for d in ws.deps(m) {
-            if let Some(owner) = heavy_owner_of_package(&d.package)
+            if let Some(owner) = heavy_owner(&d.package)
                 && owner != m.name
             {
                 bad.push(format!(
@@ -104,8 +104,8 @@ fn heavy_dependencies_stay_in_their_crate() {
         let krate = ws.owner_of(&f);
         let Some(text) = read(&f) else { continue };
         let code = code_only(&text);
-        for (line, ident) in crate_paths(&code, |i| heavy_owner_of_ident(i).is_some()) {
-            let owner = heavy_owner_of_ident(&ident).expect("filtered above");
+        for (line, ident) in crate_paths(&code, |i| heavy_owner(i).is_some()) {
+            let owner = heavy_owner(&ident).expect("filtered above");
             if owner != krate {
                 bad.push(format!(
                     "{}:{line}: `{ident}` in `{krate}`; only `{owner}` may use it",
@@ -537,8 +537,9 @@ const HEAVY: [(&str, &str); 3] = [
     ("plotters", "metrics"),
 ];
 
-/// The crate allowed to depend on `package` (`polars`, `candle-core`, …), if it is heavy.
-fn heavy_owner_of_package(package: &str) -> Option<&'static str> {
+/// The crate allowed to depend on `package` (`polars`, `candle-core`, …) or to name it in code
+/// (`polars`, `candle_nn`, …), if it is heavy.
+fn heavy_owner(package: &str) -> Option<&'static str> {
     HEAVY.iter().find_map(|&(family, owner)| {
         let hit = package == family
             || package
@@ -546,11 +547,6 @@ fn heavy_owner_of_package(package: &str) -> Option<&'static str> {
                 .is_some_and(|r| r.starts_with('-') || r.starts_with('_'));
         hit.then_some(owner)
     })
-}
-
-/// The crate allowed to name `ident` (`polars`, `candle_nn`, …) as a path root, if heavy.
-fn heavy_owner_of_ident(ident: &str) -> Option<&'static str> {
-    heavy_owner_of_package(ident)
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -1344,9 +1340,9 @@ fn source_patterns_are_found() {
         ]
     );
     assert_eq!(debug_macros(&code), [(2, "todo".into()), (5, "dbg".into())]);
-    assert_eq!(heavy_owner_of_package("candle-nn"), Some("lstmed"));
-    assert_eq!(heavy_owner_of_ident("polars_core"), Some("dataset"));
-    assert_eq!(heavy_owner_of_package("polarsx"), None);
+    assert_eq!(heavy_owner("candle-nn"), Some("lstmed"));
+    assert_eq!(heavy_owner("polars_core"), Some("dataset"));
+    assert_eq!(heavy_owner("polarsx"), None);
 
     let checks = code_only(
         "pub fn check(&self) -> Result<(), E> {}\nfn check(&self)\n  -> io::Result< () > {}\n\
