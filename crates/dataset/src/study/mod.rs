@@ -21,7 +21,7 @@ use rand_chacha::ChaCha8Rng;
 use traces::{Advisory, Route, Run};
 
 pub use config::{Dist, Population, PopulationRaw, StudyConfig, StudyConfigRaw, TraitSpec};
-pub use driver::{DriveSetup, DriverTraits, drive};
+pub use driver::{CheckedTraits, DriveSetup, DriverTraits, drive};
 pub use outliers::{Fault, OutlierRules, OutlierRulesRaw, Planted, RemovalReason, Removed};
 pub use reference::{ReferenceShape, reference_advisories, reference_advisory};
 
