@@ -9,6 +9,16 @@ use dataset::ReadOptions;
 use dataset::study::{Study, StudyConfigRaw};
 use traces::{Advisory, Route};
 
+
+/// Study commands.
+#[derive(Debug, Subcommand)]
+pub enum StudyCmd {
+    /// Generate the virtual study: DIR/study.parquet (or .csv), DIR/route.toml, DIR/advisories/.
+    Generate(GenerateArgs),
+    /// Realism statistics of a trace file (cruise acceleration spread, sign changes, tracking).
+    Stats(StatsArgs),
+}
+
 /// Arguments of `study generate`.
 #[derive(Debug, Args)]
 pub struct GenerateArgs {
