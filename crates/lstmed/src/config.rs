@@ -229,27 +229,58 @@ impl LstmedConfigRaw {
     }
 }
 
-/// A checked configuration. Read its fields through [`std::ops::Deref`] (`cfg.n_e`).
-/// The default is the default raw configuration, which is valid.
+/// A checked configuration: only [`LstmedConfigRaw::check`] makes one, so it cannot be edited
+/// into an invalid state. The accessors read the fields that fix the network and its data;
+/// training hyperparameters are read from [`LstmedConfig::raw`]. The default is the default raw
+/// configuration, which is valid.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct LstmedConfig(LstmedConfigRaw);
 
 impl LstmedConfig {
-    /// The raw form, for writing back to a file or editing and checking again.
+    /// The raw form, for reading any field, writing back to a file, or editing and checking
+    /// again.
     pub fn raw(&self) -> &LstmedConfigRaw {
         &self.0
     }
 
+    /// Encoder units N_E.
+    pub fn n_e(&self) -> usize {
+        self.0.n_e
+    }
+
+    /// Decoder units N_D.
+    pub fn n_d(&self) -> usize {
+        self.0.n_d
+    }
+
+    /// Stacked LSTM layers in the encoder and in the decoder.
+    pub fn layers(&self) -> usize {
+        self.0.layers
+    }
+
+    /// History samples read by the encoder.
+    pub fn history(&self) -> usize {
+        self.0.history
+    }
+
+    /// Horizon samples predicted.
+    pub fn horizon(&self) -> usize {
+        self.0.horizon
+    }
+
+    /// Whether the decoder reads the advisory and light phase of each horizon step.
+    pub fn decoder_known(&self) -> bool {
+        self.0.decoder_known
+    }
+
+    /// Sample step of the windows, s (the model rate).
+    pub fn sample_step_s(&self) -> f64 {
+        self.0.sample_step_s
+    }
+
     /// Inputs of the decoder's first layer: the previous (speed, error), plus the advisory and
-    /// phase of the step when [`LstmedConfigRaw::decoder_known`] is set.
+    /// phase of the step when [`LstmedConfig::decoder_known`] is set.
     pub fn decoder_inputs(&self) -> usize {
         if self.0.decoder_known { 4 } else { 2 }
-    }
-}
-
-impl std::ops::Deref for LstmedConfig {
-    type Target = LstmedConfigRaw;
-    fn deref(&self) -> &LstmedConfigRaw {
-        &self.0
     }
 }

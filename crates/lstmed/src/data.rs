@@ -31,17 +31,17 @@ impl Windows {
     pub fn from_set(set: &WindowSet, cfg: &LstmedConfig) -> Result<Self> {
         let n = set.len();
         let (h_set, hz) = (set.spec.history, set.spec.horizon);
-        if hz != cfg.horizon {
+        if hz != cfg.horizon() {
             return Err(LstmedError::WindowMismatch {
                 what: "horizon",
-                expected: cfg.horizon,
+                expected: cfg.horizon(),
                 found: hz,
             });
         }
-        if h_set < cfg.history {
+        if h_set < cfg.history() {
             return Err(LstmedError::WindowMismatch {
                 what: "history (at least)",
-                expected: cfg.history,
+                expected: cfg.history(),
                 found: h_set,
             });
         }
@@ -61,7 +61,7 @@ impl Windows {
                 return Err(LstmedError::Data(format!("`{what}`[{i}] is not finite")));
             }
         }
-        let skip = (h_set - cfg.history) * N_INPUTS;
+        let skip = (h_set - cfg.history()) * N_INPUTS;
         let x = if skip == 0 {
             set.x.clone()
         } else {
@@ -72,14 +72,14 @@ impl Windows {
         };
         Ok(Self {
             n,
-            history: cfg.history,
+            history: cfg.history(),
             horizon: hz,
             x,
             y: set.y.clone(),
             known: set.known.clone(),
             runs: set.origin.iter().map(|o| o.run).collect(),
             spec: WindowSpec {
-                history: cfg.history,
+                history: cfg.history(),
                 ..set.spec
             },
         })
@@ -89,15 +89,15 @@ impl Windows {
     pub fn empty(cfg: &LstmedConfig) -> Self {
         Self {
             n: 0,
-            history: cfg.history,
-            horizon: cfg.horizon,
+            history: cfg.history(),
+            horizon: cfg.horizon(),
             x: Vec::new(),
             y: Vec::new(),
             known: Vec::new(),
             runs: Vec::new(),
             spec: WindowSpec {
-                history: cfg.history,
-                horizon: cfg.horizon,
+                history: cfg.history(),
+                horizon: cfg.horizon(),
                 ..WindowSpec::default()
             },
         }

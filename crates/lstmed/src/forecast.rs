@@ -24,7 +24,7 @@ pub struct Forecast {
 }
 
 fn check_step(model: &Lstmed, dt_s: f64) -> Result<()> {
-    let m = model.config().sample_step_s;
+    let m = model.config().sample_step_s();
     if (dt_s - m).abs() > STEP_TOLERANCE * m {
         return Err(LstmedError::StepMismatch {
             expected_s: m,
@@ -174,7 +174,7 @@ pub fn rollout(
     let mut window = vec![0.0f32; h * N_INPUTS];
     let mut known = vec![
         0.0f32;
-        if model.config().decoder_known {
+        if model.config().decoder_known() {
             p * N_KNOWN
         } else {
             0

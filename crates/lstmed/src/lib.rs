@@ -17,6 +17,8 @@
 
 #![warn(missing_docs)]
 
+mod atomic;
+mod checkpoint;
 mod config;
 mod data;
 mod error;
@@ -25,11 +27,15 @@ mod graph;
 pub mod io;
 pub mod kernels;
 mod model;
+mod model_file;
 pub mod ops;
+mod optim;
 pub mod params;
 mod plain;
+mod safetensors_io;
 pub mod sweep;
 pub mod train;
+mod train_log;
 
 pub use config::{LrSchedule, LstmedConfig, LstmedConfigRaw, TeacherForcing};
 pub use error::{LstmedError, Result};

@@ -36,17 +36,17 @@ impl Lstmed {
         weights: Weights,
     ) -> Result<Self> {
         spec.check()?;
-        if spec.history != cfg.history {
+        if spec.history != cfg.history() {
             return Err(LstmedError::WindowMismatch {
                 what: "history",
-                expected: cfg.history,
+                expected: cfg.history(),
                 found: spec.history,
             });
         }
-        if spec.horizon != cfg.horizon {
+        if spec.horizon != cfg.horizon() {
             return Err(LstmedError::WindowMismatch {
                 what: "horizon",
-                expected: cfg.horizon,
+                expected: cfg.horizon(),
                 found: spec.horizon,
             });
         }
@@ -109,8 +109,8 @@ impl Lstmed {
 
     /// Known values per window the decoder reads (`horizon·2`, or 0).
     fn known_len(&self) -> usize {
-        if self.cfg.decoder_known {
-            self.cfg.horizon * N_KNOWN
+        if self.cfg.decoder_known() {
+            self.cfg.horizon() * N_KNOWN
         } else {
             0
         }
@@ -119,20 +119,20 @@ impl Lstmed {
     /// Checks a batch of `n` windows: `x` `[n, history, 6]`, `known` `[n, horizon, 2]` (may
     /// be empty when the decoder takes no known channels).
     fn check_batch(&self, x: &[f32], known: &[f32], n: usize) -> Result<()> {
-        let xl = self.cfg.history * N_INPUTS;
+        let xl = self.cfg.history() * N_INPUTS;
         if x.len() != n * xl {
             return Err(LstmedError::Data(format!(
                 "{} input values for {n} windows of [{}, {N_INPUTS}]",
                 x.len(),
-                self.cfg.history
+                self.cfg.history()
             )));
         }
-        let kl = self.cfg.horizon * N_KNOWN;
+        let kl = self.cfg.horizon() * N_KNOWN;
         if !(known.len() == n * kl || (known.is_empty() && self.known_len() == 0)) {
             return Err(LstmedError::Data(format!(
                 "{} known values for {n} windows of [{}, {N_KNOWN}]",
                 known.len(),
-                self.cfg.horizon
+                self.cfg.horizon()
             )));
         }
         if let Some(i) = x.iter().chain(known).position(|v| !v.is_finite()) {
@@ -156,11 +156,11 @@ impl Lstmed {
     ) -> Result<Vec<f32>> {
         self.check_batch(x, known, n)?;
         let (xl, kl, yl) = (
-            self.cfg.history * N_INPUTS,
+            self.cfg.history() * N_INPUTS,
             self.known_len(),
-            self.cfg.horizon * N_OUTPUTS,
+            self.cfg.horizon() * N_OUTPUTS,
         );
-        let full_kl = self.cfg.horizon * N_KNOWN;
+        let full_kl = self.cfg.horizon() * N_KNOWN;
         let mut out = vec![0.0; n * yl];
         for (i, o) in out.chunks_exact_mut(yl).enumerate() {
             let xi = &x[i * xl..(i + 1) * xl];
@@ -179,8 +179,11 @@ impl Lstmed {
     /// forward pass without dropout), in chunks of 1024 windows.
     pub fn predict_scaled_batch(&self, x: &[f32], known: &[f32], n: usize) -> Result<Vec<f32>> {
         self.check_batch(x, known, n)?;
-        let (xl, yl) = (self.cfg.history * N_INPUTS, self.cfg.horizon * N_OUTPUTS);
-        let kl = self.cfg.horizon * N_KNOWN;
+        let (xl, yl) = (
+            self.cfg.history() * N_INPUTS,
+            self.cfg.horizon() * N_OUTPUTS,
+        );
+        let kl = self.cfg.horizon() * N_KNOWN;
         let dev = Device::Cpu;
         let enc = Tensor::from_slice(&self.weights.encoder, self.weights.encoder.len(), &dev)?;
         let dec = Tensor::from_slice(&self.weights.decoder, self.weights.decoder.len(), &dev)?;
@@ -199,8 +202,8 @@ impl Lstmed {
                 known_c,
                 Vec::new(),
                 m,
-                self.cfg.history,
-                self.cfg.decoder_known,
+                self.cfg.history(),
+                self.cfg.decoder_known(),
             )?;
             let pred = forward(&self.arch, [&enc, &dec, &br], &batch, None)?;
             out.extend(pred.flatten_all()?.to_vec1::<f32>()?);

@@ -152,20 +152,25 @@ pub struct Architecture {
 impl Architecture {
     /// The geometry of `cfg`.
     pub fn new(cfg: &LstmedConfig) -> Self {
-        let encoder = StackLayout::new(N_INPUTS, cfg.n_e, cfg.layers, None);
-        let decoder = StackLayout::new(cfg.decoder_inputs(), cfg.n_d, cfg.layers, Some(N_OUTPUTS));
+        let encoder = StackLayout::new(N_INPUTS, cfg.n_e(), cfg.layers(), None);
+        let decoder = StackLayout::new(
+            cfg.decoder_inputs(),
+            cfg.n_d(),
+            cfg.layers(),
+            Some(N_OUTPUTS),
+        );
         let mut bridge = Vec::new();
         let mut off = 0;
-        if cfg.n_e != cfg.n_d {
-            let w = cfg.n_d * cfg.n_e;
-            for _ in 0..cfg.layers {
+        if cfg.n_e() != cfg.n_d() {
+            let w = cfg.n_d() * cfg.n_e();
+            for _ in 0..cfg.layers() {
                 let b = BridgeOffsets {
                     w_h: off,
                     b_h: off + w,
-                    w_c: off + w + cfg.n_d,
-                    b_c: off + 2 * w + cfg.n_d,
+                    w_c: off + w + cfg.n_d(),
+                    b_c: off + 2 * w + cfg.n_d(),
                 };
-                off = b.b_c + cfg.n_d;
+                off = b.b_c + cfg.n_d();
                 bridge.push(b);
             }
         }
@@ -174,8 +179,8 @@ impl Architecture {
             decoder,
             bridge,
             bridge_len: off,
-            history: cfg.history,
-            horizon: cfg.horizon,
+            history: cfg.history(),
+            horizon: cfg.horizon(),
         }
     }
 

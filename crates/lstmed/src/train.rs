@@ -1,13 +1,15 @@
 //! Training: mini-batch AdamW on the MSE in scaled units, a validation split by run, early
 //! stopping with the best weights restored, a learning-rate schedule, gradient-norm clipping,
-//! optional teacher forcing, a per-epoch observer and resumable checkpoints.
+//! optional teacher forcing, a per-epoch observer and resumable checkpoints. The optimiser is
+//! in `optim`, the checkpoint files in `checkpoint`, the log type in `train_log`.
 //!
 //! Randomness comes from ChaCha8 streams of the configured seed: stream 0 initialises, stream
-//! 1 splits, stream `16 + e` shuffles and draws dropout and teacher forcing in epoch `e`. So
-//! the same seed gives the same weights on the same machine, and a resumed run continues
-//! exactly as an uninterrupted one.
+//! 1 splits, stream `16 + e` shuffles and draws input noise, the shards' dropout seeds and
+//! teacher forcing in epoch `e`. So the same seed and thread count give bit-identical weights
+//! on the same machine, and a resumed run continues exactly as an uninterrupted one. Another
+//! thread count splits batches into other shards, whose dropout streams differ: a different
+//! (equally valid) run (`docs/lstmed.md`, "Determinism").
 
-use std::collections::HashMap;
 use std::ops::ControlFlow;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -16,17 +18,19 @@ use candle_core::{Device, Tensor, Var};
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use serde::{Deserialize, Serialize};
-use traces::learn::{MinMaxScaler, WindowSet, WindowSpec};
+use traces::learn::{MinMaxScaler, WindowSet};
 
+use crate::checkpoint::{self, Best, Progress, RunId};
+use crate::config::LstmedConfig;
 use crate::data::{Fnv, Windows};
 use crate::graph::{Batch, TrainMode, forward, mse};
-use crate::io::{
-    FORMAT_VERSION, atomic_write, named_tensors, parse_safetensors, read, to_safetensors,
-    weights_from,
-};
+use crate::model::Lstmed;
+use crate::optim::{AdamW, clip};
 use crate::params::{Architecture, Weights};
-use crate::{Lstmed, LstmedConfig, LstmedConfigRaw, LstmedError, Result};
+use crate::{LstmedError, Result};
+
+pub use crate::checkpoint::{CHECKPOINT_JSON, CHECKPOINT_TENSORS};
+pub use crate::train_log::EpochStats;
 
 const STREAM_INIT: u64 = 0;
 const STREAM_SPLIT: u64 = 1;
@@ -34,31 +38,11 @@ const STREAM_EPOCH: u64 = 16;
 /// Windows per candle call when computing the validation loss.
 const EVAL_CHUNK: usize = 1024;
 
-/// Checkpoint file names inside the checkpoint directory.
-pub const CHECKPOINT_JSON: &str = "checkpoint.json";
-/// Checkpoint tensors.
-pub const CHECKPOINT_TENSORS: &str = "checkpoint.safetensors";
-
 /// The seeded random stream `stream` of `seed`.
 pub fn stream_rng(seed: u64, stream: u64) -> ChaCha8Rng {
     let mut r = ChaCha8Rng::seed_from_u64(seed);
     r.set_stream(stream);
     r
-}
-
-/// What one epoch did.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct EpochStats {
-    /// Epoch, from 0.
-    pub epoch: usize,
-    /// Mean training MSE over the epoch's batches (scaled units, with dropout).
-    pub train_loss: f64,
-    /// Validation MSE after the epoch (scaled units), if there is a validation set.
-    pub val_loss: Option<f64>,
-    /// Wall time of the epoch, s.
-    pub seconds: f64,
-    /// Learning rate used.
-    pub lr: f64,
 }
 
 /// Why training ended.
@@ -103,76 +87,6 @@ pub struct TrainOptions {
 /// Called after every epoch; return `ControlFlow::Break(())` to stop training (the model so
 /// far is returned and the checkpoint is consistent).
 pub type Observer<'a> = &'a mut dyn FnMut(&EpochStats) -> ControlFlow<()>;
-
-/// AdamW with decoupled weight decay, PyTorch's formula: `θ ← θ(1 − lr·λ)`, then the Adam
-/// step with bias-corrected moments.
-#[derive(Debug, Clone)]
-struct AdamW {
-    step: u64,
-    m: Weights,
-    v: Weights,
-    weight_decay: f64,
-}
-
-const BETA1: f64 = 0.9;
-const BETA2: f64 = 0.999;
-const EPS: f64 = 1e-8;
-
-impl AdamW {
-    fn new(arch: &Architecture, weight_decay: f64) -> Self {
-        Self {
-            step: 0,
-            m: Weights::zeros(arch),
-            v: Weights::zeros(arch),
-            weight_decay,
-        }
-    }
-
-    fn update(&mut self, w: &mut Weights, g: &Weights, lr: f64) {
-        self.step += 1;
-        let t = i32::try_from(self.step).unwrap_or(i32::MAX);
-        let bc1 = 1.0 - BETA1.powi(t);
-        let bc2 = 1.0 - BETA2.powi(t);
-        let decay = (1.0 - lr * self.weight_decay) as f32;
-        let step = (lr / bc1) as f32;
-        let inv_sqrt_bc2 = (1.0 / bc2.sqrt()) as f32;
-        let (b1, b2, eps) = (BETA1 as f32, BETA2 as f32, EPS as f32);
-        for (((p, g), m), v) in w
-            .vectors_mut()
-            .into_iter()
-            .zip(g.vectors())
-            .zip(self.m.vectors_mut())
-            .zip(self.v.vectors_mut())
-        {
-            for (((p, &g), m), v) in p.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
-                *m = b1 * *m + (1.0 - b1) * g;
-                *v = b2 * *v + (1.0 - b2) * g * g;
-                *p = *p * decay - step * *m / (v.sqrt() * inv_sqrt_bc2 + eps);
-            }
-        }
-    }
-}
-
-/// Scales `g` so that its global L2 norm is at most `max` (PyTorch's `clip_grad_norm_`).
-/// Returns the norm before clipping.
-fn clip(g: &mut Weights, max: Option<f64>) -> f64 {
-    let norm = g
-        .vectors()
-        .iter()
-        .flat_map(|v| v.iter())
-        .map(|&x| f64::from(x) * f64::from(x))
-        .sum::<f64>()
-        .sqrt();
-    if let Some(max) = max
-        && norm > max
-    {
-        let s = (max / (norm + 1e-6)) as f32;
-        for v in g.vectors_mut() {
-            v.iter_mut().for_each(|x| *x *= s);
-        }
-    }
-    norm
-}
 
 /// Mean squared error of the model with `weights` over `w` (scaled units).
 fn eval_mse(arch: &Architecture, weights: &Weights, w: &Windows, use_known: bool) -> Result<f64> {
@@ -288,29 +202,16 @@ fn shard_grads(
     Ok((f64::from(loss.to_scalar::<f32>()?), g))
 }
 
-#[derive(Debug, Clone)]
-struct Best {
-    val: f64,
-    epoch: usize,
-    weights: Weights,
-}
-
-/// `checkpoint.json`.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct CheckpointFile {
-    format_version: u32,
-    config: LstmedConfigRaw,
-    window: WindowSpec,
-    scaler: MinMaxScaler,
-    epochs_done: usize,
-    adam_step: u64,
-    best: Option<(f64, usize)>,
-    since_best: usize,
-    log: Vec<EpochStats>,
-    data_fnv1a64: String,
-    val_runs: Vec<usize>,
-    tensors_fnv1a64: String,
+/// A run's starting point: weights initialised from the seed, a fresh optimiser.
+fn fresh_progress(arch: &Architecture, seed: u64, weight_decay: f64) -> Progress {
+    Progress {
+        weights: Weights::init(arch, &mut stream_rng(seed, STREAM_INIT)),
+        adam: AdamW::new(arch, weight_decay),
+        best: None,
+        epochs_done: 0,
+        since_best: 0,
+        log: Vec::new(),
+    }
 }
 
 /// Everything a training run carries between epochs.
@@ -323,12 +224,7 @@ struct Session {
     val: Option<Windows>,
     val_runs: Vec<usize>,
     fingerprint: String,
-    weights: Weights,
-    adam: AdamW,
-    epochs_done: usize,
-    best: Option<Best>,
-    since_best: usize,
-    log: Vec<EpochStats>,
+    state: Progress,
 }
 
 impl Session {
@@ -339,6 +235,7 @@ impl Session {
         data: &WindowSet,
         val: Option<&WindowSet>,
     ) -> Result<Self> {
+        let c = cfg.raw();
         let all = Windows::from_set(data, cfg)?;
         let mut digest = Fnv::new();
         digest.write(&all.fingerprint().to_le_bytes());
@@ -349,7 +246,7 @@ impl Session {
                 (all, (vw.n > 0).then_some(vw), Vec::new())
             }
             None => {
-                let (ti, vi, vr) = split_by_run(&all.runs, cfg.val_fraction, cfg.seed)?;
+                let (ti, vi, vr) = split_by_run(&all.runs, c.val_fraction, c.seed)?;
                 let val = (!vi.is_empty()).then(|| subset(&all, &vi));
                 (subset(&all, &ti), val, vr)
             }
@@ -358,21 +255,16 @@ impl Session {
             return Err(LstmedError::Data("no training windows".into()));
         }
         let arch = Architecture::new(cfg);
-        let weights = Weights::init(&arch, &mut stream_rng(cfg.seed, STREAM_INIT));
+        let state = fresh_progress(&arch, c.seed, c.weight_decay);
         Ok(Self {
             cfg: cfg.clone(),
-            adam: AdamW::new(&arch, cfg.weight_decay),
             arch,
             scaler: scaler.clone(),
             train,
             val,
             val_runs,
             fingerprint: format!("{:016x}", digest.finish()),
-            weights,
-            epochs_done: 0,
-            best: None,
-            since_best: 0,
-            log: Vec::new(),
+            state,
         })
     }
 
@@ -384,7 +276,7 @@ impl Session {
         let run = |(b, &seed): (&Batch, &u64)| {
             shard_grads(
                 &self.arch,
-                &self.weights,
+                &self.state.weights,
                 b,
                 mode,
                 &mut ChaCha8Rng::seed_from_u64(seed),
@@ -411,24 +303,25 @@ impl Session {
                 }
             }
         }
-        clip(&mut g, self.cfg.clip_norm);
-        self.adam.update(&mut self.weights, &g, lr);
+        clip(&mut g, self.cfg.raw().clip_norm);
+        self.state.adam.update(&mut self.state.weights, &g, lr);
         Ok(loss)
     }
 
     /// The windows at `idx` as `threads` shards of (nearly) equal size, with a dropout seed
     /// for each drawn from `rng`.
     fn shards(&self, idx: &[usize], rng: &mut ChaCha8Rng) -> Result<(Vec<Batch>, Vec<u64>)> {
-        let k = self.cfg.threads.min(idx.len()).max(1);
+        let c = self.cfg.raw();
+        let k = c.threads.min(idx.len()).max(1);
         let size = idx.len().div_ceil(k);
-        let sigma = self.cfg.input_noise;
+        let sigma = c.input_noise;
         let mut batches = Vec::with_capacity(k);
-        for c in idx.chunks(size) {
+        for chunk in idx.chunks(size) {
             // No draw at all without noise, so that the epoch's random stream is unchanged.
             let noise = (sigma > 0.0).then_some(&mut *rng as &mut dyn rand::RngCore);
             batches.push(
                 self.train
-                    .batch_with_noise(c, self.cfg.decoder_known, sigma, noise)?,
+                    .batch_with_noise(chunk, c.decoder_known, sigma, noise)?,
             );
         }
         let seeds = batches.iter().map(|_| rng.random::<u64>()).collect();
@@ -437,7 +330,7 @@ impl Session {
 
     /// Runs epoch `e`; returns (train loss, validation loss, learning rate).
     fn epoch(&mut self, e: usize) -> Result<(f64, Option<f64>, f64)> {
-        let cfg = self.cfg.clone();
+        let cfg = self.cfg.raw().clone();
         let lr = cfg.lr_schedule.rate(cfg.lr, e, cfg.epochs);
         let mut rng = stream_rng(cfg.seed, STREAM_EPOCH + e as u64);
         let mut order: Vec<usize> = (0..self.train.n).collect();
@@ -460,23 +353,31 @@ impl Session {
             count += chunk.len();
         }
         let val = match &self.val {
-            Some(v) => Some(eval_mse(&self.arch, &self.weights, v, cfg.decoder_known)?),
+            Some(v) => Some(eval_mse(
+                &self.arch,
+                &self.state.weights,
+                v,
+                cfg.decoder_known,
+            )?),
             None => None,
         };
         Ok((sum / count.max(1) as f64, val, lr))
     }
 
     fn run(mut self, opts: &TrainOptions, observer: Observer<'_>) -> Result<Trained> {
+        let (threads, epochs, patience) = {
+            let c = self.cfg.raw();
+            (c.threads, c.epochs, c.patience)
+        };
         let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(self.cfg.threads)
+            .num_threads(threads)
             .build()?;
         let mut stop = StopReason::Completed;
-        let patience = self.cfg.patience;
-        if patience > 0 && self.val.is_some() && self.since_best >= patience {
+        if patience > 0 && self.val.is_some() && self.state.since_best >= patience {
             stop = StopReason::EarlyStopping;
         }
-        while stop == StopReason::Completed && self.epochs_done < self.cfg.epochs {
-            let e = self.epochs_done;
+        while stop == StopReason::Completed && self.state.epochs_done < epochs {
+            let e = self.state.epochs_done;
             let t0 = Instant::now();
             let (train_loss, val_loss, lr) = pool.install(|| self.epoch(e))?;
             if !(train_loss.is_finite() && val_loss.is_none_or(f64::is_finite)) {
@@ -485,16 +386,17 @@ impl Session {
                      loss {val_loss:?}); lower lr or enable clip_norm"
                 )));
             }
+            let st = &mut self.state;
             if let Some(v) = val_loss {
-                if self.best.as_ref().is_none_or(|b| v < b.val) {
-                    self.best = Some(Best {
+                if st.best.as_ref().is_none_or(|b| v < b.val) {
+                    st.best = Some(Best {
                         val: v,
                         epoch: e,
-                        weights: self.weights.clone(),
+                        weights: st.weights.clone(),
                     });
-                    self.since_best = 0;
+                    st.since_best = 0;
                 } else {
-                    self.since_best += 1;
+                    st.since_best += 1;
                 }
             }
             let stats = EpochStats {
@@ -504,121 +406,52 @@ impl Session {
                 seconds: t0.elapsed().as_secs_f64(),
                 lr,
             };
-            self.log.push(stats.clone());
-            self.epochs_done = e + 1;
+            st.log.push(stats.clone());
+            st.epochs_done = e + 1;
             if let Some(dir) = &opts.checkpoint_dir {
-                self.write_checkpoint(dir)?;
+                checkpoint::write(dir, &self.run_id(), &self.arch, &self.state)?;
             }
             if observer(&stats).is_break() {
                 stop = StopReason::Observer;
-            } else if patience > 0 && val_loss.is_some() && self.since_best >= patience {
+            } else if patience > 0 && val_loss.is_some() && self.state.since_best >= patience {
                 stop = StopReason::EarlyStopping;
             }
         }
-        let (weights, best_epoch) = match self.best {
+        let (weights, best_epoch) = match self.state.best {
             Some(b) => (b.weights, Some(b.epoch)),
-            None => (self.weights, None),
+            None => (self.state.weights, None),
         };
         let spec = self.train.spec;
         Ok(Trained {
             model: Lstmed::new(self.cfg, spec, self.scaler, weights)?,
-            log: self.log,
+            log: self.state.log,
             best_epoch,
             stop,
         })
     }
 
-    fn write_checkpoint(&self, dir: &Path) -> Result<()> {
-        let mut tensors = named_tensors(&self.arch, &self.weights, "weights.");
-        tensors.extend(named_tensors(&self.arch, &self.adam.m, "adam_m."));
-        tensors.extend(named_tensors(&self.arch, &self.adam.v, "adam_v."));
-        if let Some(b) = &self.best {
-            tensors.extend(named_tensors(&self.arch, &b.weights, "best."));
-        }
-        let bytes = to_safetensors(&tensors, HashMap::new())?;
-        let file = CheckpointFile {
-            format_version: FORMAT_VERSION,
-            config: self.cfg.raw().clone(),
+    /// What the checkpoint records to recognise this run's data on resume.
+    fn run_id(&self) -> RunId {
+        RunId {
+            cfg: self.cfg.clone(),
             window: self.train.spec,
             scaler: self.scaler.clone(),
-            epochs_done: self.epochs_done,
-            adam_step: self.adam.step,
-            best: self.best.as_ref().map(|b| (b.val, b.epoch)),
-            since_best: self.since_best,
-            log: self.log.clone(),
             data_fnv1a64: self.fingerprint.clone(),
             val_runs: self.val_runs.clone(),
-            tensors_fnv1a64: Fnv::hex(&bytes),
-        };
-        let path = dir.join(CHECKPOINT_JSON);
-        let json = serde_json::to_vec_pretty(&file).map_err(|source| LstmedError::Json {
-            path: path.clone(),
-            source,
-        })?;
-        atomic_write(&dir.join(CHECKPOINT_TENSORS), &bytes)?;
-        atomic_write(&path, &json)
+        }
     }
 
+    /// The run checkpointed in `dir`, with the data it was trained on (checked by digest).
     fn restore(dir: &Path, data: &WindowSet, val: Option<&WindowSet>) -> Result<Self> {
-        let path = dir.join(CHECKPOINT_JSON);
-        let text = read(&path)?;
-        let file: CheckpointFile =
-            serde_json::from_slice(&text).map_err(|source| LstmedError::Json {
-                path: path.clone(),
-                source,
-            })?;
-        if file.format_version != FORMAT_VERSION {
-            return Err(LstmedError::FormatVersion {
-                path,
-                found: file.format_version,
-                supported: FORMAT_VERSION,
+        let (run, state) = checkpoint::read_dir(dir)?;
+        let mut s = Self::new(&run.cfg, &run.scaler, data, val)?;
+        if s.fingerprint != run.data_fnv1a64 || s.val_runs != run.val_runs {
+            return Err(LstmedError::Checkpoint {
+                path: dir.to_path_buf(),
+                reason: "the training data differ from those the checkpoint was trained on".into(),
             });
         }
-        let cfg = file.config.check()?;
-        let mut s = Self::new(&cfg, &file.scaler, data, val)?;
-        let mismatch = |reason: String| LstmedError::Checkpoint {
-            path: dir.to_path_buf(),
-            reason,
-        };
-        if s.fingerprint != file.data_fnv1a64 || s.val_runs != file.val_runs {
-            return Err(mismatch(
-                "the training data differ from those the checkpoint was trained on".into(),
-            ));
-        }
-        if file.log.len() != file.epochs_done || file.epochs_done > cfg.epochs {
-            return Err(mismatch(format!(
-                "{} log entries for {} epochs done (of {})",
-                file.log.len(),
-                file.epochs_done,
-                cfg.epochs
-            )));
-        }
-        let t_path = dir.join(CHECKPOINT_TENSORS);
-        let bytes = read(&t_path)?;
-        let st = parse_safetensors(&bytes, &t_path)?;
-        let digest = Fnv::hex(&bytes);
-        if digest != file.tensors_fnv1a64 {
-            return Err(LstmedError::Checksum {
-                path: t_path,
-                expected: file.tensors_fnv1a64,
-                found: digest,
-            });
-        }
-        s.weights = weights_from(&st, &t_path, &s.arch, "weights.", false)?;
-        s.adam.m = weights_from(&st, &t_path, &s.arch, "adam_m.", false)?;
-        s.adam.v = weights_from(&st, &t_path, &s.arch, "adam_v.", false)?;
-        s.adam.step = file.adam_step;
-        s.best = match file.best {
-            Some((v, e)) => Some(Best {
-                val: v,
-                epoch: e,
-                weights: weights_from(&st, &t_path, &s.arch, "best.", false)?,
-            }),
-            None => None,
-        };
-        s.epochs_done = file.epochs_done;
-        s.since_best = file.since_best;
-        s.log = file.log;
+        s.state = state;
         Ok(s)
     }
 }
@@ -673,25 +506,25 @@ pub fn resume(
 /// `cfg.threads` threads) on synthetic data, for benchmarks: the returned closure runs a full
 /// forward pass, backward pass and AdamW update per call.
 pub fn bench_step(cfg: &LstmedConfig, seed: u64) -> Result<impl FnMut() -> Result<f64> + use<>> {
+    let c = cfg.raw();
     let arch = Architecture::new(cfg);
     let mut rng = stream_rng(seed, 99);
-    let n = cfg.batch;
+    let n = c.batch;
     let mut w = Windows::empty(cfg);
     w.n = n;
-    w.x = (0..n * cfg.history * 6)
+    w.x = (0..n * c.history * 6)
         .map(|_| rng.random_range(0.0..1.0))
         .collect();
-    w.y = (0..n * cfg.horizon * 2)
+    w.y = (0..n * c.horizon * 2)
         .map(|_| rng.random_range(0.0..1.0))
         .collect();
-    w.known = (0..n * cfg.horizon * 2)
+    w.known = (0..n * c.horizon * 2)
         .map(|_| rng.random_range(0.0..1.0))
         .collect();
     w.runs = vec![0; n];
     let mut s = Session {
         cfg: cfg.clone(),
-        adam: AdamW::new(&arch, cfg.weight_decay),
-        weights: Weights::init(&arch, &mut stream_rng(seed, STREAM_INIT)),
+        state: fresh_progress(&arch, seed, c.weight_decay),
         arch,
         scaler: MinMaxScaler {
             min: [0.0; 6],
@@ -701,22 +534,18 @@ pub fn bench_step(cfg: &LstmedConfig, seed: u64) -> Result<impl FnMut() -> Resul
         val: None,
         val_runs: Vec::new(),
         fingerprint: String::new(),
-        epochs_done: 0,
-        best: None,
-        since_best: 0,
-        log: Vec::new(),
     };
     let idx: Vec<usize> = (0..n).collect();
     let (shards, seeds) = s.shards(&idx, &mut rng)?;
     let mode = TrainMode {
-        dropout: cfg.dropout,
+        dropout: c.dropout,
         forced: Vec::new(),
     };
-    let lr = cfg.lr;
-    let pool = if cfg.threads > 1 {
+    let lr = c.lr;
+    let pool = if c.threads > 1 {
         Some(
             rayon::ThreadPoolBuilder::new()
-                .num_threads(cfg.threads)
+                .num_threads(c.threads)
                 .build()?,
         )
     } else {

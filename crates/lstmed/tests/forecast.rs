@@ -70,17 +70,17 @@ fn rolling_forecast_matches_the_window_set() {
     let model = random_model(&cfg, 2);
     let run = synthetic_run(0, 40, 0.3, 0.0, 3);
     let fc = rolling_forecast(&model, &run).unwrap();
-    let span = cfg.history + cfg.horizon;
+    let span = cfg.history() + cfg.horizon();
     assert_eq!(fc.len(), run.len() - span + 1);
     let set = WindowSet::build(&[&run], common::spec()).unwrap();
     let y = model.predict_set(&set).unwrap();
     for (i, f) in fc.iter().enumerate() {
         assert_eq!(f.start, i);
-        assert_eq!(f.t_s, run.channels().t_s[i + cfg.history - 1]);
-        assert_eq!(f.steps.len(), cfg.horizon);
+        assert_eq!(f.t_s, run.channels().t_s[i + cfg.history() - 1]);
+        assert_eq!(f.steps.len(), cfg.horizon());
         for (k, s) in f.steps.iter().enumerate() {
             for o in 0..N_OUTPUTS {
-                let want = f64::from(y[(i * cfg.horizon + k) * N_OUTPUTS + o]);
+                let want = f64::from(y[(i * cfg.horizon() + k) * N_OUTPUTS + o]);
                 assert!((s[o] - want).abs() < 1e-6, "window {i} step {k}");
             }
         }

@@ -45,10 +45,10 @@ fn default_config_is_valid_and_round_trips_through_json() {
     let raw = LstmedConfigRaw::default();
     let cfg = raw.check().unwrap();
     assert_eq!(
-        (cfg.n_e, cfg.n_d, cfg.history, cfg.horizon),
+        (cfg.n_e(), cfg.n_d(), cfg.history(), cfg.horizon()),
         (64, 64, 30, 5)
     );
-    assert!((cfg.dropout - 0.2).abs() < 1e-12);
+    assert!((cfg.raw().dropout - 0.2).abs() < 1e-12);
     let back: LstmedConfigRaw =
         serde_json::from_str(&serde_json::to_string(&raw).unwrap()).unwrap();
     assert_eq!(back, raw);
@@ -176,12 +176,12 @@ fn plain_rust_path_matches_candle_path() {
         let a = model.predict_batch(&x, &known, 9).unwrap();
         let b: Vec<f32> = (0..9)
             .flat_map(|w| {
-                let xw = &x[w * cfg.history * 6..(w + 1) * cfg.history * 6];
-                let kw = &known[w * cfg.horizon * 2..(w + 1) * cfg.horizon * 2];
+                let xw = &x[w * cfg.history() * 6..(w + 1) * cfg.history() * 6];
+                let kw = &known[w * cfg.horizon() * 2..(w + 1) * cfg.horizon() * 2];
                 model.predict(xw, kw).unwrap().into_iter().flatten()
             })
             .collect();
-        assert_eq!(a.len(), 9 * cfg.horizon * 2);
+        assert_eq!(a.len(), 9 * cfg.horizon() * 2);
         for (u, v) in a.iter().zip(&b) {
             // Raw units (m/s, up to ~20): 1e-5 relative to the output range.
             assert!(
@@ -292,6 +292,111 @@ fn save_load_round_trip_is_bit_exact() {
             .collect();
         assert_eq!(names.len(), 3, "{names:?}");
     }
+}
+
+/// Names of the entries of `dir`, sorted.
+fn entries(dir: &Path) -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    names
+}
+
+fn weight_bits(m: &Lstmed) -> Vec<Vec<u32>> {
+    m.weights()
+        .vectors()
+        .iter()
+        .map(|v| v.iter().map(|x| x.to_bits()).collect())
+        .collect()
+}
+
+#[test]
+fn save_over_an_existing_model_replaces_it_whole_and_keeps_other_entries() {
+    let parent = tempfile::tempdir().unwrap();
+    let dir = parent.path().join("model");
+    let old = saved(&dir, tiny_raw(), 1);
+    // Entries that are not model files (a checkpoint beside the model, notes) survive.
+    std::fs::create_dir(dir.join("checkpoint")).unwrap();
+    std::fs::write(dir.join("checkpoint").join("checkpoint.json"), b"{}").unwrap();
+    std::fs::write(dir.join("notes.txt"), b"kept").unwrap();
+    let other = LstmedConfigRaw {
+        n_e: 12,
+        decoder_known: true,
+        ..tiny_raw()
+    };
+    let new = random_model(&other.check().unwrap(), 2);
+    let log = [lstmed::EpochStats {
+        epoch: 0,
+        train_loss: 0.5,
+        val_loss: None,
+        seconds: 1.0,
+        lr: 1e-3,
+    }];
+    new.save(&dir, &log).unwrap();
+    let l = Lstmed::load(&dir).unwrap();
+    assert_eq!(weight_bits(&l), weight_bits(&new));
+    assert_ne!(weight_bits(&l), weight_bits(&old));
+    assert_eq!(l.config(), new.config());
+    assert_eq!(
+        std::fs::read_to_string(dir.join(LOG_FILE)).unwrap(),
+        lstmed::io::log_csv(&log)
+    );
+    assert_eq!(
+        entries(&dir),
+        [
+            "checkpoint",
+            CONFIG_FILE,
+            WEIGHTS_FILE,
+            "notes.txt",
+            LOG_FILE
+        ]
+    );
+    assert_eq!(std::fs::read(dir.join("notes.txt")).unwrap(), b"kept");
+    assert_eq!(
+        std::fs::read(dir.join("checkpoint").join("checkpoint.json")).unwrap(),
+        b"{}"
+    );
+    // No temporary or old copy left beside it.
+    assert_eq!(entries(parent.path()), ["model"]);
+}
+
+#[test]
+fn a_failed_save_returns_an_error_and_keeps_the_previous_model() {
+    let parent = tempfile::tempdir().unwrap();
+    let m = random_model(&tiny_raw().check().unwrap(), 3);
+    // The parent is a file.
+    let file = parent.path().join("file");
+    std::fs::write(&file, b"x").unwrap();
+    assert!(matches!(
+        m.save(&file.join("model"), &[]),
+        Err(LstmedError::Io { .. })
+    ));
+    // The target is a file.
+    assert!(matches!(m.save(&file, &[]), Err(LstmedError::Io { .. })));
+    assert_eq!(std::fs::read(&file).unwrap(), b"x");
+    // An existing model whose temporary sibling cannot be created (the name `.<name>.tmp-…`
+    // exceeds the 255-byte limit of a file name): the save fails before touching the model.
+    let long = parent.path().join("m".repeat(250));
+    let old = saved(&parent.path().join("short"), tiny_raw(), 4);
+    std::fs::rename(parent.path().join("short"), &long).unwrap();
+    let before: Vec<Vec<u8>> = [WEIGHTS_FILE, CONFIG_FILE, LOG_FILE]
+        .iter()
+        .map(|f| std::fs::read(long.join(f)).unwrap())
+        .collect();
+    assert!(matches!(m.save(&long, &[]), Err(LstmedError::Io { .. })));
+    let after: Vec<Vec<u8>> = [WEIGHTS_FILE, CONFIG_FILE, LOG_FILE]
+        .iter()
+        .map(|f| std::fs::read(long.join(f)).unwrap())
+        .collect();
+    assert_eq!(before, after);
+    assert_eq!(
+        weight_bits(&Lstmed::load(&long).unwrap()),
+        weight_bits(&old)
+    );
+    assert_eq!(entries(&long), [CONFIG_FILE, WEIGHTS_FILE, LOG_FILE]);
+    assert_eq!(entries(parent.path()), ["file".to_owned(), "m".repeat(250)]);
 }
 
 #[test]
@@ -536,10 +641,10 @@ proptest! {
     fn check_accepts_only_in_range(n_e in 0usize..2000, layers in 0usize..6, dropout in -0.5f64..1.5, lr in -1.0f64..2.0) {
         let raw = LstmedConfigRaw { n_e, layers, dropout, lr, ..LstmedConfigRaw::default() };
         if let Ok(c) = raw.check() {
-            prop_assert!((1..=1024).contains(&c.n_e));
-            prop_assert!((1..=4).contains(&c.layers));
-            prop_assert!((0.0..1.0).contains(&c.dropout));
-            prop_assert!(c.lr > 0.0 && c.lr <= 1.0);
+            prop_assert!((1..=1024).contains(&c.n_e()));
+            prop_assert!((1..=4).contains(&c.layers()));
+            prop_assert!((0.0..1.0).contains(&c.raw().dropout));
+            prop_assert!(c.raw().lr > 0.0 && c.raw().lr <= 1.0);
         }
     }
 }

@@ -1,4 +1,4 @@
-//! Training: determinism, learning a synthetic driver, the split by run, early stopping with
+//! Training: determinism (weights and file bytes), learning a synthetic driver, the split by run, early stopping with
 //! the best weights restored, teacher forcing, checkpoints and resume, the log, and the sweep.
 
 mod common;
@@ -7,6 +7,7 @@ use std::ops::ControlFlow;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 use common::{scaled_set, synthetic_runs, tiny_raw};
+use lstmed::io::{CONFIG_FILE, WEIGHTS_FILE};
 use lstmed::train::split_by_run;
 use lstmed::{
     EpochStats, LstmedConfigRaw, LstmedError, StopReason, SweepOptions, TrainOptions, grid, resume,
@@ -64,6 +65,7 @@ fn two_threads_split_the_batch_into_an_equivalent_step() {
     let raw = LstmedConfigRaw {
         epochs: 2,
         dropout: 0.0,
+        threads: 1,
         ..tiny_raw()
     };
     let one = train(
@@ -85,11 +87,84 @@ fn two_threads_split_the_batch_into_an_equivalent_step() {
         .zip(two.model.weights().vectors())
         .zip(again.model.weights().vectors())
     {
-        // Without dropout the shards' weighted gradients are the batch gradient, up to rounding.
+        // Without dropout the shards' weighted gradients are the batch gradient, up to rounding
+        // (measured: at most 2.3e-7 after 4 epochs, weights up to 0.6).
         for (x, y) in a.iter().zip(b.iter()) {
-            assert!((x - y).abs() < 1e-4, "{x} vs {y}");
+            assert!((x - y).abs() < 1e-5, "{x} vs {y}");
         }
         assert_eq!(bits(b), bits(c));
+    }
+    // ... but not to the bit: the sum is rounded in another order.
+    assert_ne!(
+        bits(&one.model.weights().encoder),
+        bits(&two.model.weights().encoder)
+    );
+    // With dropout each shard draws its masks from its own stream, so the thread count is part
+    // of the result: the same seed on 1 and 2 threads learns different weights.
+    let with_dropout = |threads| {
+        let cfg = LstmedConfigRaw {
+            dropout: 0.2,
+            threads,
+            ..raw.clone()
+        }
+        .check()
+        .unwrap();
+        train(&cfg, &scaler, &set, &TrainOptions::default(), &mut go).unwrap()
+    };
+    let (d1, d2) = (with_dropout(1), with_dropout(2));
+    let gap = d1
+        .model
+        .weights()
+        .encoder
+        .iter()
+        .zip(&d2.model.weights().encoder)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0f32, f32::max);
+    assert!(gap > 1e-3, "max weight gap {gap}");
+}
+
+#[test]
+fn same_seed_same_thread_count_gives_identical_model_files() {
+    let runs = synthetic_runs(6, 22);
+    let (set, scaler) = scaled_set(&runs);
+    for threads in [1, 2] {
+        // Every random draw in use: dropout, input noise, teacher forcing, the split.
+        let cfg = LstmedConfigRaw {
+            epochs: 3,
+            threads,
+            input_noise: 0.05,
+            teacher_forcing: lstmed::TeacherForcing {
+                initial: 0.5,
+                decay: 0.9,
+            },
+            ..tiny_raw()
+        }
+        .check()
+        .unwrap();
+        let files: Vec<Vec<Vec<u8>>> = (0..4)
+            .map(|_| {
+                let t = train(&cfg, &scaler, &set, &TrainOptions::default(), &mut go).unwrap();
+                let dir = tempfile::tempdir().unwrap();
+                t.save(dir.path()).unwrap();
+                [WEIGHTS_FILE, CONFIG_FILE]
+                    .iter()
+                    .map(|f| std::fs::read(dir.path().join(f)).unwrap())
+                    .collect()
+            })
+            .collect();
+        for other in &files[1..] {
+            assert_eq!(other, &files[0], "threads {threads}");
+        }
+        // The header's metadata is written in key order (safetensors alone writes it in a
+        // hash map's order, which differs from save to save).
+        let w = &files[0][0];
+        let n = usize::try_from(u64::from_le_bytes(w[..8].try_into().unwrap())).unwrap();
+        assert_eq!(n % 8, 0);
+        let header = std::str::from_utf8(&w[8..8 + n]).unwrap();
+        assert!(
+            header.starts_with(r#"{"__metadata__":{"format":"pt","lstmed_format_version":"1"},"#),
+            "{header}"
+        );
     }
 }
 

@@ -96,8 +96,8 @@ pub fn random_model(cfg: &LstmedConfig, seed: u64) -> Lstmed {
     let arch = Architecture::new(cfg);
     let w = Weights::init(&arch, &mut stream_rng(seed, 0));
     let spec = WindowSpec {
-        history: cfg.history,
-        horizon: cfg.horizon,
+        history: cfg.history(),
+        horizon: cfg.horizon(),
         ..spec()
     };
     let scaler = MinMaxScaler {
@@ -112,10 +112,10 @@ pub fn raw_windows(cfg: &LstmedConfig, n: usize, seed: u64) -> (Vec<f32>, Vec<f3
     let mut rng = stream_rng(seed, 7);
     let lo = [0.0f32, -3.0, 0.0, 0.0, 0.0, -10.0];
     let hi = [20.0f32, 3.0, 500.0, 20.0, 3.0, 10.0];
-    let x = (0..n * cfg.history * 6)
+    let x = (0..n * cfg.history() * 6)
         .map(|i| rng.random_range(lo[i % 6]..hi[i % 6]))
         .collect();
-    let known = (0..n * cfg.horizon * 2)
+    let known = (0..n * cfg.horizon() * 2)
         .map(|i| {
             if i % 2 == 0 {
                 rng.random_range(0.0..20.0)
