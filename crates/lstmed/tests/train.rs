@@ -8,7 +8,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 use common::{scaled_set, synthetic_runs, tiny_raw};
 use lstmed::io::{CONFIG_FILE, WEIGHTS_FILE};
-use lstmed::train::split_by_run;
+use lstmed::train::{CHECKPOINT_JSON, CHECKPOINT_TENSORS, split_by_run};
 use lstmed::{
     EpochStats, LstmedConfigRaw, LstmedError, StopReason, SweepOptions, TrainOptions, grid, resume,
     sweep, train, train_with_validation,
@@ -354,6 +354,27 @@ fn resume_continues_exactly_and_checks_the_data() {
     };
     let part = train(&cfg, &scaler, &set, &opts, &mut stop_at_2).unwrap();
     assert_eq!(part.log.len(), 2);
+    // Each epoch replaced the checkpoint as a whole: its two files, nothing left beside it.
+    let mut names: Vec<String> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    assert_eq!(names, [CHECKPOINT_JSON, CHECKPOINT_TENSORS]);
+    let own = dir
+        .path()
+        .file_name()
+        .unwrap()
+        .to_string_lossy()
+        .into_owned();
+    let leftovers = std::fs::read_dir(dir.path().parent().unwrap())
+        .unwrap()
+        .filter(|e| {
+            let n = e.as_ref().unwrap().file_name();
+            n.to_string_lossy().starts_with(&format!(".{own}."))
+        })
+        .count();
+    assert_eq!(leftovers, 0);
     let rest = resume(dir.path(), &set, None, &TrainOptions::default(), &mut go).unwrap();
     assert_eq!(rest.log.len(), 5);
     assert_eq!(rest.best_epoch, whole.best_epoch);
