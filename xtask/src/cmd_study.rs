@@ -9,7 +9,6 @@ use dataset::ReadOptions;
 use dataset::study::{Study, StudyConfigRaw};
 use traces::{Advisory, Route};
 
-
 /// Study commands.
 #[derive(Debug, Subcommand)]
 pub enum StudyCmd {

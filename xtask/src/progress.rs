@@ -41,7 +41,14 @@ impl Reporter {
         self.end("");
         let bar = (self.tty && total > 0).then(|| bar(total, what));
         if !self.tty {
-            eprintln!("{what}: started{}", if total > 0 { format!(", {total} units") } else { String::new() });
+            eprintln!(
+                "{what}: started{}",
+                if total > 0 {
+                    format!(", {total} units")
+                } else {
+                    String::new()
+                }
+            );
         }
         let now = Instant::now();
         self.active = Some(Active {
@@ -66,11 +73,7 @@ impl Reporter {
             }
             return;
         }
-        let tenth = if a.total > 0 {
-            a.done * LINE_FRACTION / a.total
-        } else {
-            0
-        };
+        let tenth = (a.done * LINE_FRACTION).checked_div(a.total).unwrap_or(0);
         if tenth > a.last_tenth || a.last_line.elapsed() >= LINE_EVERY {
             a.last_tenth = tenth;
             a.last_line = Instant::now();
@@ -79,8 +82,16 @@ impl Reporter {
             } else {
                 String::new()
             };
-            let total = if a.total > 0 { format!("/{}", a.total) } else { String::new() };
-            let msg = if message.is_empty() { String::new() } else { format!(", {message}") };
+            let total = if a.total > 0 {
+                format!("/{}", a.total)
+            } else {
+                String::new()
+            };
+            let msg = if message.is_empty() {
+                String::new()
+            } else {
+                format!(", {message}")
+            };
             eprintln!(
                 "{}: {}{total}{pct}{msg}, {:.0} s",
                 a.what,
@@ -96,7 +107,11 @@ impl Reporter {
         if let Some(b) = &a.bar {
             b.finish_and_clear();
         }
-        let tail = if summary.is_empty() { String::new() } else { format!(": {summary}") };
+        let tail = if summary.is_empty() {
+            String::new()
+        } else {
+            format!(": {summary}")
+        };
         eprintln!(
             "{}: done in {:.1} s{tail}",
             a.what,

@@ -77,9 +77,20 @@ pub fn plan_of(a: &ReproduceArgs) -> PlanRaw {
 pub fn run(a: &ReproduceArgs) -> anyhow::Result<std::process::ExitCode> {
     let plan = plan_of(a).check()?;
     if (a.check || a.bless) && !plan.is_reference() {
+        let mut drop = Vec::new();
+        if a.data.is_some() {
+            drop.push("--data/--route".to_owned());
+        }
+        if a.seed != 1 {
+            drop.push(format!("--seed {}", a.seed));
+        }
+        if a.input_noise != 0.0 {
+            drop.push(format!("--input-noise {}", a.input_noise));
+        }
         anyhow::bail!(
             "--check and --bless concern the reference plans only (the virtual study, seed 1, \
-             no input noise); drop --data/--route, --seed or --input-noise"
+             no input noise): drop {}",
+            drop.join(", ")
         );
     }
     let mut progress = crate::progress::Reporter::new();
@@ -88,7 +99,10 @@ pub fn run(a: &ReproduceArgs) -> anyhow::Result<std::process::ExitCode> {
     let staging = Staging::new(&a.out)?;
     write_outcome(staging.dir(), &outcome)?;
     let out = staging.commit()?;
-    println!("{}: report.md, results.json and figures written", out.display());
+    println!(
+        "{}: report.md, results.json and figures written",
+        out.display()
+    );
 
     let expected = expected_path(a.quick);
     if a.bless {

@@ -149,3 +149,33 @@ fn reproduce_check_refuses_a_non_default_input_noise_before_any_work() {
     // Nothing was written: the refusal comes before the data stage.
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
 }
+
+#[test]
+fn reproduce_failing_in_a_stage_leaves_the_previous_output_untouched() {
+    let dir = tempfile::tempdir().unwrap();
+    let out_dir = dir.path().join("out");
+    std::fs::create_dir_all(&out_dir).unwrap();
+    std::fs::write(out_dir.join("report.md"), "previous").unwrap();
+    let out = xtask()
+        .args(["reproduce", "--quick", "--data"])
+        .arg(dir.path().join("missing.csv"))
+        .arg("--route")
+        .arg(fixture("route.toml"))
+        .arg("--out")
+        .arg(&out_dir)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(text.contains("missing.csv"), "{text}");
+    assert_eq!(
+        std::fs::read_to_string(out_dir.join("report.md")).unwrap(),
+        "previous"
+    );
+    // No staging folder is left beside it.
+    let names: Vec<String> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(names, ["out"], "{names:?}");
+}

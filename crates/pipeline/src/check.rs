@@ -82,7 +82,10 @@ impl fmt::Display for Difference {
                 actual,
                 expected,
                 tolerance,
-            } => write!(f, "{p}: {actual:.4}, expected {expected:.4} ± {tolerance:.4}"),
+            } => write!(
+                f,
+                "{p}: {actual:.4}, expected {expected:.4} ± {tolerance:.4}"
+            ),
             DifferenceKind::Value { actual, expected } => {
                 write!(f, "{p}: {actual}, expected {expected}")
             }
@@ -161,7 +164,9 @@ fn walk(path: &str, a: &Value, e: &Value, out: &mut Vec<Difference>) {
                 en.as_f64().unwrap_or(f64::NAN),
             );
             let tolerance = ABS_TOL + REL_TOL * y.abs();
-            if !((x - y).abs() <= tolerance) {
+            // Written so that NaN on either side is a difference.
+            let within = (x - y).abs() <= tolerance;
+            if !within {
                 out.push(diff(DifferenceKind::Float {
                     actual: x,
                     expected: y,

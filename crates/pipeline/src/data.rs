@@ -76,7 +76,12 @@ impl StudyData {
         Self::new(route, runs, source.into(), Vec::new())
     }
 
-    fn new(route: Route, runs: Vec<StudyRun>, source: String, removed: Vec<String>) -> Result<Self> {
+    fn new(
+        route: Route,
+        runs: Vec<StudyRun>,
+        source: String,
+        removed: Vec<String>,
+    ) -> Result<Self> {
         let mut seen = std::collections::BTreeSet::new();
         for r in &runs {
             if !seen.insert(r.id()) {

@@ -27,7 +27,8 @@ pub fn render(
     ev: &Evaluation,
 ) -> Result<Vec<NamedFigure>> {
     let size = FigureSize::DEFAULT;
-    let (Some(first), Some(f0), Some(d0)) = (cases.first(), ev.forecasts.first(), ev.drives.first())
+    let (Some(first), Some(f0), Some(d0)) =
+        (cases.first(), ev.forecasts.first(), ev.drives.first())
     else {
         return Err(PipelineError::Empty {
             stage: Stage::Figures,
@@ -96,17 +97,23 @@ pub fn render(
     );
 
     // Fig. 7: EDM and LSTM against the data for the first test run.
-    let lstm = f0.by_model.get(&ModelId::LstmEd).ok_or(PipelineError::Missing {
-        stage: Stage::Figures,
-        run_id: first.id.to_owned(),
-        what: "LSTM forecasts",
-    })?;
-    let drive = |id: ModelId| {
-        d0.by_model.get(&id).map(|(r, _)| r).ok_or(PipelineError::Missing {
+    let lstm = f0
+        .by_model
+        .get(&ModelId::LstmEd)
+        .ok_or(PipelineError::Missing {
             stage: Stage::Figures,
             run_id: first.id.to_owned(),
-            what: "closed-loop drive",
-        })
+            what: "LSTM forecasts",
+        })?;
+    let drive = |id: ModelId| {
+        d0.by_model
+            .get(&id)
+            .map(|(r, _)| r)
+            .ok_or(PipelineError::Missing {
+                stage: Stage::Figures,
+                run_id: first.id.to_owned(),
+                what: "closed-loop drive",
+            })
     };
     let dt = first.run_1hz.dt_s();
     let horizon = lstm.horizon;
@@ -115,7 +122,10 @@ pub fn render(
     let lead = format!("LSTM-ED, {horizon} s ahead");
     let c1 = first.run_1hz.channels();
     let preds = [
-        Trajectory::from_run("EDM, whole run (protocol 1)", drive(ModelId::EdmCalibrated)?),
+        Trajectory::from_run(
+            "EDM, whole run (protocol 1)",
+            drive(ModelId::EdmCalibrated)?,
+        ),
         Trajectory::from_run("LSTM-ED, closed loop (protocol 3)", drive(ModelId::LstmEd)?),
         Trajectory {
             name: "LSTM-ED, 1 s ahead",

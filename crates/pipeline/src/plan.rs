@@ -122,7 +122,7 @@ impl PlanRaw {
                         ),
                     ));
                 }
-                Source::VirtualStudy(cfg)
+                Source::VirtualStudy(Box::new(cfg))
             }
             DataSource::Files { runs, route } => Source::Files {
                 runs: runs.clone(),
@@ -172,7 +172,7 @@ impl PlanRaw {
 #[derive(Debug, Clone)]
 pub enum Source {
     /// The virtual study with its checked configuration.
-    VirtualStudy(StudyConfig),
+    VirtualStudy(Box<StudyConfig>),
     /// Recorded runs (read and checked by the data stage).
     Files {
         /// The trace file.

@@ -99,7 +99,9 @@ impl Results {
                 path: path.to_owned(),
                 reason: e.to_string(),
             })?;
-        let version = value.get("schema_version").and_then(serde_json::Value::as_u64);
+        let version = value
+            .get("schema_version")
+            .and_then(serde_json::Value::as_u64);
         if version != Some(u64::from(SCHEMA_VERSION)) {
             return Err(PipelineError::Expected {
                 path: path.to_owned(),

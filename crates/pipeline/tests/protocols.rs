@@ -6,8 +6,7 @@ use std::collections::BTreeMap;
 use pipeline::ModelId;
 use pipeline::eval::protocol3::RunClosedLoop;
 use pipeline::eval::{
-    CaseDrives, CaseForecasts, Drive, Origin, Paired, RunForecasts, protocol1, protocol2,
-    protocol3,
+    CaseDrives, CaseForecasts, Drive, Origin, Paired, RunForecasts, protocol1, protocol2, protocol3,
 };
 use traces::{Channels, Phase, Run, RunRules};
 
@@ -17,7 +16,12 @@ fn close(a: f64, b: f64) {
     assert!((a - b).abs() <= TOL, "{a} vs {b}");
 }
 
-fn forecasts(run_id: &str, origins: &[usize], v: (&[f64], &[f64]), e: (&[f64], &[f64])) -> RunForecasts {
+fn forecasts(
+    run_id: &str,
+    origins: &[usize],
+    v: (&[f64], &[f64]),
+    e: (&[f64], &[f64]),
+) -> RunForecasts {
     RunForecasts {
         run_id: run_id.to_owned(),
         horizon: 2,
@@ -51,13 +55,33 @@ fn toy() -> Vec<CaseForecasts> {
     vec![
         case(
             "A",
-            forecasts("A", &[3, 4], (&[10.0, 11.0, 12.0, 13.0], &a_actual), (&[0.0, 0.0, 0.0, 0.0], &[0.5, 0.5, 0.5, 0.5])),
-            forecasts("A", &[3, 4], (&[11.0, 9.0, 11.0, 9.0], &a_actual), (&[1.0, 1.0, 1.0, 1.0], &[0.0, 0.0, 0.0, 0.0])),
+            forecasts(
+                "A",
+                &[3, 4],
+                (&[10.0, 11.0, 12.0, 13.0], &a_actual),
+                (&[0.0, 0.0, 0.0, 0.0], &[0.5, 0.5, 0.5, 0.5]),
+            ),
+            forecasts(
+                "A",
+                &[3, 4],
+                (&[11.0, 9.0, 11.0, 9.0], &a_actual),
+                (&[1.0, 1.0, 1.0, 1.0], &[0.0, 0.0, 0.0, 0.0]),
+            ),
         ),
         case(
             "B",
-            forecasts("B", &[7], (&[6.0, 4.0], &b_actual), (&[2.0, 0.0], &[0.0, 0.0])),
-            forecasts("B", &[7], (&[5.0, 7.0], &b_actual), (&[0.0, 0.0], &[0.0, 0.0])),
+            forecasts(
+                "B",
+                &[7],
+                (&[6.0, 4.0], &b_actual),
+                (&[2.0, 0.0], &[0.0, 0.0]),
+            ),
+            forecasts(
+                "B",
+                &[7],
+                (&[5.0, 7.0], &b_actual),
+                (&[0.0, 0.0], &[0.0, 0.0]),
+            ),
         ),
     ]
 }
@@ -122,10 +146,15 @@ fn run(id: &str, v: &[f64]) -> Run {
         tl_phase: vec![Phase::None; n],
         err_mps: v.iter().map(|v| v - 10.0).collect(),
     };
-    Run::new(id, "d", ch, &RunRules {
-        min_duration_s: 1.0,
-        ..RunRules::default()
-    })
+    Run::new(
+        id,
+        "d",
+        ch,
+        &RunRules {
+            min_duration_s: 1.0,
+            ..RunRules::default()
+        },
+    )
     .expect("valid toy run")
 }
 
@@ -146,10 +175,15 @@ fn drives_align_on_the_recorded_times_the_model_covers() {
             tl_phase: vec![Phase::None; n],
             err_mps: v.iter().map(|v| v - 10.0).collect(),
         };
-        Run::new("m", "d", ch, &RunRules {
-            min_duration_s: 1.0,
-            ..RunRules::default()
-        })
+        Run::new(
+            "m",
+            "d",
+            ch,
+            &RunRules {
+                min_duration_s: 1.0,
+                ..RunRules::default()
+            },
+        )
         .expect("valid")
     };
     let rec = run("r", &[10.0; 7]);

@@ -64,7 +64,10 @@ fn progress_reports_every_stage_in_order_with_its_units() {
         rec.events
             .contains(&(Stage::Calibration, format!("start {}", runs * 2)))
     );
-    assert!(rec.events.contains(&(Stage::Training, "start 1".to_owned())));
+    assert!(
+        rec.events
+            .contains(&(Stage::Training, "start 1".to_owned()))
+    );
 }
 
 #[test]
@@ -117,7 +120,10 @@ fn protocol1_is_built_from_protocols_2_and_3() {
     let e = &r.protocol3.per_run[0].models[&ModelId::EdmCalibrated];
     assert_eq!(p1.runs[0].lstm_v, l.v_rmse);
     assert_eq!(p1.runs[0].edm_v, e.v_rmse);
-    assert_eq!(p1.pooled.lstm_v, r.protocol2.pooled[&ModelId::LstmEd].v_rmse);
+    assert_eq!(
+        p1.pooled.lstm_v,
+        r.protocol2.pooled[&ModelId::LstmEd].v_rmse
+    );
 }
 
 #[test]
@@ -133,7 +139,10 @@ fn results_round_trip_and_pass_their_own_check() {
     let ulp = |a: f64, b: f64| (a - b).abs() <= 4.0 * f64::EPSILON * a.abs().max(b.abs());
     for (m, s) in &r.protocol2.pooled {
         let b = &back.protocol2.pooled[m];
-        assert!(ulp(b.v_rmse, s.v_rmse) && ulp(b.err_rmse, s.err_rmse), "{m}");
+        assert!(
+            ulp(b.v_rmse, s.v_rmse) && ulp(b.err_rmse, s.err_rmse),
+            "{m}"
+        );
         assert_eq!(b.n, s.n);
     }
     let expected = r.expected_json().expect("expected");
@@ -246,4 +255,21 @@ fn a_physical_forecast_from_a_cruise_is_exact_for_constant_speed() {
     for (p, a) in f.v.pred.iter().zip(&f.v.actual) {
         assert_eq!(p, a);
     }
+}
+
+/// With `PIPELINE_BLESS=1`, rewrites `fixtures/pipeline/results-small.json` (the report
+/// golden's input) from the tiny plan; otherwise checks the committed file still parses as
+/// this schema version, so a schema change cannot leave it stale.
+#[test]
+fn the_report_fixture_is_of_this_schema() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../fixtures/pipeline/results-small.json");
+    if std::env::var_os("PIPELINE_BLESS").is_some() {
+        let (o, _) = outcome();
+        std::fs::create_dir_all(path.parent().expect("parent")).expect("dir");
+        std::fs::write(&path, o.results.expected_json().expect("json")).expect("write");
+    }
+    let text = std::fs::read_to_string(&path).expect("fixture");
+    let r = pipeline::Results::from_json(&text, "results-small.json").expect("schema");
+    assert_eq!(r.plan.name, "tiny");
 }

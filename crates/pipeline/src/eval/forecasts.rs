@@ -103,7 +103,11 @@ pub struct CaseForecasts {
 
 /// The LSTM's forecasts from every window the learning stage cut from the run (already scaled
 /// with the model's scaler), with the recorded truth at the model rate.
-pub fn lstm(model: &Lstmed, learning: &crate::learning::Learning, case: &TestCase<'_>) -> Result<RunForecasts> {
+pub fn lstm(
+    model: &Lstmed,
+    learning: &crate::learning::Learning,
+    case: &TestCase<'_>,
+) -> Result<RunForecasts> {
     let set = &learning.data.test;
     let spec = model.spec();
     let (h, p) = (spec.history, spec.horizon);

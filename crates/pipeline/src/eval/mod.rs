@@ -25,7 +25,7 @@ use crate::{PipelineError, Result};
 pub use forecasts::{CaseForecasts, Origin, Paired, RunForecasts};
 pub use protocol1::{Protocol1, Table1Run};
 pub use protocol2::{Protocol2, RunScore, RunScores, Scores};
-pub use protocol3::{CaseDrives, ClosedLoop, ClosedLoopRun, Drive, DistributionScores, Protocol3};
+pub use protocol3::{CaseDrives, ClosedLoop, ClosedLoopRun, DistributionScores, Drive, Protocol3};
 
 /// One test run with everything the protocols need, found by its id in each stage's output.
 #[derive(Debug, Clone)]
