@@ -47,6 +47,17 @@ pub const OUTPUT_FEATURES: [usize; N_OUTPUTS] = [F_V, F_ERR];
 pub const KNOWN_FEATURES: [usize; N_KNOWN] = [F_VREF, F_PHASE];
 
 /// Window geometry, in samples of the (already resampled) runs.
+///
+/// | field | meaning | unit | default | range |
+/// | --- | --- | --- | --- | --- |
+/// | `history` | samples fed to the encoder | samples | 30 (30 s at 1 Hz) | ≥ 1 |
+/// | `horizon` | samples predicted | samples | 5 (5 s at 1 Hz) | ≥ 1 |
+/// | `stride` | samples between consecutive window starts | samples | 1 | ≥ 1 |
+/// | `d_tl_cap_m` | distances to a light beyond this (and "no light ahead") read as this | m | 500 | finite, > 0 |
+///
+/// The fields are public for compatibility (model files and callers build the struct
+/// directly); [`WindowSpec::new`] and [`WindowSpec::check`] return a checked spec, and every
+/// consumer in this crate checks the spec it is given.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct WindowSpec {
     /// History samples fed to the encoder (paper: 30 s at 1 Hz = 30).
@@ -71,22 +82,49 @@ impl Default for WindowSpec {
 }
 
 impl WindowSpec {
-    /// Checks the geometry.
-    pub fn check(&self) -> Result<(), TraceError> {
+    /// A checked spec from its parts ([`WindowSpec::check`]).
+    pub fn new(
+        history: usize,
+        horizon: usize,
+        stride: usize,
+        d_tl_cap_m: f64,
+    ) -> Result<Self, TraceError> {
+        Self {
+            history,
+            horizon,
+            stride,
+            d_tl_cap_m,
+        }
+        .check()
+    }
+
+    /// Checks the geometry and returns the spec, validated: history, horizon and stride
+    /// ≥ 1, the cap finite and > 0.
+    pub fn check(&self) -> Result<Self, TraceError> {
         if self.history == 0 || self.horizon == 0 || self.stride == 0 {
             return Err(TraceError::Learn(
                 "history, horizon and stride must be ≥ 1".into(),
             ));
         }
-        if !(self.d_tl_cap_m.is_finite() && self.d_tl_cap_m > 0.0) {
-            return Err(TraceError::Learn("d_tl_cap_m must be > 0".into()));
-        }
-        Ok(())
+        check_cap(self.d_tl_cap_m)?;
+        Ok(*self)
     }
 
     /// Samples a window spans.
     pub fn span(&self) -> usize {
         self.history + self.horizon
+    }
+}
+
+/// The distance cap must be a positive distance: a NaN or negative cap would turn every
+/// distance feature into garbage silently.
+fn check_cap(d_tl_cap_m: f64) -> Result<(), TraceError> {
+    if d_tl_cap_m.is_finite() && d_tl_cap_m > 0.0 {
+        Ok(())
+    } else {
+        Err(TraceError::Learn(format!(
+            "d_tl_cap_m must be finite and > 0, got {d_tl_cap_m}"
+        )))
     }
 }
 
@@ -158,7 +196,7 @@ pub struct WindowSet {
 impl WindowSet {
     /// Cuts every run into windows of `spec`; runs shorter than one window give none.
     pub fn build(runs: &[&Run], spec: WindowSpec) -> Result<Self, TraceError> {
-        spec.check()?;
+        let spec = spec.check()?;
         let mut set = Self {
             spec,
             x: Vec::new(),
@@ -251,8 +289,26 @@ pub struct MinMaxScaler {
 }
 
 impl MinMaxScaler {
-    /// Fits on the samples of `runs`.
+    /// A scaler from stored ranges (a model file): every bound finite and `min ≤ max`.
+    pub fn new(min: [f64; N_INPUTS], max: [f64; N_INPUTS]) -> Result<Self, TraceError> {
+        for k in 0..N_INPUTS {
+            if !(min[k].is_finite() && max[k].is_finite() && min[k] <= max[k]) {
+                return Err(TraceError::Learn(format!(
+                    "scaler range of {} must be finite with min ≤ max, got [{}, {}]",
+                    INPUT_NAMES[k], min[k], max[k]
+                )));
+            }
+        }
+        Ok(Self { min, max })
+    }
+
+    /// Fits on the samples of `runs`, with distances to a light capped at `d_tl_cap_m` (finite,
+    /// > 0).
     pub fn fit(runs: &[&Run], d_tl_cap_m: f64) -> Result<Self, TraceError> {
+        if runs.is_empty() {
+            return Err(TraceError::Learn("cannot fit a scaler on no runs".into()));
+        }
+        check_cap(d_tl_cap_m)?;
         let mut min = [f64::INFINITY; N_INPUTS];
         let mut max = [f64::NEG_INFINITY; N_INPUTS];
         for run in runs {
@@ -262,9 +318,6 @@ impl MinMaxScaler {
                     max[k] = max[k].max(s[k]);
                 }
             }
-        }
-        if runs.is_empty() {
-            return Err(TraceError::Learn("cannot fit a scaler on no runs".into()));
         }
         Ok(Self { min, max })
     }
