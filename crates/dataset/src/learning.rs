@@ -191,13 +191,12 @@ impl LearningConfigRaw {
             }
             Ok(n as usize)
         };
-        let spec = WindowSpec {
-            history: steps("history_s", self.history_s)?,
-            horizon: steps("horizon_s", self.horizon_s)?,
-            stride: steps("stride_s", self.stride_s)?,
-            d_tl_cap_m: self.d_tl_cap_m,
-        };
-        spec.check()?;
+        let spec = WindowSpec::new(
+            steps("history_s", self.history_s)?,
+            steps("horizon_s", self.horizon_s)?,
+            steps("stride_s", self.stride_s)?,
+            self.d_tl_cap_m,
+        )?;
         let n_test = match self.split {
             SplitSpec::Run { n_test, .. } | SplitSpec::Participant { n_test, .. } => n_test,
         };

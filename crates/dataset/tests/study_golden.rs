@@ -90,7 +90,12 @@ fn default_study_with_edm_advisories_is_unchanged() {
     let route = route();
     let s = study::generate(&route, &edm_advisories(&route), &StudyConfig::default(), 7).unwrap();
     assert_eq!(s.runs.len(), 71);
-    assert_eq!(fingerprint(&s), 0xce55_92c1_cc98_3a34, "{:#018x}", fingerprint(&s));
+    assert_eq!(
+        fingerprint(&s),
+        0xce55_92c1_cc98_3a34,
+        "{:#018x}",
+        fingerprint(&s)
+    );
 }
 
 /// A small study with the reference advisories and two planted faults, another seed.
@@ -107,5 +112,10 @@ fn small_reference_study_is_unchanged() {
     .unwrap();
     let s = study::generate(&route, &adv, &cfg, 1).unwrap();
     assert_eq!(s.runs.len(), 10);
-    assert_eq!(fingerprint(&s), 0xff9b_6dba_1dcd_5ce3, "{:#018x}", fingerprint(&s));
+    assert_eq!(
+        fingerprint(&s),
+        0xff9b_6dba_1dcd_5ce3,
+        "{:#018x}",
+        fingerprint(&s)
+    );
 }

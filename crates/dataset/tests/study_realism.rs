@@ -2,7 +2,7 @@
 //! the default study meeting the realism targets of issue 4.
 
 use dataset::DatasetError;
-use dataset::study::stats::{self, CruiseRules};
+use dataset::study::stats::{self, CruiseRulesRaw};
 use dataset::study::{self, StudyConfig};
 use traces::{Channels, Phase, RouteSpec, Run, RunRules};
 
@@ -91,20 +91,36 @@ fn cruise_excludes_stops_and_short_stretches() {
     assert_eq!(r.sign_changes_per_min, None);
     assert!((r.tracking_rmse_mps - 12.0).abs() < 1e-9);
 
-    let rules = CruiseRules {
+    let raw = CruiseRulesRaw {
         min_segment_s: 500.0,
-        ..CruiseRules::default()
+        ..CruiseRulesRaw::default()
     };
-    let s = stats::realism_with(std::slice::from_ref(&run), &rules).unwrap();
+    let rules = raw.check().unwrap();
+    assert_eq!(rules.raw(), &raw);
+    let s = stats::realism_with(std::slice::from_ref(&run), &rules);
     assert_eq!(s.runs[0].cruise_s, 0.0);
-    let bad = CruiseRules {
-        step_s: 0.0,
-        ..CruiseRules::default()
-    };
-    assert!(matches!(
-        stats::realism_with(&[], &bad),
-        Err(DatasetError::Config { .. })
-    ));
+    assert_eq!(s.rules, rules);
+    for (bad, field) in [
+        (
+            CruiseRulesRaw {
+                step_s: 0.0,
+                ..CruiseRulesRaw::default()
+            },
+            "cruise.step_s",
+        ),
+        (
+            CruiseRulesRaw {
+                dead_band_mps2: f64::NAN,
+                ..CruiseRulesRaw::default()
+            },
+            "cruise.dead_band_mps2",
+        ),
+    ] {
+        match bad.check() {
+            Err(DatasetError::Config { field: f, .. }) => assert_eq!(f, field),
+            other => panic!("expected a config error, got {other:?}"),
+        }
+    }
 }
 
 /// The table has a header, one row per run and the cohort block.

@@ -58,7 +58,8 @@ impl Dist {
         }
     }
 
-    fn check(&self, field: &str) -> Result<(), DatasetError> {
+    /// Validates the parameters; errors name `{field}.participant.<name>`.
+    fn validate(&self, field: &str) -> Result<(), DatasetError> {
         let bad = |name: &str, value: f64, reason: &'static str| DatasetError::Config {
             field: format!("{field}.participant.{name}"),
             value,
@@ -164,8 +165,10 @@ impl TraitSpec {
         (participant + self.run_sd * z).clamp(self.min, self.max)
     }
 
-    fn check(&self, field: &str, domain: (f64, f64)) -> Result<(), DatasetError> {
-        self.participant.check(field)?;
+    /// Validates the distribution, the bounds (inside the trait's physical `domain`) and the
+    /// run-level deviation; errors name `{field}.<name>`.
+    fn validate(&self, field: &str, domain: (f64, f64)) -> Result<(), DatasetError> {
+        self.participant.validate(field)?;
         let bad = |name: &str, value: f64, reason: &'static str| DatasetError::Config {
             field: format!("{field}.{name}"),
             value,
@@ -292,7 +295,7 @@ impl PopulationRaw {
     /// Checks every distribution and bound.
     pub fn check(&self) -> Result<Population, DatasetError> {
         for (name, spec, domain) in self.specs() {
-            spec.check(&format!("population.{name}"), domain)?;
+            spec.validate(&format!("population.{name}"), domain)?;
         }
         if !(0.0..=1.0).contains(&self.full_stop_prob) {
             return Err(DatasetError::Config {

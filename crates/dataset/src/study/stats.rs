@@ -22,9 +22,10 @@ use traces::Run;
 
 use crate::DatasetError;
 
-/// Thresholds defining cruise stretches and sign changes.
+/// Thresholds defining cruise stretches and sign changes. Raw form: [`CruiseRulesRaw::check`]
+/// gives the [`CruiseRules`] that [`realism_with`] accepts.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct CruiseRules {
+pub struct CruiseRulesRaw {
     /// Resampling step, s (1 Hz: 1.0).
     pub step_s: f64,
     /// Least speed and advisory of a cruise sample, m/s.
@@ -41,7 +42,7 @@ pub struct CruiseRules {
     pub dead_band_mps2: f64,
 }
 
-impl Default for CruiseRules {
+impl Default for CruiseRulesRaw {
     fn default() -> Self {
         Self {
             step_s: 1.0,
@@ -55,9 +56,9 @@ impl Default for CruiseRules {
     }
 }
 
-impl CruiseRules {
-    /// Checks the thresholds.
-    pub fn check(&self) -> Result<(), DatasetError> {
+impl CruiseRulesRaw {
+    /// Checks the thresholds: every one finite and ≥ 0, the step > 0.
+    pub fn check(&self) -> Result<CruiseRules, DatasetError> {
         let fields = [
             ("step_s", self.step_s, self.step_s > 0.0),
             (
@@ -100,7 +101,20 @@ impl CruiseRules {
                 });
             }
         }
-        Ok(())
+        Ok(CruiseRules { raw: *self })
+    }
+}
+
+/// Checked cruise thresholds (the default is the checked default raw form).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct CruiseRules {
+    raw: CruiseRulesRaw,
+}
+
+impl CruiseRules {
+    /// The thresholds.
+    pub fn raw(&self) -> &CruiseRulesRaw {
+        &self.raw
     }
 }
 
@@ -200,9 +214,8 @@ pub fn realism(runs: &[Run]) -> RealismStats {
 }
 
 /// Realism figures with a custom cruise definition.
-pub fn realism_with(runs: &[Run], rules: &CruiseRules) -> Result<RealismStats, DatasetError> {
-    rules.check()?;
-    Ok(compute(runs, *rules))
+pub fn realism_with(runs: &[Run], rules: &CruiseRules) -> RealismStats {
+    compute(runs, *rules)
 }
 
 /// Per-run intermediate: figures plus the raw sums needed for pooling.
@@ -213,7 +226,7 @@ struct RunPart {
 }
 
 fn compute(runs: &[Run], rules: CruiseRules) -> RealismStats {
-    let parts: Vec<RunPart> = runs.iter().map(|r| one_run(r, &rules)).collect();
+    let parts: Vec<RunPart> = runs.iter().map(|r| one_run(r, rules.raw())).collect();
     let all_accel: Vec<f64> = parts.iter().flat_map(|p| p.accel.iter().copied()).collect();
     let cruise_s: f64 = parts.iter().map(|p| p.fig.cruise_s).sum();
     let changes: usize = parts.iter().map(|p| p.changes).sum();
@@ -265,7 +278,7 @@ fn resample(run: &Run, step: f64) -> (Vec<f64>, Vec<f64>) {
     (v, r)
 }
 
-fn one_run(run: &Run, rules: &CruiseRules) -> RunPart {
+fn one_run(run: &Run, rules: &CruiseRulesRaw) -> RunPart {
     let step = rules.step_s;
     let (v, r) = resample(run, step);
     let m = v.len();
@@ -385,7 +398,7 @@ impl fmt::Display for RealismStats {
             "cohort: {} runs, {:.0} s of cruise ({} Hz resampling)",
             c.n_runs,
             c.cruise_s,
-            1.0 / self.rules.step_s
+            1.0 / self.rules.raw().step_s
         )?;
         writeln!(
             f,
@@ -396,7 +409,7 @@ impl fmt::Display for RealismStats {
             f,
             "  pooled sign changes per minute   {:>7}        (target ≈ 2–3, dead band ±{} m/s²)",
             opt(c.sign_changes_per_min, 2),
-            self.rules.dead_band_mps2
+            self.rules.raw().dead_band_mps2
         )?;
         let row = |f: &mut fmt::Formatter<'_>, name: &str, s: &Option<Spread>, unit: &str| match s {
             Some(s) => writeln!(
