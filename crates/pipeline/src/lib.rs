@@ -31,6 +31,34 @@
 //! # Ok::<(), pipeline::PipelineError>(())
 //! ```
 //!
+//! A tiny plan runs in about a second, for trying a change or a new stage:
+//!
+//! ```
+//! use pipeline::{DataSource, ModelId, PlanRaw};
+//!
+//! let plan = PlanRaw {
+//!     name: "tiny".into(),
+//!     source: DataSource::VirtualStudy { participants: 3 },
+//!     n_test: 1,
+//!     n_val: 1,
+//!     population: 10,
+//!     generations: 1,
+//!     epochs: 1,
+//!     ..PlanRaw::quick()
+//! }
+//! .check()?;
+//! let outcome = pipeline::run(&plan, &mut pipeline::Silent)?;
+//! let r = &outcome.results;
+//! assert_eq!(r.data.test_runs.len(), 1);
+//! // Table 1 is built from protocols 2 and 3, run by run.
+//! let table1 = r.protocol1()?;
+//! assert_eq!(
+//!     table1.runs[0].lstm_v,
+//!     r.protocol2.per_run[0].models[&ModelId::LstmEd].v_rmse
+//! );
+//! # Ok::<(), pipeline::PipelineError>(())
+//! ```
+//!
 //! Invariant: no file is written and no global state is touched; the same plan gives the same
 //! results on the same machine and thread count.
 
