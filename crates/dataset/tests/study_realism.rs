@@ -97,6 +97,10 @@ fn cruise_excludes_stops_and_short_stretches() {
     };
     let rules = raw.check().unwrap();
     assert_eq!(rules.raw(), &raw);
+    assert_eq!(
+        CruiseRulesRaw::default().check().unwrap(),
+        stats::CruiseRules::default()
+    );
     let s = stats::realism_with(std::slice::from_ref(&run), &rules);
     assert_eq!(s.runs[0].cruise_s, 0.0);
     assert_eq!(s.rules, rules);
