@@ -252,3 +252,220 @@ pub fn default_ga() -> calibrate::GaConfigRaw {
         ..calibrate::GaConfigRaw::default()
     }
 }
+
+/// Length of the ramp that stands for each step of the posted limit in
+/// [`advisory_from_speed_limit`], m. An [`Advisory`] is piecewise linear with strictly
+/// increasing knots, so a step needs a ramp; 1 cm is far below one sample's travel.
+pub const LIMIT_STEP_RAMP_M: f64 = 0.01;
+
+/// The route's posted speed limits as a position advisory: each zone's limit from its start to
+/// [`LIMIT_STEP_RAMP_M`] before its end, then a ramp to the next zone's limit at the boundary,
+/// and the last zone's limit to the route's end.
+///
+/// This is the reference the paper calibrates the EDM against (its advisory is swapped in only
+/// for prediction). Zones shorter than the ramp keep only their start knot.
+pub fn advisory_from_speed_limit(route: &Route) -> Result<Advisory, EdmError> {
+    let zones = route.zones();
+    let (mut knots, mut speeds) = (Vec::new(), Vec::new());
+    for (i, z) in zones.iter().enumerate() {
+        knots.push(z.start_m);
+        speeds.push(z.limit_mps);
+        let last = i + 1 == zones.len();
+        // The last zone is held to the route's end; the others ramp just before it.
+        let end = if last {
+            z.end_m
+        } else {
+            z.end_m - LIMIT_STEP_RAMP_M
+        };
+        if end > z.start_m {
+            knots.push(end);
+            speeds.push(z.limit_mps);
+        }
+    }
+    Ok(Advisory::new(
+        traces::AdvisoryBasis::Position,
+        knots,
+        speeds,
+    )?)
+}
+
+/// One point of a cost profile: a gene's value and the fit cost there, m/s.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ProfilePoint {
+    /// The profiled gene's value.
+    pub value: f64,
+    /// The cost at that value with every other gene held (`+∞` outside the parameter table).
+    pub rmse_mps: f64,
+}
+
+/// `points` evenly spaced values over `[lo, hi]`, both ends included (one point: `lo`).
+pub fn gene_grid((lo, hi): (f64, f64), points: usize) -> Vec<f64> {
+    match points {
+        0 => Vec::new(),
+        1 => vec![lo],
+        // Ends set exactly, so the bounds themselves are always on the grid.
+        n => (0..n)
+            .map(|i| {
+                if i + 1 == n {
+                    hi
+                } else {
+                    lo + (hi - lo) * i as f64 / (n - 1) as f64
+                }
+            })
+            .collect(),
+    }
+}
+
+fn check_gene(gene: usize) -> Result<(), EdmError> {
+    if gene < crate::GENES.len() {
+        Ok(())
+    } else {
+        Err(EdmError::Option {
+            field: "gene",
+            value: gene as f64,
+            reason: "no such gene (0 = a … 4 = c1, the order of GENES)",
+        })
+    }
+}
+
+/// A one-gene slice through `cost`: gene `gene` (index into [`crate::GENES`]) set to each of
+/// `values`, every other parameter as in `at` (normally the calibrated parameters).
+///
+/// A flat profile means the data do not pin that gene down given the others.
+fn profile_with(
+    at: &EdmParams,
+    gene: usize,
+    values: &[f64],
+    cost: impl Fn(&EdmParams) -> f64,
+) -> Result<Vec<ProfilePoint>, EdmError> {
+    check_gene(gene)?;
+    let mut genome = at.to_genome();
+    Ok(values
+        .iter()
+        .map(|&value| {
+            genome[gene] = value;
+            let rmse_mps = EdmParams::from_genome(&genome, at).map_or(f64::INFINITY, |p| cost(&p));
+            ProfilePoint { value, rmse_mps }
+        })
+        .collect())
+}
+
+/// The fit cost [`EdmFit::rmse`] (speed error by time) along gene `gene` at `values`, every
+/// other parameter as in `at`. Errors only for a gene index outside [`crate::GENES`].
+pub fn cost_profile(
+    fit: &EdmFit<'_>,
+    at: &EdmParams,
+    gene: usize,
+    values: &[f64],
+) -> Result<Vec<ProfilePoint>, EdmError> {
+    profile_with(at, gene, values, |p| fit.rmse(p))
+}
+
+/// As [`cost_profile`], with the speed error by position, [`position_rmse`].
+pub fn position_cost_profile(
+    fit: &EdmFit<'_>,
+    at: &EdmParams,
+    gene: usize,
+    values: &[f64],
+) -> Result<Vec<ProfilePoint>, EdmError> {
+    profile_with(at, gene, values, |p| position_rmse(fit, p))
+}
+
+/// Records the simulated `(x, v)` where the position advances, until the recording's end.
+struct Track {
+    x: Vec<f64>,
+    v: Vec<f64>,
+    x_end: f64,
+    max_steps: usize,
+}
+
+impl Sink for Track {
+    fn sample(&mut self, k: usize, _t: f64, x: f64, v: f64, _a: f64, _v_ref: f64) -> bool {
+        // Keep the first sample at each position: rest is one point in the distance domain.
+        if self.x.last().is_none_or(|&last| x > last) {
+            self.x.push(x);
+            self.v.push(v);
+        }
+        x < self.x_end && k < self.max_steps
+    }
+}
+
+/// RMSE between simulated and recorded speed compared at the same *position* rather than the
+/// same time, m/s: the EDM is simulated as for [`EdmFit::rmse`] (same start, step, advisory and
+/// route) until it passes the recording's last position, and each recorded sample after the
+/// first at a new position is compared with the simulated speed interpolated there.
+///
+/// Unlike the time objective, this one does not charge a model for running early or late, only
+/// for the speed it has where it is. A simulation that stalls before the recording's end (at
+/// most 4× the recording's samples are simulated) is compared with its last speed beyond.
+pub fn position_rmse(fit: &EdmFit<'_>, params: &EdmParams) -> f64 {
+    let c = fit.run.channels();
+    let n = c.v_mps.len();
+    let x_end = c.x_m[n - 1];
+    let start = Start::from(State {
+        t_s: c.t_s[0],
+        x_m: c.x_m[0],
+        v_mps: c.v_mps[0],
+    });
+    let (mut eng, v0) = Engine::new(
+        fit.route,
+        EdmLaw::new(params),
+        AdvisoryRef::with_slopes(fit.advisory, &fit.slopes),
+        None,
+        &start,
+    );
+    let mut track = Track {
+        x: Vec::with_capacity(n),
+        v: Vec::with_capacity(n),
+        x_end,
+        max_steps: 4 * n,
+    };
+    eng.run(
+        start.state.t_s,
+        start.state.x_m,
+        v0,
+        fit.run.dt_s(),
+        &mut track,
+    );
+    let (xs, vs) = (&track.x, &track.v);
+    let (mut sum, mut count) = (0.0, 0usize);
+    let mut last_x = c.x_m[0];
+    for k in 1..n {
+        let x = c.x_m[k];
+        if x <= last_x {
+            continue;
+        }
+        last_x = x;
+        let j = xs.partition_point(|&s| s <= x);
+        let v_sim = if j == 0 {
+            vs[0]
+        } else if j == xs.len() {
+            vs[j - 1]
+        } else {
+            let (x0, x1) = (xs[j - 1], xs[j]);
+            vs[j - 1] + (vs[j] - vs[j - 1]) * (x - x0) / (x1 - x0)
+        };
+        let e = v_sim - c.v_mps[k];
+        sum += e * e;
+        count += 1;
+    }
+    (sum / count.max(1) as f64).sqrt()
+}
+
+/// [`EdmFit`] with the speed error by position ([`position_rmse`]) as its cost: the same
+/// bounds, genes and `+∞` for invalid genomes.
+#[derive(Debug, Clone)]
+pub struct EdmFitByPosition<'a>(pub EdmFit<'a>);
+
+impl calibrate::Problem for EdmFitByPosition<'_> {
+    fn bounds(&self) -> &[(f64, f64)] {
+        &self.0.bounds
+    }
+
+    fn cost(&self, genome: &[f64]) -> f64 {
+        match self.0.params(genome) {
+            Ok(p) => position_rmse(&self.0, &p),
+            Err(_) => f64::INFINITY,
+        }
+    }
+}

@@ -11,7 +11,8 @@
 //! - Advisories: [`calibrations`], [`advisory_for_route`].
 //! - Baselines: [`Predictor`] with [`EdmPredictor`], [`IdmPredictor`], [`ConstantSpeed`],
 //!   [`ConstantAcceleration`], [`PerfectFollower`].
-//! - Fitting: [`EdmFit`] implements `calibrate::Problem`.
+//! - Fitting: [`EdmFit`] implements `calibrate::Problem`; [`cost_profile`] slices its cost along
+//!   one gene; [`advisory_from_speed_limit`] is the posted limits as a reference to fit against.
 //!
 //! The equations as implemented, and every choice the paper leaves open, are in `docs/edm.md`.
 //!
@@ -37,7 +38,11 @@ pub use baselines::{
 pub use calibrations::{NamedCalibration, advisory_for_route, calibration, calibrations};
 pub use engine::{REST_SPEED_MPS, Start};
 pub use error::EdmError;
-pub use fit::{EdmFit, RunFit, calibrate_pairs, calibrate_runs, default_ga};
+pub use fit::{
+    EdmFit, EdmFitByPosition, LIMIT_STEP_RAMP_M, ProfilePoint, RunFit, advisory_from_speed_limit,
+    calibrate_pairs, calibrate_runs, cost_profile, default_ga, gene_grid, position_cost_profile,
+    position_rmse,
+};
 pub use law::{IDM_DWELL_S, IDM_LAUNCH_MPS, IdmParams};
 pub use params::{EdmParams, EdmParamsRaw, GENES, N_PARAMS, PARAM_TABLE, ParamInfo, gene_bounds};
 pub use reference::Lead;
