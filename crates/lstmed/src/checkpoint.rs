@@ -119,6 +119,7 @@ pub(crate) fn read_dir(dir: &Path) -> Result<(RunId, Progress)> {
     if file.format_version != FORMAT_VERSION {
         return Err(LstmedError::FormatVersion {
             path,
+            field: "format_version",
             found: file.format_version,
             supported: FORMAT_VERSION,
         });

@@ -75,14 +75,29 @@ pub enum LstmedError {
         source: safetensors::SafeTensorError,
     },
     /// The model directory was written by an incompatible format version.
-    #[error("{path}: format version {found}, this build reads version {supported}")]
+    #[error("{path}: `{field}` is format version {found}, this build reads version {supported}")]
     FormatVersion {
-        /// The config file.
+        /// The file (`config.json`, `model.safetensors` or `checkpoint.json`).
         path: PathBuf,
+        /// Where the version is recorded: `format_version` in a JSON file,
+        /// `__metadata__.lstmed_format_version` in a weights file's header.
+        field: &'static str,
         /// The version in the file.
         found: u32,
         /// The version this build reads and writes.
         supported: u32,
+    },
+    /// A field of a model file is missing, out of range, or inconsistent with this build or
+    /// with the rest of the file; loading it would compute garbage.
+    #[error("{path}: field `{field}`: {reason}")]
+    BadModelFile {
+        /// The file (`config.json` or `model.safetensors`).
+        path: PathBuf,
+        /// The field, as a path into the file: `inputs[2]`, `scaler.min[3]`, `config.n_e`,
+        /// `__metadata__.lstmed_format_version`.
+        field: String,
+        /// What is wrong with it.
+        reason: String,
     },
     /// A tensor the configuration requires is absent from the weights file.
     #[error("{path}: missing tensor `{name}`")]

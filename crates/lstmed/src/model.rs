@@ -28,7 +28,7 @@ pub struct Lstmed {
 impl Lstmed {
     /// Assembles a model. `spec` is the window geometry of the training data; its history and
     /// horizon must equal the configuration's. The weight vectors must have the lengths the
-    /// configuration implies and be finite.
+    /// configuration implies and be finite; the scaler's bounds finite with `min ≤ max`.
     pub fn new(
         cfg: LstmedConfig,
         spec: WindowSpec,
@@ -70,6 +70,15 @@ impl Lstmed {
         }
         if scaler.min.iter().chain(&scaler.max).any(|v| !v.is_finite()) {
             return Err(LstmedError::Data("scaler holds a non-finite bound".into()));
+        }
+        // A reversed range scales every value of the feature the wrong way round.
+        if let Some(k) = (0..N_INPUTS).find(|&k| scaler.min[k] > scaler.max[k]) {
+            return Err(LstmedError::Data(format!(
+                "scaler range of {}: min {} > max {}",
+                traces::learn::INPUT_NAMES[k],
+                scaler.min[k],
+                scaler.max[k]
+            )));
         }
         let plain = PlainNet::new(&arch, &weights);
         Ok(Self {

@@ -6,14 +6,16 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
-use traces::learn::{INPUT_NAMES, MinMaxScaler, OUTPUT_FEATURES, WindowSpec};
+use traces::learn::{F_DTL, INPUT_NAMES, MinMaxScaler, N_INPUTS, OUTPUT_FEATURES, WindowSpec};
 
 use crate::atomic::{read, write_dir};
-use crate::config::LstmedConfigRaw;
+use crate::config::{LstmedConfig, LstmedConfigRaw};
 use crate::data::Fnv;
 use crate::model::Lstmed;
 use crate::params::Architecture;
-use crate::safetensors_io::{named_tensors, parse_safetensors, to_safetensors, weights_from};
+use crate::safetensors_io::{
+    header_metadata, named_tensors, parse_safetensors, to_safetensors, weights_from,
+};
 use crate::train_log::{EpochStats, log_csv};
 use crate::{LstmedError, Result};
 
@@ -26,18 +28,226 @@ pub const CONFIG_FILE: &str = "config.json";
 /// Training log file name.
 pub const LOG_FILE: &str = "train_log.csv";
 
-/// `config.json`.
+/// What `config.json`'s `model` field says the directory holds.
+const MODEL_KIND: &str = "lstmed";
+/// Key of the format version in the weights file's header metadata.
+const META_VERSION: &str = "lstmed_format_version";
+/// The same key as a field path, for errors.
+const META_VERSION_FIELD: &str = "__metadata__.lstmed_format_version";
+/// Configuration fields that fix the network or its data. Missing from a model file they must
+/// not take their defaults: the weights and the scaler were made for the recorded values.
+const REQUIRED_CONFIG: [&str; 7] = [
+    "n_e",
+    "n_d",
+    "layers",
+    "history",
+    "horizon",
+    "decoder_known",
+    "sample_step_s",
+];
+
+/// `config.json`, with the scaler as `S`: [`MinMaxScaler`] when writing, [`StoredScaler`]
+/// when reading.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct ModelFile {
+struct ModelFile<S> {
     format_version: u32,
     model: String,
     config: LstmedConfigRaw,
     window: WindowSpec,
-    scaler: MinMaxScaler,
+    scaler: S,
     inputs: Vec<String>,
     outputs: Vec<String>,
     weights_fnv1a64: String,
+}
+
+/// The scaler as stored, before its checks: lists, so that a wrong count is reported by field,
+/// and optional values, because serde_json writes NaN and infinities as `null`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct StoredScaler {
+    min: Vec<Option<f64>>,
+    max: Vec<Option<f64>>,
+}
+
+/// The feature names of the outputs, in order.
+fn output_names() -> Vec<String> {
+    OUTPUT_FEATURES
+        .iter()
+        .map(|&k| INPUT_NAMES[k].to_owned())
+        .collect()
+}
+
+fn bad(path: &Path, field: impl Into<String>, reason: impl Into<String>) -> LstmedError {
+    LstmedError::BadModelFile {
+        path: path.to_path_buf(),
+        field: field.into(),
+        reason: reason.into(),
+    }
+}
+
+/// The recorded feature names must be this build's, in this build's order: the weights of
+/// the encoder's input columns and of the head's rows mean those features and no others.
+fn check_names(path: &Path, field: &str, found: &[String], expected: &[String]) -> Result<()> {
+    if found.len() != expected.len() {
+        return Err(bad(
+            path,
+            field,
+            format!(
+                "{} names {found:?}, this build computes {} {expected:?}",
+                found.len(),
+                expected.len()
+            ),
+        ));
+    }
+    match found.iter().zip(expected).position(|(f, e)| f != e) {
+        None => Ok(()),
+        Some(i) => Err(bad(
+            path,
+            format!("{field}[{i}]"),
+            format!(
+                "`{}`, this build computes `{}` there (expected {expected:?}, found {found:?})",
+                found[i], expected[i]
+            ),
+        )),
+    }
+}
+
+/// A scaler of [`N_INPUTS`] finite bounds with `min ≤ max` for every feature; a reversed range
+/// would turn every scaled value around without any error downstream.
+fn check_scaler(path: &Path, s: &StoredScaler) -> Result<MinMaxScaler> {
+    let mut bounds = [[0.0; N_INPUTS]; 2];
+    for ((name, list), out) in [("min", &s.min), ("max", &s.max)]
+        .into_iter()
+        .zip(&mut bounds)
+    {
+        if list.len() != N_INPUTS {
+            return Err(bad(
+                path,
+                format!("scaler.{name}"),
+                format!(
+                    "{} values, this build has {N_INPUTS} features {INPUT_NAMES:?}",
+                    list.len()
+                ),
+            ));
+        }
+        for (k, (v, o)) in list.iter().zip(out.iter_mut()).enumerate() {
+            match v {
+                Some(v) if v.is_finite() => *o = *v,
+                _ => {
+                    return Err(bad(
+                        path,
+                        format!("scaler.{name}[{k}]"),
+                        format!(
+                            "{}: {} is not a finite number",
+                            INPUT_NAMES[k],
+                            v.map_or("null".to_owned(), |v| v.to_string())
+                        ),
+                    ));
+                }
+            }
+        }
+    }
+    let [min, max] = bounds;
+    if let Some(k) = (0..N_INPUTS).find(|&k| min[k] > max[k]) {
+        return Err(bad(
+            path,
+            format!("scaler.min[{k}]"),
+            format!(
+                "{}: min {} is above max {} (reversed range)",
+                INPUT_NAMES[k], min[k], max[k]
+            ),
+        ));
+    }
+    MinMaxScaler::new(min, max).map_err(|e| bad(path, "scaler", e.to_string()))
+}
+
+/// The window geometry: the configuration's history and horizon, a positive stride, and a
+/// positive finite distance cap that the scaler's distance range lies within (every distance
+/// feature is capped, so a fitted scaler never exceeds the cap it was fitted with).
+fn check_window(
+    path: &Path,
+    w: &WindowSpec,
+    cfg: &LstmedConfig,
+    scaler: &MinMaxScaler,
+) -> Result<()> {
+    for (field, found, expected) in [
+        ("window.history", w.history, cfg.history()),
+        ("window.horizon", w.horizon, cfg.horizon()),
+    ] {
+        if found != expected {
+            return Err(bad(
+                path,
+                field,
+                format!("{found}, the configuration's is {expected}"),
+            ));
+        }
+    }
+    if w.stride == 0 {
+        return Err(bad(path, "window.stride", "0, must be ≥ 1"));
+    }
+    if !(w.d_tl_cap_m.is_finite() && w.d_tl_cap_m > 0.0) {
+        return Err(bad(
+            path,
+            "window.d_tl_cap_m",
+            format!("{} must be finite and > 0", w.d_tl_cap_m),
+        ));
+    }
+    if scaler.max[F_DTL] > w.d_tl_cap_m {
+        return Err(bad(
+            path,
+            "window.d_tl_cap_m",
+            format!(
+                "{} m is below the scaler's d_tl_m max {} m: the scaler was fitted with another cap",
+                w.d_tl_cap_m, scaler.max[F_DTL]
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// Every field the network or its data depend on must be recorded, not defaulted.
+fn check_config_present(path: &Path, config: &serde_json::Value) -> Result<()> {
+    let obj = config.as_object();
+    match REQUIRED_CONFIG
+        .iter()
+        .find(|k| !obj.is_some_and(|o| o.contains_key(**k)))
+    {
+        None => Ok(()),
+        Some(k) => Err(bad(
+            path,
+            format!("config.{k}"),
+            "missing; a model file records every field its weights and data depend on",
+        )),
+    }
+}
+
+/// The weights file's header names the format version this build reads.
+fn check_weights_version(path: &Path, bytes: &[u8]) -> Result<()> {
+    let meta = header_metadata(bytes, path)?;
+    let Some(v) = meta.get(META_VERSION) else {
+        return Err(bad(
+            path,
+            META_VERSION_FIELD,
+            format!("missing from the header metadata (this build writes \"{FORMAT_VERSION}\")"),
+        ));
+    };
+    let found: u32 = v.parse().map_err(|_| {
+        bad(
+            path,
+            META_VERSION_FIELD,
+            format!("{v:?} is not a version number (this build writes \"{FORMAT_VERSION}\")"),
+        )
+    })?;
+    if found != FORMAT_VERSION {
+        return Err(LstmedError::FormatVersion {
+            path: path.to_path_buf(),
+            field: META_VERSION_FIELD,
+            found,
+            supported: FORMAT_VERSION,
+        });
+    }
+    Ok(())
 }
 
 impl Lstmed {
@@ -54,23 +264,17 @@ impl Lstmed {
         let tensors = named_tensors(arch, self.weights(), "");
         let meta = BTreeMap::from([
             ("format".to_owned(), "pt".to_owned()),
-            (
-                "lstmed_format_version".to_owned(),
-                FORMAT_VERSION.to_string(),
-            ),
+            (META_VERSION.to_owned(), FORMAT_VERSION.to_string()),
         ]);
         let bytes = to_safetensors(&tensors, &meta)?;
         let file = ModelFile {
             format_version: FORMAT_VERSION,
-            model: "lstmed".into(),
+            model: MODEL_KIND.into(),
             config: self.config().raw().clone(),
             window: *self.spec(),
             scaler: self.scaler().clone(),
             inputs: INPUT_NAMES.iter().map(|s| (*s).to_owned()).collect(),
-            outputs: OUTPUT_FEATURES
-                .iter()
-                .map(|&k| INPUT_NAMES[k].to_owned())
-                .collect(),
+            outputs: output_names(),
             weights_fnv1a64: Fnv::hex(&bytes),
         };
         let cfg_path = dir.join(CONFIG_FILE);
@@ -90,9 +294,13 @@ impl Lstmed {
     }
 
     /// Loads a model directory written by [`Lstmed::save`]. Every inconsistency is a typed
-    /// error: a missing file, malformed JSON, another format version, an invalid
-    /// configuration, a truncated or malformed weights file, a missing, unexpected, misshapen
-    /// or non-f32 tensor, a non-finite weight, or bytes that do not match the recorded digest.
+    /// error naming the file and, for a field, the field (`docs/model-format.md`, "Loading
+    /// errors"): a missing file, malformed JSON, another format version (in `config.json` or
+    /// in the weights' header), another model kind, feature names other than this build's or
+    /// in another order, a missing or invalid configuration field, a window that does not fit
+    /// the configuration, a scaler with the wrong count, a non-finite bound or `min > max`, a
+    /// truncated or malformed weights file, a missing, unexpected, misshapen or non-f32
+    /// tensor, a non-finite weight, or bytes that do not match the recorded digest.
     pub fn load(dir: &Path) -> Result<Self> {
         let cfg_path = dir.join(CONFIG_FILE);
         let text = read(&cfg_path)?;
@@ -101,6 +309,7 @@ impl Lstmed {
             source,
         };
         let value: serde_json::Value = serde_json::from_slice(&text).map_err(json_err)?;
+        // The version first: another version may have other fields, which is not a JSON error.
         let found = value
             .get("format_version")
             .and_then(serde_json::Value::as_u64)
@@ -108,16 +317,38 @@ impl Lstmed {
         if found != u64::from(FORMAT_VERSION) {
             return Err(LstmedError::FormatVersion {
                 path: cfg_path,
+                field: "format_version",
                 found: u32::try_from(found).unwrap_or(u32::MAX),
                 supported: FORMAT_VERSION,
             });
         }
-        let file: ModelFile = serde_json::from_value(value).map_err(json_err)?;
-        let cfg = file.config.check()?;
+        let file: ModelFile<StoredScaler> =
+            serde_json::from_value(value.clone()).map_err(json_err)?;
+        if file.model != MODEL_KIND {
+            return Err(bad(
+                &cfg_path,
+                "model",
+                format!("{:?}, this build reads {MODEL_KIND:?}", file.model),
+            ));
+        }
+        let inputs: Vec<String> = INPUT_NAMES.iter().map(|s| (*s).to_owned()).collect();
+        check_names(&cfg_path, "inputs", &file.inputs, &inputs)?;
+        check_names(&cfg_path, "outputs", &file.outputs, &output_names())?;
+        check_config_present(&cfg_path, &value["config"])?;
+        let cfg = file.config.check().map_err(|e| match e {
+            LstmedError::Config { field, reason } => {
+                bad(&cfg_path, format!("config.{field}"), reason)
+            }
+            e => e,
+        })?;
+        let scaler = check_scaler(&cfg_path, &file.scaler)?;
+        check_window(&cfg_path, &file.window, &cfg, &scaler)?;
         let arch = Architecture::new(&cfg);
         let w_path = dir.join(WEIGHTS_FILE);
         let bytes = read(&w_path)?;
         let st = parse_safetensors(&bytes, &w_path)?;
+        check_weights_version(&w_path, &bytes)?;
+        // Names, dtypes, the exact shape the configuration implies, finiteness.
         let weights = weights_from(&st, &w_path, &arch, "", true)?;
         let digest = Fnv::hex(&bytes);
         if digest != file.weights_fnv1a64 {
@@ -127,6 +358,6 @@ impl Lstmed {
                 found: digest,
             });
         }
-        Self::new(cfg, file.window, file.scaler, weights)
+        Self::new(cfg, file.window, scaler, weights)
     }
 }

@@ -163,3 +163,17 @@ pub(crate) fn weights_from(
     }
     Ok(w)
 }
+
+/// The header's `__metadata__` (empty when the file has none). Parses only the header, which
+/// [`parse_safetensors`] does not expose.
+pub(crate) fn header_metadata(
+    bytes: &[u8],
+    path: &Path,
+) -> Result<std::collections::HashMap<String, String>> {
+    let (_, meta) =
+        SafeTensors::read_metadata(bytes).map_err(|source| LstmedError::Safetensors {
+            path: path.to_path_buf(),
+            source,
+        })?;
+    Ok(meta.metadata().clone().unwrap_or_default())
+}

@@ -5,11 +5,11 @@ mod common;
 
 use std::path::Path;
 
-use common::{random_model, raw_windows, tiny_raw};
+use common::{edit_config, load_err, random_model, raw_windows, rewrite_weights, saved, tiny_raw};
 use lstmed::io::{CONFIG_FILE, LOG_FILE, WEIGHTS_FILE};
 use lstmed::{Lstmed, LstmedConfigRaw, LstmedError};
 use proptest::prelude::*;
-use safetensors::tensor::{Dtype, TensorView};
+use safetensors::tensor::Dtype;
 
 fn variants() -> Vec<LstmedConfigRaw> {
     let base = tiny_raw();
@@ -258,13 +258,6 @@ fn raw_predictions_are_scaled_predictions_unscaled() {
     assert!(matches!(m2.predict(&bad, &[]), Err(LstmedError::Data(_))));
 }
 
-fn saved(dir: &Path, raw: LstmedConfigRaw, seed: u64) -> Lstmed {
-    let cfg = raw.check().unwrap();
-    let m = random_model(&cfg, seed);
-    m.save(dir, &[]).unwrap();
-    m
-}
-
 #[test]
 fn save_load_round_trip_is_bit_exact() {
     for (i, raw) in variants().into_iter().enumerate() {
@@ -429,53 +422,6 @@ fn safetensors_use_pytorch_names_and_shapes() {
     assert_eq!(st.names().len(), 8 + 8 + 8 + 2);
 }
 
-/// Rewrites the weights file with `edit` applied to its tensors, and the digest to match.
-fn rewrite_weights(dir: &Path, edit: impl FnOnce(&mut Vec<(String, Dtype, Vec<usize>, Vec<u8>)>)) {
-    let path = dir.join(WEIGHTS_FILE);
-    let bytes = std::fs::read(&path).unwrap();
-    let st = safetensors::SafeTensors::deserialize(&bytes).unwrap();
-    let mut ts: Vec<(String, Dtype, Vec<usize>, Vec<u8>)> = st
-        .tensors()
-        .into_iter()
-        .map(|(n, v)| (n, v.dtype(), v.shape().to_vec(), v.data().to_vec()))
-        .collect();
-    edit(&mut ts);
-    let views: Vec<(String, TensorView<'_>)> = ts
-        .iter()
-        .map(|(n, d, s, b)| (n.clone(), TensorView::new(*d, s.clone(), b).unwrap()))
-        .collect();
-    let out = safetensors::serialize(views, None).unwrap();
-    std::fs::write(&path, &out).unwrap();
-    fix_digest(dir, &out);
-}
-
-/// FNV-1a 64 of `bytes`, as the model format records it.
-fn fnv(bytes: &[u8]) -> String {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for &b in bytes {
-        h ^= u64::from(b);
-        h = h.wrapping_mul(0x0100_0000_01b3);
-    }
-    format!("{h:016x}")
-}
-
-fn fix_digest(dir: &Path, weights: &[u8]) {
-    edit_config(dir, |v| {
-        v["weights_fnv1a64"] = serde_json::Value::String(fnv(weights))
-    });
-}
-
-fn edit_config(dir: &Path, f: impl FnOnce(&mut serde_json::Value)) {
-    let path = dir.join(CONFIG_FILE);
-    let mut v: serde_json::Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
-    f(&mut v);
-    std::fs::write(&path, serde_json::to_vec(&v).unwrap()).unwrap();
-}
-
-fn load_err(dir: &Path) -> LstmedError {
-    Lstmed::load(dir).expect_err("loading must fail")
-}
-
 #[test]
 fn every_bad_model_directory_gives_a_typed_error() {
     let fresh = || {
@@ -506,16 +452,16 @@ fn every_bad_model_directory_gives_a_typed_error() {
         } => assert_eq!((found, supported), (2, 1)),
         e => panic!("{e:?}"),
     }
-    // An invalid configuration.
+    // An invalid configuration: named with the file.
     let d = fresh();
     edit_config(d.path(), |v| v["config"]["layers"] = serde_json::json!(0));
-    assert!(matches!(
-        load_err(d.path()),
-        LstmedError::Config {
-            field: "layers",
-            ..
+    match load_err(d.path()) {
+        LstmedError::BadModelFile { path, field, .. } => {
+            assert_eq!(field, "config.layers");
+            assert_eq!(path, d.path().join(CONFIG_FILE));
         }
-    ));
+        e => panic!("{e:?}"),
+    }
     // A configuration the weights do not fit: shapes.
     let d = fresh();
     edit_config(d.path(), |v| v["config"]["n_e"] = serde_json::json!(9));

@@ -1,12 +1,18 @@
-//! Shared fixtures: a synthetic driver (a damped response to step advisories), tiny models and
-//! scaled window sets.
+//! Shared fixtures: a synthetic driver (a damped response to step advisories), tiny models,
+//! scaled window sets, and editors of saved model directories.
 
 #![allow(dead_code)]
 
+use std::collections::HashMap;
+use std::path::Path;
+
+use lstmed::io::{CONFIG_FILE, WEIGHTS_FILE};
 use lstmed::params::{Architecture, Weights};
 use lstmed::train::stream_rng;
-use lstmed::{Lstmed, LstmedConfig, LstmedConfigRaw};
+use lstmed::{Lstmed, LstmedConfig, LstmedConfigRaw, LstmedError};
 use rand::Rng;
+use safetensors::SafeTensors;
+use safetensors::tensor::{Dtype, TensorView};
 use traces::learn::{MinMaxScaler, WindowSet, WindowSpec};
 use traces::{Channels, Phase, Run, RunRules};
 
@@ -125,4 +131,74 @@ pub fn raw_windows(cfg: &LstmedConfig, n: usize, seed: u64) -> (Vec<f32>, Vec<f3
         })
         .collect();
     (x, known)
+}
+
+/// Saves a random model of `raw` into `dir` and returns it.
+pub fn saved(dir: &Path, raw: LstmedConfigRaw, seed: u64) -> Lstmed {
+    let cfg = raw.check().unwrap();
+    let m = random_model(&cfg, seed);
+    m.save(dir, &[]).unwrap();
+    m
+}
+
+/// A tensor of a weights file: name, dtype, shape, little-endian bytes.
+pub type RawTensor = (String, Dtype, Vec<usize>, Vec<u8>);
+
+/// Rewrites the weights file with `edit` applied to its tensors (the header metadata kept),
+/// and the digest to match.
+pub fn rewrite_weights(dir: &Path, edit: impl FnOnce(&mut Vec<RawTensor>)) {
+    rewrite_weights_and_metadata(dir, |_| {}, edit);
+}
+
+/// Rewrites the weights file with `meta` applied to its header metadata and `edit` to its
+/// tensors, and the digest in `config.json` to match, so that only the edit is wrong.
+pub fn rewrite_weights_and_metadata(
+    dir: &Path,
+    meta: impl FnOnce(&mut HashMap<String, String>),
+    edit: impl FnOnce(&mut Vec<RawTensor>),
+) {
+    let path = dir.join(WEIGHTS_FILE);
+    let bytes = std::fs::read(&path).unwrap();
+    let (_, header) = SafeTensors::read_metadata(&bytes).unwrap();
+    let mut m = header.metadata().clone().unwrap_or_default();
+    meta(&mut m);
+    let st = SafeTensors::deserialize(&bytes).unwrap();
+    let mut ts: Vec<RawTensor> = st
+        .tensors()
+        .into_iter()
+        .map(|(n, v)| (n, v.dtype(), v.shape().to_vec(), v.data().to_vec()))
+        .collect();
+    edit(&mut ts);
+    let views: Vec<(String, TensorView<'_>)> = ts
+        .iter()
+        .map(|(n, d, s, b)| (n.clone(), TensorView::new(*d, s.clone(), b).unwrap()))
+        .collect();
+    let out = safetensors::serialize(views, (!m.is_empty()).then_some(m)).unwrap();
+    std::fs::write(&path, &out).unwrap();
+    edit_config(dir, |v| {
+        v["weights_fnv1a64"] = serde_json::Value::String(fnv(&out))
+    });
+}
+
+/// FNV-1a 64 of `bytes`, as the model format records it.
+pub fn fnv(bytes: &[u8]) -> String {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for &b in bytes {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0100_0000_01b3);
+    }
+    format!("{h:016x}")
+}
+
+/// Applies `f` to the JSON of `config.json` in `dir`.
+pub fn edit_config(dir: &Path, f: impl FnOnce(&mut serde_json::Value)) {
+    let path = dir.join(CONFIG_FILE);
+    let mut v: serde_json::Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+    f(&mut v);
+    std::fs::write(&path, serde_json::to_vec(&v).unwrap()).unwrap();
+}
+
+/// The error of loading `dir`, which must fail.
+pub fn load_err(dir: &Path) -> LstmedError {
+    Lstmed::load(dir).expect_err("loading must fail")
 }
