@@ -55,6 +55,9 @@ pub struct CalibrateArgs {
     /// Parameter file for the parameters that are not calibrated (default: `moderate`).
     #[arg(long)]
     base: Option<PathBuf>,
+    /// What every run is fitted against: its displayed advisory, or the route's speed limit.
+    #[arg(long, value_enum, default_value_t = crate::cmd_profile::Reference::Advisory)]
+    reference: crate::cmd_profile::Reference,
 }
 
 /// Runs `calibrate`.
@@ -79,7 +82,14 @@ pub fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
         ga.generations = g;
     }
     let started = std::time::Instant::now();
-    let fits = calibrate_all(&route, &runs, a.basis.into(), &base, &ga, a.seed)?;
+    let fits = match a.reference {
+        crate::cmd_profile::Reference::Advisory => {
+            calibrate_all(&route, &runs, a.basis.into(), &base, &ga, a.seed)?
+        }
+        crate::cmd_profile::Reference::Limit => {
+            calibrate_against_limit(&route, &runs, &base, &ga, a.seed)?
+        }
+    };
     let secs = started.elapsed().as_secs_f64();
     write_fits(&a.out, &fits)?;
     println!(
@@ -113,9 +123,30 @@ pub fn calibrate_all(
         .collect()
 }
 
+/// As [`calibrate_all`], every run fitted against the route's speed limit; run `i` gets the
+/// same GA seed as there, so the two differ only in the reference.
+pub fn calibrate_against_limit(
+    route: &Route,
+    runs: &[Run],
+    base: &EdmParams,
+    ga: &calibrate::GaConfigRaw,
+    seed: u64,
+) -> anyhow::Result<Vec<RunFit>> {
+    let ga = ga.check()?;
+    let limit = edm::advisory_from_speed_limit(route)?;
+    let pairs: Vec<_> = runs.iter().map(|r| (r, &limit)).collect();
+    let mut progress = CalibrationProgress::new(runs.len(), ga.generations());
+    let fits = edm::calibrate_pairs(route, &pairs, base, &ga, seed, &mut progress);
+    progress.finish();
+    fits.into_iter()
+        .zip(runs)
+        .map(|(f, r)| f.with_context(|| format!("calibrating run {}", r.run_id())))
+        .collect()
+}
+
 /// Writes one row per run: ids, every calibrated parameter, fit RMSE, GA effort.
 pub fn write_fits(path: &Path, fits: &[RunFit]) -> anyhow::Result<()> {
-    let table = pipeline::Calibration::from_fits(fits.to_vec())?.table();
+    let table = pipeline::calibration::RunFits::from_fits(fits.to_vec())?.table();
     dataset::write_table(path, &table)?;
     Ok(())
 }

@@ -19,6 +19,10 @@ pub struct PredictContext<'a> {
     pub advisory: &'a Advisory,
     /// A lead vehicle, if any.
     pub lead: Option<&'a Lead>,
+    /// The acceleration recorded at the start, m/s², as a learned model reads it: predictors
+    /// that extrapolate an acceleration use it when given instead of estimating one from the
+    /// history.
+    pub start_a_mps2: Option<f64>,
 }
 
 /// A speed predictor.
@@ -158,9 +162,10 @@ impl Predictor for ConstantSpeed {
     }
 }
 
-/// Keeps the recent acceleration: the difference quotient from the oldest history sample
-/// within `window_s` before the start to the start (0 without history); the speed is clamped
-/// at 0 and stays there once reached.
+/// Keeps the acceleration at the start: the recorded one when the context gives it
+/// ([`PredictContext::start_a_mps2`]), else the difference quotient from the oldest history
+/// sample within `window_s` before the start to the start (0 without history); the speed is
+/// clamped at 0 and stays there once reached.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ConstantAcceleration {
     /// How far back the acceleration is measured, s (default 1 s).
@@ -194,14 +199,24 @@ impl Predictor for ConstantAcceleration {
 
     fn predict(
         &self,
-        _ctx: &PredictContext<'_>,
+        ctx: &PredictContext<'_>,
         start: &State,
         history: &[State],
         steps: usize,
         dt_s: f64,
     ) -> Result<Vec<f64>, EdmError> {
         validate_request(start, steps, dt_s)?;
-        let a = self.acceleration(start, history);
+        let a = match ctx.start_a_mps2 {
+            Some(a) if a.is_finite() => a,
+            Some(a) => {
+                return Err(EdmError::Option {
+                    field: "start_a_mps2",
+                    value: a,
+                    reason: "start acceleration must be finite",
+                });
+            }
+            None => self.acceleration(start, history),
+        };
         Ok((1..=steps)
             .map(|k| (start.v_mps + a * k as f64 * dt_s).max(0.0))
             .collect())

@@ -27,6 +27,7 @@ fn constant_speed_stays_constant() {
         route: &route,
         advisory: &adv,
         lead: None,
+        start_a_mps2: None,
     };
     let v = ConstantSpeed
         .predict(&ctx, &st(3.0, 50.0, 7.25), &[], 50, 0.1)
@@ -43,6 +44,7 @@ fn constant_acceleration_extrapolates_and_clamps_at_zero() {
         route: &route,
         advisory: &adv,
         lead: None,
+        start_a_mps2: None,
     };
     let p = ConstantAcceleration::default();
     // History within the last 1 s: from 6.0 m/s at t = 9.0 to 4.0 m/s at t = 10.0: −2 m/s².
@@ -67,6 +69,7 @@ fn perfect_follower_has_zero_tracking_error() {
         route: &route,
         advisory: &adv,
         lead: None,
+        start_a_mps2: None,
     };
     let start = st(100.0, 1200.0, 11.0);
     let (xs, vs) = PerfectFollower::trajectory(&ctx, &start, 50, 0.1).unwrap();
@@ -88,6 +91,7 @@ fn idm_free_road_converges_to_the_advisory_and_stops_at_red() {
         route: &route,
         advisory: &adv,
         lead: None,
+        start_a_mps2: None,
     };
     let idm = IdmPredictor::default();
     assert_eq!(idm.params, IdmParams::treiber_2000());
@@ -115,6 +119,7 @@ fn edm_predictor_is_simulate_from_with_inferred_rest() {
         route: &route,
         advisory: &adv,
         lead: None,
+        start_a_mps2: None,
     };
     let p = calibration("moderate").unwrap().params;
     let pred = EdmPredictor { params: p };
@@ -149,6 +154,7 @@ fn every_predictor_returns_steps_speeds_and_refuses_bad_steps() {
         route: &route,
         advisory: &adv,
         lead: None,
+        start_a_mps2: None,
     };
     let preds: Vec<Box<dyn Predictor>> = vec![
         Box::new(EdmPredictor {
@@ -171,4 +177,27 @@ fn every_predictor_returns_steps_speeds_and_refuses_bad_steps() {
                 .is_err()
         );
     }
+}
+
+#[test]
+fn constant_acceleration_extrapolates_the_recorded_acceleration_when_given() {
+    let route = road(1000.0, 20.0, &[], &[]);
+    let adv = constant(AdvisoryBasis::Time, 10.0);
+    let start = st(10.0, 100.0, 10.0);
+    // History says +1 m/s² over the last second; the recording says −0.5 m/s².
+    let history = [st(9.0, 90.5, 9.0)];
+    let mut ctx = PredictContext {
+        route: &route,
+        advisory: &adv,
+        lead: None,
+        start_a_mps2: None,
+    };
+    let p = ConstantAcceleration::default();
+    let v = p.predict(&ctx, &start, &history, 4, 0.5).unwrap();
+    assert_eq!(v, [10.5, 11.0, 11.5, 12.0]);
+    ctx.start_a_mps2 = Some(-0.5);
+    let v = p.predict(&ctx, &start, &history, 4, 0.5).unwrap();
+    assert_eq!(v, [9.75, 9.5, 9.25, 9.0]);
+    ctx.start_a_mps2 = Some(f64::NAN);
+    assert!(p.predict(&ctx, &start, &history, 4, 0.5).is_err());
 }

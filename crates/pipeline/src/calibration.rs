@@ -1,5 +1,7 @@
-//! Stage 3, calibration: the EDM fitted to every run by the genetic algorithm, against the
-//! advisory the run carries, with the plan's GA budget and seed.
+//! Stage 3, calibration: the EDM fitted to every run by the genetic algorithm, twice: with the
+//! route's speed limit as its reference (the paper's reading: the calibrated model is shown
+//! the advisory only to predict) and against the advisory the run carries. Same GA budget and
+//! seed for both.
 
 use std::collections::BTreeMap;
 
@@ -11,16 +13,91 @@ use crate::data::StudyData;
 use crate::progress::{Progress, Stage};
 use crate::{PipelineError, Plan, Result};
 
-/// The output of the calibration stage: one fit per run, in the data stage's order.
+/// What the EDM is fitted against.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FitReference {
+    /// The route's speed limit over position (the paper's calibration).
+    SpeedLimit,
+    /// The advisory the run was driven against.
+    Advisory,
+}
+
+impl FitReference {
+    /// Both, in report order.
+    pub const ALL: [FitReference; 2] = [FitReference::SpeedLimit, FitReference::Advisory];
+
+    /// Lower-case name, as in `calibration.csv`.
+    pub fn name(self) -> &'static str {
+        match self {
+            FitReference::SpeedLimit => "speed_limit",
+            FitReference::Advisory => "advisory",
+        }
+    }
+}
+
+/// The output of the calibration stage: every run fitted against each reference.
 #[derive(Debug, Clone)]
 pub struct Calibration {
+    /// Fitted with the speed limit as the reference.
+    pub speed_limit: RunFits,
+    /// Fitted against the run's advisory.
+    pub advisory: RunFits,
+}
+
+impl Calibration {
+    /// The fits against `reference`.
+    pub fn fits(&self, reference: FitReference) -> &RunFits {
+        match reference {
+            FitReference::SpeedLimit => &self.speed_limit,
+            FitReference::Advisory => &self.advisory,
+        }
+    }
+
+    /// Both summaries, as they appear in the results.
+    pub fn summary(&self) -> CalibrationResults {
+        CalibrationResults {
+            speed_limit: self.speed_limit.summary(),
+            advisory: self.advisory.summary(),
+        }
+    }
+
+    /// `calibration.csv`: one row per run and reference (column `reference`), ids, every
+    /// calibrated parameter, fit RMSE and the GA's effort.
+    pub fn table(&self) -> Vec<(&'static str, TableColumn)> {
+        let mut reference = Vec::new();
+        let mut fits = Vec::new();
+        for r in FitReference::ALL {
+            for f in self.fits(r).all() {
+                reference.push(r.name().to_owned());
+                fits.push(f.clone());
+            }
+        }
+        let mut cols = vec![("reference", TableColumn::Text(reference))];
+        cols.extend(fits_table(&fits));
+        cols
+    }
+}
+
+/// The calibration as it appears in the results.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CalibrationResults {
+    /// Fitted with the speed limit as the reference.
+    pub speed_limit: CalibrationSummary,
+    /// Fitted against the run's advisory.
+    pub advisory: CalibrationSummary,
+}
+
+/// One fit per run, in the data stage's order, found by run id.
+#[derive(Debug, Clone)]
+pub struct RunFits {
     fits: Vec<RunFit>,
     index: BTreeMap<String, usize>,
 }
 
-impl Calibration {
+impl RunFits {
     /// Every fit, in the data stage's run order.
-    pub fn fits(&self) -> &[RunFit] {
+    pub fn all(&self) -> &[RunFit] {
         &self.fits
     }
 
@@ -45,10 +122,12 @@ impl Calibration {
             "rmse_mps".to_owned(),
             self.fits.iter().map(|f| f.rmse_mps).collect(),
         ));
+        let bounds = edm::gene_bounds();
         CalibrationSummary {
             stats: columns
                 .into_iter()
-                .map(|(name, v)| ColumnStats::of(name, &v))
+                .enumerate()
+                .map(|(g, (name, v))| ColumnStats::of(name, &v, bounds.get(g).copied()))
                 .collect(),
             runs: self
                 .fits
@@ -62,48 +141,80 @@ impl Calibration {
         }
     }
 
-    /// One row per run: ids, every calibrated parameter, fit RMSE and the GA's effort, as the
-    /// columns of `calibration.csv`.
+    /// One row per run: ids, every calibrated parameter, fit RMSE and the GA's effort.
     pub fn table(&self) -> Vec<(&'static str, TableColumn)> {
-        let f = &self.fits;
-        let mut cols: Vec<(&'static str, TableColumn)> = vec![
-            (
-                "run_id",
-                TableColumn::Text(f.iter().map(|x| x.run_id.clone()).collect()),
-            ),
-            (
-                "driver_id",
-                TableColumn::Text(f.iter().map(|x| x.driver_id.clone()).collect()),
-            ),
-        ];
-        for (g, name) in edm::GENES.iter().enumerate() {
-            cols.push((
-                name,
-                TableColumn::Float(f.iter().map(|x| x.params.to_genome()[g]).collect()),
-            ));
-        }
-        cols.push((
-            "rmse_mps",
-            TableColumn::Float(f.iter().map(|x| x.rmse_mps).collect()),
-        ));
-        cols.push((
-            "generations",
-            TableColumn::Int(f.iter().map(|x| x.generations as i64).collect()),
-        ));
-        cols.push((
-            "evaluations",
-            TableColumn::Int(f.iter().map(|x| x.evaluations as i64).collect()),
-        ));
-        cols.push((
-            "stop",
-            TableColumn::Text(
-                f.iter()
-                    .map(|x| format!("{:?}", x.stop).to_lowercase())
-                    .collect(),
-            ),
-        ));
-        cols
+        fits_table(&self.fits)
     }
+
+    /// The median of each calibrated gene over the runs `ids`, on `base` (`None` when no id
+    /// has a fit).
+    pub fn median_params(
+        &self,
+        ids: &[&str],
+        base: &edm::EdmParams,
+    ) -> Result<Option<edm::EdmParams>> {
+        let genomes: Vec<[f64; 5]> = ids
+            .iter()
+            .filter_map(|id| self.of(id))
+            .map(|f| f.params.to_genome())
+            .collect();
+        if genomes.is_empty() {
+            return Ok(None);
+        }
+        let median: Vec<f64> = (0..edm::GENES.len())
+            .map(|g| {
+                let mut v: Vec<f64> = genomes.iter().map(|x| x[g]).collect();
+                v.sort_by(f64::total_cmp);
+                let n = v.len();
+                if n % 2 == 1 {
+                    v[n / 2]
+                } else {
+                    0.5 * (v[n / 2 - 1] + v[n / 2])
+                }
+            })
+            .collect();
+        Ok(Some(edm::EdmParams::from_genome(&median, base)?))
+    }
+}
+
+fn fits_table(f: &[RunFit]) -> Vec<(&'static str, TableColumn)> {
+    let mut cols: Vec<(&'static str, TableColumn)> = vec![
+        (
+            "run_id",
+            TableColumn::Text(f.iter().map(|x| x.run_id.clone()).collect()),
+        ),
+        (
+            "driver_id",
+            TableColumn::Text(f.iter().map(|x| x.driver_id.clone()).collect()),
+        ),
+    ];
+    for (g, name) in edm::GENES.iter().enumerate() {
+        cols.push((
+            name,
+            TableColumn::Float(f.iter().map(|x| x.params.to_genome()[g]).collect()),
+        ));
+    }
+    cols.push((
+        "rmse_mps",
+        TableColumn::Float(f.iter().map(|x| x.rmse_mps).collect()),
+    ));
+    cols.push((
+        "generations",
+        TableColumn::Int(f.iter().map(|x| x.generations as i64).collect()),
+    ));
+    cols.push((
+        "evaluations",
+        TableColumn::Int(f.iter().map(|x| x.evaluations as i64).collect()),
+    ));
+    cols.push((
+        "stop",
+        TableColumn::Text(
+            f.iter()
+                .map(|x| format!("{:?}", x.stop).to_lowercase())
+                .collect(),
+        ),
+    ));
+    cols
 }
 
 /// Population statistics of one calibrated quantity.
@@ -119,19 +230,33 @@ pub struct ColumnStats {
     pub min: f64,
     /// Largest value.
     pub max: f64,
+    /// Runs whose value sits at the gene's lower bound (`None` for the fit RMSE).
+    pub at_lower: Option<usize>,
+    /// Runs whose value sits at the gene's upper bound (`None` for the fit RMSE).
+    pub at_upper: Option<usize>,
 }
 
+/// A value within this fraction of the bounds' span from a bound counts as at the bound.
+pub const AT_BOUND: f64 = 1e-6;
+
 impl ColumnStats {
-    fn of(name: String, v: &[f64]) -> Self {
+    fn of(name: String, v: &[f64], bounds: Option<(f64, f64)>) -> Self {
         let n = v.len().max(1) as f64;
         let mean = v.iter().sum::<f64>() / n;
         let std = (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n).sqrt();
+        let at = |b: f64, span: f64| {
+            v.iter()
+                .filter(|x| (*x - b).abs() <= AT_BOUND * span)
+                .count()
+        };
         Self {
             name,
             mean,
             std,
             min: v.iter().copied().fold(f64::INFINITY, f64::min),
             max: v.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+            at_lower: bounds.map(|(lo, hi)| at(lo, hi - lo)),
+            at_upper: bounds.map(|(lo, hi)| at(hi, hi - lo)),
         }
     }
 }
@@ -190,16 +315,18 @@ impl<P: Progress> calibrate::ManyObserver for Observer<'_, P> {
 }
 
 /// The progress units the calibration of `runs` runs reports: one per generation, plus
-/// generation 0, of every run.
+/// generation 0, of every run, for each reference.
 pub fn progress_units(plan: &Plan, runs: usize) -> u64 {
-    runs as u64 * (plan.ga().generations() as u64 + 1)
+    (FitReference::ALL.len() * runs) as u64 * (plan.ga().generations() as u64 + 1)
 }
 
-/// Runs the calibration stage: every run of `data` fitted against its own advisory. The GA
-/// seed of run `i` is `calibrate::derive_seed(plan.seed(), i)`, so results do not depend on
-/// the thread count. A run that fails is an error naming it.
-pub fn run(plan: &Plan, data: &StudyData, progress: &mut impl Progress) -> Result<Calibration> {
-    let pairs: Vec<_> = data.runs.iter().map(|r| (&r.run, &r.advisory)).collect();
+/// Fits every run against its advisory in `pairs`.
+fn fit_all(
+    plan: &Plan,
+    data: &StudyData,
+    pairs: &[(&traces::Run, &traces::Advisory)],
+    progress: &mut impl Progress,
+) -> Result<RunFits> {
     let mut observer = Observer {
         progress,
         budget: plan.ga().generations() as u64 + 1,
@@ -207,7 +334,7 @@ pub fn run(plan: &Plan, data: &StudyData, progress: &mut impl Progress) -> Resul
     };
     let fits = edm::calibrate_pairs(
         &data.route,
-        &pairs,
+        pairs,
         plan.base_params(),
         plan.ga(),
         plan.seed(),
@@ -218,15 +345,26 @@ pub fn run(plan: &Plan, data: &StudyData, progress: &mut impl Progress) -> Resul
         .zip(&data.runs)
         .map(|(f, r)| f.map_err(|e| PipelineError::from(e).in_run(Stage::Calibration, r.id())))
         .collect::<Result<Vec<_>>>()?;
-    let index = fits
-        .iter()
-        .enumerate()
-        .map(|(i, f)| (f.run_id.clone(), i))
-        .collect();
-    Ok(Calibration { fits, index })
+    RunFits::from_fits(fits)
 }
 
-impl Calibration {
+/// Runs the calibration stage: every run of `data` fitted with the speed limit as the
+/// reference, then against its own advisory. The GA seed of run `i` is
+/// `calibrate::derive_seed(plan.seed(), i)` in both, so results do not depend on the thread
+/// count. A run that fails is an error naming it.
+pub fn run(plan: &Plan, data: &StudyData, progress: &mut impl Progress) -> Result<Calibration> {
+    let limit = &data.speed_limit;
+    let pairs: Vec<_> = data.runs.iter().map(|r| (&r.run, limit)).collect();
+    let speed_limit = fit_all(plan, data, &pairs, progress)?;
+    let pairs: Vec<_> = data.runs.iter().map(|r| (&r.run, &r.advisory)).collect();
+    let advisory = fit_all(plan, data, &pairs, progress)?;
+    Ok(Calibration {
+        speed_limit,
+        advisory,
+    })
+}
+
+impl RunFits {
     /// Fits made elsewhere (for example read back from `calibration.csv`), keyed by their
     /// run ids, which must be unique.
     pub fn from_fits(fits: Vec<RunFit>) -> Result<Self> {

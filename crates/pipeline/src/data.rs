@@ -49,6 +49,9 @@ impl StudyRun {
 pub struct StudyData {
     /// The road every run was driven on.
     pub route: Route,
+    /// The route's posted speed limit as a position advisory: the reference the paper
+    /// calibrates the EDM against.
+    pub speed_limit: Advisory,
     /// The runs, in input order, ids unique.
     pub runs: Vec<StudyRun>,
     /// Where they came from, for the report.
@@ -98,6 +101,7 @@ impl StudyData {
             });
         }
         Ok(Self {
+            speed_limit: edm::advisory_from_speed_limit(&route)?,
             route,
             runs,
             source,

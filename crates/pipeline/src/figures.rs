@@ -67,7 +67,8 @@ pub fn render(
     );
 
     // Fig. 6: calibrated parameter distributions.
-    let fits = calibration.fits();
+    // The paper's calibration: the speed limit as the reference.
+    let fits = calibration.speed_limit.all();
     let genes: Vec<Vec<f64>> = (0..edm::GENES.len())
         .map(|g| fits.iter().map(|f| f.params.to_genome()[g]).collect())
         .collect();
@@ -89,7 +90,10 @@ pub fn render(
     push(
         "fig6_parameters",
         fig::parameter_distributions(
-            &format!("Calibrated EDM parameters over {} runs", fits.len()),
+            &format!(
+                "EDM parameters fitted to the speed limit over {} runs",
+                fits.len()
+            ),
             &params,
             12,
             size,
@@ -123,8 +127,8 @@ pub fn render(
     let c1 = first.run_1hz.channels();
     let preds = [
         Trajectory::from_run(
-            "EDM, whole run (protocol 1)",
-            drive(ModelId::EdmCalibrated)?,
+            "EDM fitted to speed limit, whole run (protocol 1)",
+            drive(ModelId::EdmLimitFit)?,
         ),
         Trajectory::from_run("LSTM-ED, closed loop (protocol 3)", drive(ModelId::LstmEd)?),
         Trajectory {
@@ -172,7 +176,7 @@ pub fn render(
     let of_edm = |f: fn(&traces::Run) -> &[f64]| -> Vec<f64> {
         ev.drives
             .iter()
-            .filter_map(|c| c.by_model.get(&ModelId::EdmCalibrated))
+            .filter_map(|c| c.by_model.get(&ModelId::EdmLimitFit))
             .flat_map(|(r, _)| f(r).iter().copied())
             .collect()
     };

@@ -25,7 +25,7 @@
 //! println!(
 //!     "LSTM speed RMSE {:.2} m/s, EDM {:.2} m/s",
 //!     p2[&pipeline::ModelId::LstmEd].v_rmse,
-//!     p2[&pipeline::ModelId::EdmCalibrated].v_rmse
+//!     p2[&pipeline::ModelId::EdmLimitFit].v_rmse
 //! );
 //! print!("{}", outcome.report);
 //! # Ok::<(), pipeline::PipelineError>(())
@@ -141,7 +141,7 @@ fn run_on(
     let training = timed(progress, t, Stage::Training, epochs, |p| {
         training::run(plan, &learning, p)
     })?;
-    let cases = eval::test_cases(&data, &learning, &calibration)?;
+    let cases = eval::test_cases(&data, &learning, &calibration, plan.base_params())?;
     let model = &training.trained.model;
     let evaluation = timed(progress, t, Stage::Evaluation, cases.len() as u64, |p| {
         eval::evaluate(&data.route, model, &learning, &cases, p)

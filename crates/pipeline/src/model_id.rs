@@ -13,16 +13,27 @@ pub enum ModelId {
     /// The LSTM encoder-decoder.
     #[serde(rename = "LSTM-ED")]
     LstmEd,
-    /// The EDM with the parameters calibrated to the run it predicts.
-    #[serde(rename = "EDM (calibrated)")]
-    EdmCalibrated,
+    /// The EDM calibrated to the run it predicts with the route's speed limit as its
+    /// reference, then shown the run's advisory to predict (the paper's reading).
+    #[serde(rename = "EDM (fitted to speed limit)")]
+    EdmLimitFit,
+    /// The EDM calibrated to the run it predicts against the run's own advisory.
+    #[serde(rename = "EDM (fitted to advisory)")]
+    EdmAdvisoryFit,
+    /// Out of sample: the EDM fitted (to the speed limit) on the same participant's other run.
+    #[serde(rename = "EDM (other run)")]
+    EdmOtherRun,
+    /// Out of sample: the median of each calibrated parameter over the training runs' fits
+    /// (to the speed limit).
+    #[serde(rename = "EDM (population)")]
+    EdmPopulation,
     /// The Intelligent Driver Model with Treiber's (2000) parameters.
     #[serde(rename = "IDM")]
     Idm,
     /// Speed held from the forecast origin.
     #[serde(rename = "constant speed")]
     ConstantSpeed,
-    /// Acceleration held from the forecast origin.
+    /// The recorded acceleration at the forecast origin held.
     #[serde(rename = "constant acceleration")]
     ConstantAcceleration,
     /// A driver who follows the advisory exactly.
@@ -32,18 +43,28 @@ pub enum ModelId {
 
 impl ModelId {
     /// Every model, in report order.
-    pub const ALL: [ModelId; 6] = [
+    pub const ALL: [ModelId; 9] = [
         ModelId::LstmEd,
-        ModelId::EdmCalibrated,
+        ModelId::EdmLimitFit,
+        ModelId::EdmAdvisoryFit,
+        ModelId::EdmOtherRun,
+        ModelId::EdmPopulation,
         ModelId::Idm,
         ModelId::ConstantSpeed,
         ModelId::ConstantAcceleration,
         ModelId::PerfectFollower,
     ];
 
-    /// The physical predictors (everything but the learned model), in report order.
-    pub const PHYSICAL: [ModelId; 5] = [
-        ModelId::EdmCalibrated,
+    /// The EDM variants: one model, parameters from different fits.
+    pub const EDM: [ModelId; 4] = [
+        ModelId::EdmLimitFit,
+        ModelId::EdmAdvisoryFit,
+        ModelId::EdmOtherRun,
+        ModelId::EdmPopulation,
+    ];
+
+    /// The baselines that need no fit.
+    pub const BASELINES: [ModelId; 4] = [
         ModelId::Idm,
         ModelId::ConstantSpeed,
         ModelId::ConstantAcceleration,
@@ -54,7 +75,10 @@ impl ModelId {
     pub fn label(self) -> &'static str {
         match self {
             ModelId::LstmEd => "LSTM-ED",
-            ModelId::EdmCalibrated => "EDM (calibrated)",
+            ModelId::EdmLimitFit => "EDM (fitted to speed limit)",
+            ModelId::EdmAdvisoryFit => "EDM (fitted to advisory)",
+            ModelId::EdmOtherRun => "EDM (other run)",
+            ModelId::EdmPopulation => "EDM (population)",
             ModelId::Idm => "IDM",
             ModelId::ConstantSpeed => "constant speed",
             ModelId::ConstantAcceleration => "constant acceleration",
@@ -62,16 +86,24 @@ impl ModelId {
         }
     }
 
-    /// The predictor of a physical model (`edm` holds the calibrated parameters of the run
-    /// predicted); `None` for the learned model.
-    pub fn predictor(self, edm: EdmParams) -> Option<Box<dyn Predictor>> {
+    /// True for the EDM variants.
+    pub fn is_edm(self) -> bool {
+        Self::EDM.contains(&self)
+    }
+
+    /// The predictor of a model: an EDM variant with its parameters for the run (`None` when
+    /// the run has none, e.g. no other run of the participant), or a baseline; `None` for the
+    /// learned model.
+    pub fn predictor(self, edm: Option<EdmParams>) -> Option<Box<dyn Predictor>> {
+        if self.is_edm() {
+            return edm.map(|params| Box::new(EdmPredictor { params }) as Box<dyn Predictor>);
+        }
         Some(match self {
-            ModelId::LstmEd => return None,
-            ModelId::EdmCalibrated => Box::new(EdmPredictor { params: edm }),
             ModelId::Idm => Box::new(IdmPredictor::default()),
             ModelId::ConstantSpeed => Box::new(ConstantSpeed),
             ModelId::ConstantAcceleration => Box::new(ConstantAcceleration::default()),
             ModelId::PerfectFollower => Box::new(PerfectFollower),
+            _ => return None,
         })
     }
 }
@@ -99,10 +131,18 @@ mod tests {
     #[test]
     fn physical_models_have_predictors_and_the_lstm_has_none() {
         let p = edm::calibration("moderate").expect("named").params;
-        assert!(ModelId::LstmEd.predictor(p).is_none());
-        for m in ModelId::PHYSICAL {
-            assert!(m.predictor(p).is_some(), "{m}");
+        assert!(ModelId::LstmEd.predictor(Some(p)).is_none());
+        for m in ModelId::EDM {
+            assert!(m.predictor(Some(p)).is_some(), "{m}");
+            assert!(m.predictor(None).is_none(), "{m}");
         }
-        assert_eq!(ModelId::PHYSICAL.len() + 1, ModelId::ALL.len());
+        for m in ModelId::BASELINES {
+            assert!(m.predictor(None).is_some(), "{m}");
+            assert!(!m.is_edm());
+        }
+        assert_eq!(
+            ModelId::EDM.len() + ModelId::BASELINES.len() + 1,
+            ModelId::ALL.len()
+        );
     }
 }

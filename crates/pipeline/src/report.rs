@@ -110,11 +110,13 @@ fn protocol1_section(s: &mut String, p1: &Protocol1) {
     let _ = writeln!(s, "## Table 1 analogue (protocol 1, the paper's)\n");
     let _ = writeln!(
         s,
-        "Compared: the calibrated EDM simulated over the whole run against the displayed \
-         advisory (its error: its speed minus the advisory at its own position), and the LSTM \
-         forecasting 5 s ahead from the recorded history (RMSE over every forecast step). The \
-         two columns do not measure the same thing: the EDM drifts over a whole run, the LSTM \
-         restarts from the truth every second (protocol 2 compares like for like). m/s.\n"
+        "Compared, as the paper computes it: the EDM calibrated to each test run with the route's \
+         speed limit as its reference, then shown the run's advisory and simulated over the \
+         whole run; its tracking error is its speed minus the advisory the recording shows at \
+         the same time, so its speed and error RMSEs are equal. Beside it, the LSTM forecasting \
+         5 s ahead from the recorded history (RMSE over every forecast step). The columns do \
+         not measure the same thing: the EDM drifts over a whole run, the LSTM restarts from \
+         the truth every second (protocol 2 compares like for like). m/s.\n"
     );
     let rows: Vec<Table1Row> = p1
         .runs
@@ -134,6 +136,34 @@ fn protocol1_section(s: &mut String, p1: &Protocol1) {
             let _ = writeln!(s, "(table unavailable: {e})");
         }
     }
+    let _ = writeln!(
+        s,
+        "\nVariants, m/s: the same EDM's error at its own position (its speed minus the \
+         advisory where it is), and the EDM calibrated against the displayed advisory instead \
+         of the speed limit.\n"
+    );
+    let rows = p1
+        .runs
+        .iter()
+        .chain(std::iter::once(&p1.pooled))
+        .map(|x| {
+            vec![
+                x.run_id.clone(),
+                fmt_num(x.edm_err_at_position, 2),
+                fmt_num(x.advisory_fit_v, 2),
+                fmt_num(x.advisory_fit_err, 2),
+            ]
+        })
+        .collect();
+    *s += &table(
+        &[
+            "run",
+            "EDM error at own position",
+            "advisory-fitted EDM speed",
+            "advisory-fitted EDM error",
+        ],
+        rows,
+    );
     let _ = writeln!(
         s,
         "\nThe paper's published values, for reference (its drivers, its data):\n"
@@ -195,19 +225,28 @@ fn protocol2_section(s: &mut String, r: &Results) {
             vec![
                 x.run_id.clone(),
                 cell(&x.models, ModelId::LstmEd, |s| s.v_rmse),
-                cell(&x.models, ModelId::EdmCalibrated, |s| s.v_rmse),
+                cell(&x.models, ModelId::EdmLimitFit, |s| s.v_rmse),
+                cell(&x.models, ModelId::EdmOtherRun, |s| s.v_rmse),
+                cell(&x.models, ModelId::EdmPopulation, |s| s.v_rmse),
                 cell(&x.models, ModelId::ConstantSpeed, |s| s.v_rmse),
                 cell(&x.models, ModelId::LstmEd, |s| s.err_rmse),
-                cell(&x.models, ModelId::EdmCalibrated, |s| s.err_rmse),
+                cell(&x.models, ModelId::EdmLimitFit, |s| s.err_rmse),
             ]
         })
         .collect();
-    let _ = writeln!(s, "\nPer test run:\n");
+    let _ = writeln!(
+        s,
+        "\nPer test run (EDM: fitted to the speed limit on the run itself; other run: fitted on \
+         the participant's other drive; population: the training runs' median parameters; `-`: \
+         not measured):\n"
+    );
     *s += &table(
         &[
             "run",
             "speed LSTM",
             "speed EDM",
+            "speed EDM other run",
+            "speed EDM population",
             "speed const.",
             "error LSTM",
             "error EDM",
@@ -220,7 +259,7 @@ fn protocol2_section(s: &mut String, r: &Results) {
             .filter(|x| {
                 match (
                     x.models.get(&ModelId::LstmEd),
-                    x.models.get(&ModelId::EdmCalibrated),
+                    x.models.get(&ModelId::EdmLimitFit),
                 ) {
                     (Some(l), Some(e)) => f(l) < f(e),
                     _ => false,
@@ -231,7 +270,8 @@ fn protocol2_section(s: &mut String, r: &Results) {
     let (wv, we, n) = (below(|s| s.v_rmse), below(|s| s.err_rmse), p2.per_run.len());
     let _ = writeln!(
         s,
-        "\nLSTM below the EDM on every test run: speed {wv}/{n} ({}), tracking error {we}/{n} ({}).",
+        "\nLSTM below the EDM fitted to each run (in sample) on every test run: speed {wv}/{n} \
+         ({}), tracking error {we}/{n} ({}).",
         verdict(wv == n),
         verdict(we == n)
     );
@@ -296,11 +336,11 @@ fn protocol3_section(s: &mut String, r: &Results) {
     );
     if let (Some(l), Some(e)) = (
         p3.pooled.get(&ModelId::LstmEd),
-        p3.pooled.get(&ModelId::EdmCalibrated),
+        p3.pooled.get(&ModelId::EdmLimitFit),
     ) {
         let _ = writeln!(
             s,
-            "\nClosed-loop speed RMSE of the LSTM below the EDM's: {}. A model trained on 5-s \
+            "\nClosed-loop speed RMSE of the LSTM below the EDM's (fitted to the speed limit): {}. A model trained on 5-s \
              forecasts from recorded history never sees its own output while training; errors \
              that feed back through its history show here and not in protocols 1–2. {}",
             verdict(l.v_rmse < e.v_rmse),
@@ -320,28 +360,56 @@ fn protocol3_section(s: &mut String, r: &Results) {
 
 fn calibration_section(s: &mut String, r: &Results) {
     let _ = writeln!(s, "\n## EDM calibration (all runs)\n");
-    let rows = r
-        .calibration
-        .stats
-        .iter()
-        .map(|c| {
-            vec![
-                c.name.clone(),
-                fmt_num(c.mean, 3),
-                fmt_num(c.std, 3),
-                fmt_num(c.min, 3),
-                fmt_num(c.max, 3),
-            ]
-        })
-        .collect();
-    *s += &table(&["parameter", "mean", "sd", "min", "max"], rows);
+    for (name, c) in [
+        (
+            "the speed limit (the paper's reference)",
+            &r.calibration.speed_limit,
+        ),
+        ("the displayed advisory", &r.calibration.advisory),
+    ] {
+        let _ = writeln!(
+            s,
+            "Fitted with {name} as the reference, over {} runs (at bound: runs whose value sits \
+             at the gene's lower / upper bound):\n",
+            c.runs.len()
+        );
+        let count = |n: Option<usize>| n.map_or("-".to_owned(), |n| n.to_string());
+        let rows = c
+            .stats
+            .iter()
+            .map(|x| {
+                vec![
+                    x.name.clone(),
+                    fmt_num(x.mean, 3),
+                    fmt_num(x.std, 3),
+                    fmt_num(x.min, 3),
+                    fmt_num(x.max, 3),
+                    count(x.at_lower),
+                    count(x.at_upper),
+                ]
+            })
+            .collect();
+        *s += &table(
+            &[
+                "parameter",
+                "mean",
+                "sd",
+                "min",
+                "max",
+                "at lower bound",
+                "at upper bound",
+            ],
+            rows,
+        );
+        s.push('\n');
+    }
 }
 
 fn training_section(s: &mut String, r: &Results) {
     let t = &r.training;
     let _ = writeln!(
         s,
-        "\n## LSTM training\n\n{} epochs, best epoch {}, best validation loss {}, final training \
+        "## LSTM training\n\n{} epochs, best epoch {}, best validation loss {}, final training \
          loss {} (scaled MSE); input noise {}.\n",
         t.epochs,
         t.best_epoch.map_or("-".into(), |e| e.to_string()),

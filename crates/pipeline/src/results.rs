@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
-use crate::calibration::CalibrationSummary;
+use crate::calibration::CalibrationResults;
 use crate::eval::{Protocol1, Protocol2, Protocol3, protocol1};
 use crate::plan::PlanRaw;
 use crate::progress::Stage;
@@ -26,8 +26,8 @@ pub struct Results {
     pub plan: PlanRaw,
     /// The data.
     pub data: DataSummary,
-    /// The EDM fitted to every run.
-    pub calibration: CalibrationSummary,
+    /// The EDM fitted to every run, against each reference.
+    pub calibration: CalibrationResults,
     /// The LSTM's training.
     pub training: TrainingSummary,
     /// Protocol 2: like-for-like forecasts.

@@ -196,11 +196,14 @@ fn drives_align_on_the_recorded_times_the_model_covers() {
     close(d.duration_s, 4.0);
 }
 
+/// A drive against an advisory of 10 m/s at its own position and 9 m/s recorded at the
+/// same time.
 fn drive(v: &[f64], v_rec: &[f64], duration: f64, recorded: f64) -> Drive {
     Drive {
         t_s: (0..v.len()).map(|i| i as f64).collect(),
         v: v.to_vec(),
         err: v.iter().map(|v| v - 10.0).collect(),
+        err_time: v.iter().map(|v| v - 9.0).collect(),
         v_rec: v_rec.to_vec(),
         err_rec: v_rec.iter().map(|v| v - 10.0).collect(),
         duration_s: duration,
@@ -208,12 +211,19 @@ fn drive(v: &[f64], v_rec: &[f64], duration: f64, recorded: f64) -> Drive {
     }
 }
 
+/// The advisory-fitted EDM of the toy: 1 m/s slower than the limit-fitted one throughout.
+fn adv_fit(d: &Drive) -> Drive {
+    let v: Vec<f64> = d.v.iter().map(|v| v - 1.0).collect();
+    drive(&v, &d.v_rec, d.duration_s, d.recorded_duration_s)
+}
+
 fn toy_drives() -> Vec<CaseDrives> {
     let dummy = run("x", &[10.0; 3]);
     let case = |id: &str, edm: Drive, lstm: Drive| CaseDrives {
         run_id: id.to_owned(),
         by_model: BTreeMap::from([
-            (ModelId::EdmCalibrated, (dummy.clone(), edm)),
+            (ModelId::EdmLimitFit, (dummy.clone(), edm.clone())),
+            (ModelId::EdmAdvisoryFit, (dummy.clone(), adv_fit(&edm))),
             (ModelId::LstmEd, (dummy.clone(), lstm)),
         ]),
     };
@@ -238,12 +248,15 @@ fn protocol3_rmse_and_arrival_by_hand() {
     let p3 = protocol3::score(&toy_drives()).expect("scores");
     let RunClosedLoop { run_id, models } = &p3.per_run[0];
     assert_eq!(run_id, "A");
-    close(models[&ModelId::EdmCalibrated].v_rmse, 2.0f64.sqrt());
-    close(models[&ModelId::EdmCalibrated].arrival_delta_s, 10.0);
+    close(models[&ModelId::EdmLimitFit].v_rmse, 2.0f64.sqrt());
+    close(models[&ModelId::EdmLimitFit].arrival_delta_s, 10.0);
     close(models[&ModelId::LstmEd].arrival_delta_s, -4.0);
-    let e = &p3.pooled[&ModelId::EdmCalibrated];
+    let e = &p3.pooled[&ModelId::EdmLimitFit];
     // Squared errors 0, 4, 4, 0 over 4.
     close(e.v_rmse, 2.0f64.sqrt());
+    // Against the recorded error (v_rec − 10): the model's v − 9 is off by (v − v_rec) + 1,
+    // i.e. 1, 3, −1, 1: squares 12 over 4.
+    close(e.err_time_rmse, 3.0f64.sqrt());
     close(e.arrival_abs_s, 5.0);
     let l = &p3.pooled[&ModelId::LstmEd];
     close(l.v_rmse, (10.0f64 / 4.0).sqrt());
@@ -263,9 +276,17 @@ fn protocol1_is_protocol2s_lstm_beside_protocol3s_edm() {
     assert_eq!(p1.runs.len(), 2);
     close(p1.runs[0].lstm_v, (14.0f64 / 4.0).sqrt());
     close(p1.runs[0].edm_v, 2.0f64.sqrt());
-    close(p1.runs[1].edm_err, 2.0f64.sqrt());
+    // Run A, errors against the recorded advisory: 1, 3 → √5; at its own position: 0, 2 → √2.
+    close(p1.runs[0].edm_err, 5.0f64.sqrt());
+    close(p1.runs[0].edm_err_at_position, 2.0f64.sqrt());
+    // Run B at its own position: −2, 0 → √2.
+    close(p1.runs[1].edm_err_at_position, 2.0f64.sqrt());
+    // The advisory-fitted EDM on A: speed errors −1, 1 → 1; time errors 0, 2 → √2.
+    close(p1.runs[0].advisory_fit_v, 1.0);
+    close(p1.runs[0].advisory_fit_err, 2.0f64.sqrt());
     close(p1.pooled.lstm_v, (16.0f64 / 6.0).sqrt());
     close(p1.pooled.edm_v, 2.0f64.sqrt());
+    close(p1.pooled.edm_err, 3.0f64.sqrt());
     // A run protocol 3 did not drive is an error naming it.
     let mut p3 = p3;
     p3.per_run.retain(|r| r.run_id != "B");

@@ -58,11 +58,11 @@ fn progress_reports_every_stage_in_order_with_its_units() {
             .sum();
         assert_eq!(done, total, "{stage}: advanced {done} of {total}");
     }
-    // Calibration: (generations + 1) units per run; training: one per epoch.
+    // Calibration: (generations + 1) units per run and reference; training: one per epoch.
     let runs = o.results.data.runs as u64;
     assert!(
         rec.events
-            .contains(&(Stage::Calibration, format!("start {}", runs * 2)))
+            .contains(&(Stage::Calibration, format!("start {}", runs * 2 * 2)))
     );
     assert!(
         rec.events
@@ -80,12 +80,16 @@ fn stages_hand_forward_what_the_next_needs() {
     assert_eq!(r.data.test_runs.len(), 1);
     assert_eq!(r.data.val_runs.len(), 1);
     assert_eq!(r.data.train_runs, 3);
-    assert_eq!(o.calibration.fits().len(), 5);
-    assert_eq!(r.calibration.runs.len(), 5);
-    // Every test run has a fit, found by id.
-    for id in &r.data.test_runs {
-        assert!(o.calibration.of(id).is_some(), "{id}");
+    for reference in pipeline::calibration::FitReference::ALL {
+        let fits = o.calibration.fits(reference);
+        assert_eq!(fits.all().len(), 5);
+        // Every test run has a fit, found by id.
+        for id in &r.data.test_runs {
+            assert!(fits.of(id).is_some(), "{id}");
+        }
     }
+    assert_eq!(r.calibration.speed_limit.runs.len(), 5);
+    assert_eq!(r.calibration.advisory.runs.len(), 5);
     assert_eq!(r.training.epochs, 1);
     // Epochs count from 0.
     assert_eq!(r.training.best_epoch, Some(0));
@@ -99,7 +103,8 @@ fn stages_hand_forward_what_the_next_needs() {
         assert_eq!(s.v_rmse_per_step.len(), 5, "{m}");
         assert!(s.v_rmse.is_finite() && s.v_rmse >= 0.0, "{m}");
     }
-    assert_eq!(r.protocol3.pooled.len(), 2);
+    // Closed loop: the LSTM and every EDM variant.
+    assert_eq!(r.protocol3.pooled.len(), 1 + ModelId::EDM.len());
     assert_eq!(o.figures.len(), pipeline::report::FIGURES.len());
     for (f, (name, _)) in o.figures.iter().zip(pipeline::report::FIGURES) {
         assert_eq!(f.name, name);
@@ -117,9 +122,18 @@ fn protocol1_is_built_from_protocols_2_and_3() {
     let id = &r.data.test_runs[0];
     assert_eq!(&p1.runs[0].run_id, id);
     let l = &r.protocol2.per_run[0].models[&ModelId::LstmEd];
-    let e = &r.protocol3.per_run[0].models[&ModelId::EdmCalibrated];
+    let e = &r.protocol3.per_run[0].models[&ModelId::EdmLimitFit];
     assert_eq!(p1.runs[0].lstm_v, l.v_rmse);
     assert_eq!(p1.runs[0].edm_v, e.v_rmse);
+    // The paper's identity: the EDM's error RMSE (against the recorded advisory at the same
+    // time) equals its speed RMSE, the virtual study's error channel being exactly v − v_ref.
+    for row in p1.runs.iter().chain([&p1.pooled]) {
+        assert!((row.edm_err - row.edm_v).abs() < 1e-9, "{row:?}");
+        assert!(
+            (row.advisory_fit_err - row.advisory_fit_v).abs() < 1e-9,
+            "{row:?}"
+        );
+    }
     assert_eq!(
         p1.pooled.lstm_v,
         r.protocol2.pooled[&ModelId::LstmEd].v_rmse
@@ -227,7 +241,8 @@ fn a_physical_forecast_from_a_cruise_is_exact_for_constant_speed() {
     let plan = tiny().check().expect("plan");
     let data = pipeline::data::load(&plan).expect("data");
     let learning = pipeline::learning::prepare(&plan, &data).expect("learning");
-    let cases = pipeline::eval::test_cases(&data, &learning, &o.calibration).expect("cases");
+    let cases = pipeline::eval::test_cases(&data, &learning, &o.calibration, plan.base_params())
+        .expect("cases");
     let case = &cases[0];
     let c = case.run_1hz.channels();
     // Origins where the recorded speed holds still for the next 5 s.
@@ -239,9 +254,7 @@ fn a_physical_forecast_from_a_cruise_is_exact_for_constant_speed() {
         })
         .collect();
     assert!(origins.len() >= 5, "{} still origins", origins.len());
-    let p = ModelId::ConstantSpeed
-        .predictor(case.params)
-        .expect("physical");
+    let p = ModelId::ConstantSpeed.predictor(None).expect("physical");
     let f = forecasts::physical(
         ModelId::ConstantSpeed,
         p.as_ref(),
@@ -272,4 +285,56 @@ fn the_report_fixture_is_of_this_schema() {
     let text = std::fs::read_to_string(&path).expect("fixture");
     let r = pipeline::Results::from_json(&text, "results-small.json").expect("schema");
     assert_eq!(r.plan.name, "tiny");
+}
+
+#[test]
+fn each_test_run_gets_every_edm_variant_it_can_have() {
+    let (o, _) = outcome();
+    let plan = tiny().check().expect("plan");
+    let data = pipeline::data::load(&plan).expect("data");
+    let learning = pipeline::learning::prepare(&plan, &data).expect("learning");
+    let cases = pipeline::eval::test_cases(&data, &learning, &o.calibration, plan.base_params())
+        .expect("cases");
+    for case in &cases {
+        let own = o.calibration.speed_limit.of(case.id).expect("fit");
+        assert_eq!(case.edm[&ModelId::EdmLimitFit], own.params);
+        assert_eq!(
+            case.edm[&ModelId::EdmAdvisoryFit],
+            o.calibration.advisory.of(case.id).expect("fit").params
+        );
+        // The other run is the same driver's other drive, when it was kept.
+        let other = data
+            .runs
+            .iter()
+            .find(|r| r.id() != case.id && r.run.driver_id() == case.run.driver_id());
+        match other {
+            Some(r) => assert_eq!(
+                case.edm[&ModelId::EdmOtherRun],
+                o.calibration.speed_limit.of(r.id()).expect("fit").params
+            ),
+            None => assert!(!case.edm.contains_key(&ModelId::EdmOtherRun)),
+        }
+        // The population EDM's genes are the training fits' medians.
+        let train = learning.train_ids();
+        let pop = case.edm[&ModelId::EdmPopulation].to_genome();
+        for (g, &value) in pop.iter().enumerate() {
+            let mut v: Vec<f64> = train
+                .iter()
+                .map(|id| {
+                    o.calibration
+                        .speed_limit
+                        .of(id)
+                        .expect("fit")
+                        .params
+                        .to_genome()[g]
+                })
+                .collect();
+            v.sort_by(f64::total_cmp);
+            assert_eq!(
+                value,
+                v[v.len() / 2],
+                "gene {g} (an odd number of training runs)"
+            );
+        }
+    }
 }

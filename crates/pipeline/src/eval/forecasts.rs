@@ -162,15 +162,18 @@ pub fn physical(
 ) -> Result<RunForecasts> {
     let c1 = case.run_1hz.channels();
     let c = case.run.channels();
-    let ctx = PredictContext {
+    let mut ctx = PredictContext {
         route,
         advisory: case.advisory,
         lead: None,
+        start_a_mps2: None,
     };
     let dt_model = case.run_1hz.dt_s();
     let per = (dt_model / FINE_DT_S).round() as usize;
     let mut out = RunForecasts::new(case.id, horizon);
     for &o in origins {
+        // The acceleration the LSTM reads at the same origin.
+        ctx.start_a_mps2 = Some(c1.a_mps2[o.index]);
         let start = State {
             t_s: c1.t_s[o.index],
             x_m: c1.x_m[o.index],
@@ -212,7 +215,7 @@ pub fn physical(
 }
 
 /// Every model's forecasts along one test run: the LSTM's first, then each physical model's
-/// from the LSTM's origins.
+/// from the LSTM's origins (an EDM variant without parameters for the run is left out).
 pub fn all_models(
     route: &Route,
     model: &Lstmed,
@@ -222,8 +225,8 @@ pub fn all_models(
     let lstm = lstm(model, learning, case)?;
     let horizon = lstm.horizon;
     let mut by_model = BTreeMap::new();
-    for id in ModelId::PHYSICAL {
-        if let Some(p) = id.predictor(case.params) {
+    for id in ModelId::EDM.into_iter().chain(ModelId::BASELINES) {
+        if let Some(p) = id.predictor(case.edm.get(&id).copied()) {
             let f = physical(id, p.as_ref(), route, case, &lstm.origins, horizon)?;
             by_model.insert(id, f);
         }

@@ -12,6 +12,8 @@ pub mod protocol1;
 pub mod protocol2;
 pub mod protocol3;
 
+use std::collections::BTreeMap;
+
 use edm::EdmParams;
 use lstmed::Lstmed;
 use traces::{Advisory, Route, Run};
@@ -20,7 +22,7 @@ use crate::calibration::Calibration;
 use crate::data::StudyData;
 use crate::learning::Learning;
 use crate::progress::{Progress, Stage};
-use crate::{PipelineError, Result};
+use crate::{ModelId, PipelineError, Result};
 
 pub use forecasts::{CaseForecasts, Origin, Paired, RunForecasts};
 pub use protocol1::{Protocol1, Table1Run};
@@ -38,37 +40,66 @@ pub struct TestCase<'a> {
     pub run_1hz: &'a Run,
     /// The advisory it was driven against.
     pub advisory: &'a Advisory,
-    /// The EDM calibrated to it.
-    pub params: EdmParams,
+    /// The parameters of each EDM variant for this run (a variant without parameters, such as
+    /// the other-run EDM of a participant whose other run was removed, is absent).
+    pub edm: BTreeMap<ModelId, EdmParams>,
     /// Its windows, as indices into the learning stage's test set, in time order.
     pub windows: Vec<usize>,
 }
 
-/// The test runs of the split, each joined by id with its data, 1 Hz run, fit and windows.
+/// The test runs of the split, each joined by id with its data, 1 Hz run, windows and the
+/// parameters of every EDM variant:
+///
+/// - fitted to the run itself, with the speed limit and with the advisory as the reference;
+/// - fitted (to the speed limit) on the same participant's other run: the first other run of
+///   the same driver in data order;
+/// - the population: the median of each gene over the training runs' fits to the speed limit,
+///   the other parameters from `base`.
 pub fn test_cases<'a>(
     data: &'a StudyData,
     learning: &'a Learning,
     calibration: &'a Calibration,
+    base: &EdmParams,
 ) -> Result<Vec<TestCase<'a>>> {
     let missing = |id: &str, what| PipelineError::Missing {
         stage: Stage::Evaluation,
         run_id: id.to_owned(),
         what,
     };
+    let population = calibration
+        .speed_limit
+        .median_params(&learning.train_ids(), base)?;
     learning
         .test_ids()
         .into_iter()
         .map(|id| {
             let sr = data.run(id).ok_or_else(|| missing(id, "recorded run"))?;
+            let own = |fits: &crate::calibration::RunFits| {
+                fits.of(id)
+                    .map(|f| f.params)
+                    .ok_or_else(|| missing(id, "calibration"))
+            };
+            let mut edm = BTreeMap::from([
+                (ModelId::EdmLimitFit, own(&calibration.speed_limit)?),
+                (ModelId::EdmAdvisoryFit, own(&calibration.advisory)?),
+            ]);
+            let other = data
+                .runs
+                .iter()
+                .find(|r| r.id() != id && r.run.driver_id() == sr.run.driver_id())
+                .and_then(|r| calibration.speed_limit.of(r.id()));
+            if let Some(f) = other {
+                edm.insert(ModelId::EdmOtherRun, f.params);
+            }
+            if let Some(p) = population {
+                edm.insert(ModelId::EdmPopulation, p);
+            }
             Ok(TestCase {
                 id: sr.id(),
                 run: &sr.run,
                 run_1hz: learning.run(id).ok_or_else(|| missing(id, "1 Hz run"))?,
                 advisory: &sr.advisory,
-                params: calibration
-                    .of(id)
-                    .ok_or_else(|| missing(id, "calibration"))?
-                    .params,
+                edm,
                 windows: learning.test_windows_of(id),
             })
         })

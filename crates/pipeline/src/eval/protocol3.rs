@@ -1,4 +1,4 @@
-//! Protocol 3, closed loop: the calibrated EDM and the LSTM each drive the whole test run on
+//! Protocol 3, closed loop: every EDM variant and the LSTM each drive the whole test run on
 //! their own from its recorded start, against the run's advisory and the route's lights;
 //! scored at the recorded 1 Hz times both cover, by arrival time and by the distances between
 //! the model's and the data's distributions.
@@ -25,6 +25,9 @@ pub struct Drive {
     pub v: Vec<f64>,
     /// The model's tracking error against the advisory at its own position, m/s.
     pub err: Vec<f64>,
+    /// The model's speed minus the advisory the recording shows at the same time, m/s (the
+    /// paper's EDM error; its RMSE against the recorded error equals the speed RMSE).
+    pub err_time: Vec<f64>,
     /// Recorded speed at the same times, m/s.
     pub v_rec: Vec<f64>,
     /// Recorded tracking error, m/s.
@@ -58,6 +61,7 @@ impl Drive {
             d.t_s.push(t);
             d.v.push(m.v_mps[j]);
             d.err.push(m.err_mps[j]);
+            d.err_time.push(m.v_mps[j] - r.v_ref_mps[i]);
             d.v_rec.push(r.v_mps[i]);
             d.err_rec.push(r.err_mps[i]);
         }
@@ -74,23 +78,26 @@ pub struct CaseDrives {
     pub by_model: BTreeMap<ModelId, (Run, Drive)>,
 }
 
-/// The calibrated EDM and the LSTM driving one test run.
+/// Every EDM variant the case has parameters for, and the LSTM, driving one test run.
 pub fn drives(route: &Route, model: &Lstmed, case: &TestCase<'_>) -> Result<CaseDrives> {
     let c = case.run.channels();
     let max = MAX_DURATION_FACTOR * case.run.duration_s();
-    let opts = SimOptions {
-        dt_s: case.run.dt_s(),
-        initial: State {
-            t_s: c.t_s[0],
-            x_m: c.x_m[0],
-            v_mps: c.v_mps[0],
-        },
-        max_duration_s: max,
-        run_id: format!("{}-edm", case.id),
-        driver_id: case.run.driver_id().to_owned(),
-        ..SimOptions::default()
-    };
-    let edm = edm::simulate_run(route, case.advisory, &case.params, &opts)?;
+    let mut sims = Vec::new();
+    for (&id, params) in &case.edm {
+        let opts = SimOptions {
+            dt_s: case.run.dt_s(),
+            initial: State {
+                t_s: c.t_s[0],
+                x_m: c.x_m[0],
+                v_mps: c.v_mps[0],
+            },
+            max_duration_s: max,
+            run_id: format!("{}-edm", case.id),
+            driver_id: case.run.driver_id().to_owned(),
+            ..SimOptions::default()
+        };
+        sims.push((id, edm::simulate_run(route, case.advisory, params, &opts)?));
+    }
     let lstm = lstmed::rollout(
         model,
         route,
@@ -101,7 +108,8 @@ pub fn drives(route: &Route, model: &Lstmed, case: &TestCase<'_>) -> Result<Case
     )?;
     let recorded = case.run.duration_s();
     let mut by_model = BTreeMap::new();
-    for (id, sim) in [(ModelId::EdmCalibrated, edm), (ModelId::LstmEd, lstm)] {
+    sims.push((ModelId::LstmEd, lstm));
+    for (id, sim) in sims {
         let d = Drive::align(&sim, case.run_1hz, recorded);
         by_model.insert(id, (sim, d));
     }
@@ -156,6 +164,9 @@ pub struct ClosedLoop {
     pub v_rmse: f64,
     /// Tracking-error RMSE over the common time span, m/s.
     pub err_rmse: f64,
+    /// RMSE of the model's speed minus the recorded advisory at the same time, against the
+    /// recorded tracking error, m/s.
+    pub err_time_rmse: f64,
     /// Mean |arrival time − recorded|, s.
     pub arrival_abs_s: f64,
     /// Distances of its speed and error distributions to the data's.
@@ -169,6 +180,8 @@ pub struct ClosedLoopRun {
     pub v_rmse: f64,
     /// Tracking-error RMSE over the common time span, m/s.
     pub err_rmse: f64,
+    /// As [`ClosedLoop::err_time_rmse`], m/s.
+    pub err_time_rmse: f64,
     /// Arrival time − recorded (positive: the model is slower), s.
     pub arrival_delta_s: f64,
 }
@@ -203,6 +216,7 @@ pub fn score(cases: &[CaseDrives]) -> Result<Protocol3> {
                 ClosedLoopRun {
                     v_rmse: metrics::rmse(&d.v, &d.v_rec)?,
                     err_rmse: metrics::rmse(&d.err, &d.err_rec)?,
+                    err_time_rmse: metrics::rmse(&d.err_time, &d.err_rec)?,
                     arrival_delta_s: d.duration_s - d.recorded_duration_s,
                 },
             );
@@ -219,9 +233,10 @@ pub fn score(cases: &[CaseDrives]) -> Result<Protocol3> {
             let cat = |f: fn(&Drive) -> &Vec<f64>| -> Vec<f64> {
                 drives.iter().flat_map(|d| f(d).iter().copied()).collect()
             };
-            let (v, e, vr, er) = (
+            let (v, e, et, vr, er) = (
                 cat(|d| &d.v),
                 cat(|d| &d.err),
+                cat(|d| &d.err_time),
                 cat(|d| &d.v_rec),
                 cat(|d| &d.err_rec),
             );
@@ -235,6 +250,7 @@ pub fn score(cases: &[CaseDrives]) -> Result<Protocol3> {
                 ClosedLoop {
                     v_rmse: metrics::rmse(&v, &vr)?,
                     err_rmse: metrics::rmse(&e, &er)?,
+                    err_time_rmse: metrics::rmse(&et, &er)?,
                     arrival_abs_s: arrival,
                     distributions: DistributionScores::between(&v, &e, &vr, &er)?,
                 },
