@@ -14,6 +14,23 @@ use crate::{LstmedConfig, LstmedError, Result};
 /// Windows evaluated per candle call in batched inference.
 const EVAL_CHUNK: usize = 1024;
 
+/// The scaler's bounds must be finite with `min ≤ max`: a reversed range scales every value of
+/// the feature the wrong way round, and nothing downstream would notice.
+pub(crate) fn check_scaler(scaler: &MinMaxScaler) -> Result<()> {
+    if scaler.min.iter().chain(&scaler.max).any(|v| !v.is_finite()) {
+        return Err(LstmedError::Data("scaler holds a non-finite bound".into()));
+    }
+    if let Some(k) = (0..N_INPUTS).find(|&k| scaler.min[k] > scaler.max[k]) {
+        return Err(LstmedError::Data(format!(
+            "scaler range of {}: min {} > max {}",
+            traces::learn::INPUT_NAMES[k],
+            scaler.min[k],
+            scaler.max[k]
+        )));
+    }
+    Ok(())
+}
+
 /// An LSTM encoder-decoder driver model ready for inference.
 #[derive(Debug, Clone)]
 pub struct Lstmed {
@@ -68,18 +85,7 @@ impl Lstmed {
                 )));
             }
         }
-        if scaler.min.iter().chain(&scaler.max).any(|v| !v.is_finite()) {
-            return Err(LstmedError::Data("scaler holds a non-finite bound".into()));
-        }
-        // A reversed range scales every value of the feature the wrong way round.
-        if let Some(k) = (0..N_INPUTS).find(|&k| scaler.min[k] > scaler.max[k]) {
-            return Err(LstmedError::Data(format!(
-                "scaler range of {}: min {} > max {}",
-                traces::learn::INPUT_NAMES[k],
-                scaler.min[k],
-                scaler.max[k]
-            )));
-        }
+        check_scaler(&scaler)?;
         let plain = PlainNet::new(&arch, &weights);
         Ok(Self {
             cfg,

@@ -24,7 +24,7 @@ use crate::checkpoint::{self, Best, Progress, RunId};
 use crate::config::LstmedConfig;
 use crate::data::{Fnv, Windows};
 use crate::graph::{Batch, TrainMode, forward, mse};
-use crate::model::Lstmed;
+use crate::model::{Lstmed, check_scaler};
 use crate::optim::{AdamW, clip};
 use crate::params::{Architecture, Weights};
 use crate::{LstmedError, Result};
@@ -235,6 +235,8 @@ impl Session {
         data: &WindowSet,
         val: Option<&WindowSet>,
     ) -> Result<Self> {
+        // Refused here rather than by `Lstmed::new` after the whole training.
+        check_scaler(scaler)?;
         let c = cfg.raw();
         let all = Windows::from_set(data, cfg)?;
         let mut digest = Fnv::new();

@@ -504,3 +504,27 @@ fn sweep_trains_the_grid_in_order_with_cropped_history() {
         Err(LstmedError::WindowMismatch { .. })
     ));
 }
+
+#[test]
+fn training_refuses_a_reversed_scaler_before_the_first_epoch() {
+    let runs = synthetic_runs(4, 3);
+    let (set, mut scaler) = scaled_set(&runs);
+    std::mem::swap(&mut scaler.min[F_V], &mut scaler.max[F_V]);
+    let (hi, lo) = (scaler.min[F_V], scaler.max[F_V]);
+    let epochs = AtomicUsize::new(0);
+    let mut count = |_: &EpochStats| {
+        epochs.fetch_add(1, Ordering::Relaxed);
+        ControlFlow::Continue(())
+    };
+    let cfg = tiny_raw().check().unwrap();
+    match train(&cfg, &scaler, &set, &TrainOptions::default(), &mut count) {
+        Err(LstmedError::Data(reason)) => {
+            assert_eq!(
+                reason,
+                format!("scaler range of v_mps: min {hi} > max {lo}")
+            )
+        }
+        other => panic!("{other:?}"),
+    }
+    assert_eq!(epochs.load(Ordering::Relaxed), 0);
+}
