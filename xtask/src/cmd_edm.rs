@@ -1,4 +1,5 @@
-//! `cargo xtask edm ...`: the named calibrations, advisory profiles and whole-route simulation.
+//! `cargo xtask edm ...`: the named calibrations, advisory profiles, whole-route simulation and
+//! cost profiles along a gene (`cmd_profile`).
 
 use std::path::{Path, PathBuf};
 
@@ -15,6 +16,9 @@ pub enum EdmCmd {
     Advisory(AdvisoryArgs),
     /// Simulate the EDM following an advisory over a route and write a trace file.
     Simulate(SimulateArgs),
+    /// Calibrate runs, then profile the fit cost along genes (the others held at their
+    /// calibrated values).
+    Profile(crate::cmd_profile::ProfileArgs),
 }
 
 /// Arguments of `edm advisory`.
@@ -92,6 +96,7 @@ pub fn run(cmd: EdmCmd) -> anyhow::Result<()> {
             );
             Ok(())
         }
+        EdmCmd::Profile(a) => crate::cmd_profile::run(&a),
         EdmCmd::Simulate(a) => {
             let route = dataset::read_route(&a.route)?;
             let advisory = dataset::read_advisory(&a.advisory)?;

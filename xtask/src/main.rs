@@ -4,6 +4,7 @@
 mod cmd_calibrate;
 mod cmd_edm;
 mod cmd_lstmed;
+mod cmd_profile;
 mod cmd_study;
 mod cmd_traces;
 mod output;
