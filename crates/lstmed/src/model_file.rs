@@ -1,6 +1,8 @@
 //! Model directories (`docs/model-format.md`): `model.safetensors` with PyTorch names,
 //! `config.json` with the configuration, window geometry, scaler, format version and a digest
-//! of the weights, and `train_log.csv`. The three files are written as one atomic set.
+//! of the weights, and `train_log.csv`. The three files are written as one atomic set. Loading
+//! checks every field the network and its data depend on against this build and against the
+//! rest of the file, and names the file and the field when one is wrong.
 
 use std::collections::BTreeMap;
 use std::path::Path;
