@@ -5,6 +5,11 @@
 //! a validation part from the training side, fit the min–max scaler on the training runs only,
 //! and cut scaled windows (default 30 s history, 5 s horizon) for each part.
 //!
+//! The validation part is either whole runs ([`SplitSpec::Run`], [`SplitSpec::Participant`]:
+//! those runs are not fitted on) or the end of every training run ([`SplitSpec::RunTail`], the
+//! paper's split: every non-test run is fitted on, and early stopping reads windows from a time
+//! block at the end of each, never sharing a sample with a training window).
+//!
 //! Splits are seeded and independent of the order of the runs' participants: participants are
 //! drawn from their sorted ids.
 
@@ -12,7 +17,7 @@ use rand::SeedableRng;
 use rand::seq::index;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use traces::learn::{MinMaxScaler, WindowSet, WindowSpec};
+use traces::learn::{self, MinMaxScaler, N_INPUTS, WindowSet, WindowSpec};
 use traces::{Run, RunRules, derive};
 
 use crate::DatasetError;
@@ -113,8 +118,12 @@ pub fn split_by_participant(
     )
 }
 
-/// How to split. Raw (file) form.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+/// How to split. Raw (file) form: `by = "run"`, `"participant"` or `"run_tail"` beside the
+/// variant's fields.
+///
+/// Equality compares `val_fraction` bit for bit, so that `SplitSpec` stays [`Eq`] (a NaN
+/// fraction equals itself; [`LearningConfigRaw::check`] refuses it anyway).
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
 #[serde(tag = "by", rename_all = "snake_case", deny_unknown_fields)]
 pub enum SplitSpec {
     /// Random runs: `n_test` runs for testing, `n_val` of the others for validation.
@@ -132,7 +141,62 @@ pub enum SplitSpec {
         /// Validation participants taken from the training side (0: none).
         n_val: usize,
     },
+    /// The paper's split: the same `n_test` test runs as [`SplitSpec::Run`] for the same seed,
+    /// every other run a training run, and validation windows from the end of each training run.
+    ///
+    /// Boundary, per training run of `L` samples at the model rate, windows of `span =
+    /// history + horizon` samples and stride `stride`: the validation block is the last
+    /// `m = round(val_fraction · L)` samples, starting at `cut = L − m`. Of the windows the whole
+    /// run gives (starts `0, stride, 2·stride, …` up to `L − span`), one starting at or after
+    /// `cut` is a validation window, one with `start + span ≤ cut` (ending before the block) a
+    /// training window, and the up to `span − 1` starts in between, whose windows straddle the
+    /// boundary, are dropped. So a training and a validation window of a run start at least
+    /// `span` samples apart and share no sample. A run that would give no window on one side
+    /// of its boundary is not cut: all its windows are training windows (so no validation
+    /// window at all is possible, for example when every run is shorter than `span / val_fraction`).
+    RunTail {
+        /// Test runs (paper: 5).
+        n_test: usize,
+        /// Share of each training run's samples, at its end, for validation (0 < f < 0.5).
+        val_fraction: f64,
+    },
 }
+
+impl PartialEq for SplitSpec {
+    fn eq(&self, other: &Self) -> bool {
+        use SplitSpec::{Participant, Run, RunTail};
+        match (*self, *other) {
+            (
+                Run { n_test, n_val },
+                Run {
+                    n_test: t,
+                    n_val: v,
+                },
+            )
+            | (
+                Participant { n_test, n_val },
+                Participant {
+                    n_test: t,
+                    n_val: v,
+                },
+            ) => (n_test, n_val) == (t, v),
+            (
+                RunTail {
+                    n_test,
+                    val_fraction,
+                },
+                RunTail {
+                    n_test: t,
+                    val_fraction: f,
+                },
+            ) => n_test == t && val_fraction.to_bits() == f.to_bits(),
+            _ => false,
+        }
+    }
+}
+
+// Sound: bitwise equality of the fraction is reflexive, unlike `f64`'s.
+impl Eq for SplitSpec {}
 
 /// Learning-data settings. Raw (file) form; times in seconds.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -198,8 +262,20 @@ impl LearningConfigRaw {
             self.d_tl_cap_m,
         )?;
         let n_test = match self.split {
-            SplitSpec::Run { n_test, .. } | SplitSpec::Participant { n_test, .. } => n_test,
+            SplitSpec::Run { n_test, .. }
+            | SplitSpec::Participant { n_test, .. }
+            | SplitSpec::RunTail { n_test, .. } => n_test,
         };
+        if let SplitSpec::RunTail { val_fraction, .. } = self.split {
+            // Below one half, so the fitted part of a run stays the larger one.
+            if !(val_fraction.is_finite() && val_fraction > 0.0 && val_fraction < 0.5) {
+                return Err(DatasetError::Config {
+                    field: "learning.split.val_fraction".into(),
+                    value: val_fraction,
+                    reason: "must be finite with 0 < val_fraction < 0.5",
+                });
+            }
+        }
         if n_test == 0 {
             return Err(DatasetError::Config {
                 field: "learning.split.n_test".into(),
@@ -260,23 +336,46 @@ pub fn resample_runs(runs: &[Run], dt_s: f64) -> Result<Vec<Run>, DatasetError> 
         .collect()
 }
 
-/// Training, validation and test run indices (into [`LearningData::runs`]), pairwise
-/// disjoint, each ascending.
+/// Training, validation and test run indices (into [`LearningData::runs`]), each ascending;
+/// `train`, `val` and `test` pairwise disjoint, `val_tail` a subset of `train`.
+///
+/// `val` keeps its meaning under every split: the runs held out whole for validation (none
+/// under [`SplitSpec::RunTail`], whose validation windows come from training runs, listed in
+/// `val_tail`). [`LearningSplit::val_window_runs`] is the list the validation windows index.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct LearningSplit {
-    /// Training runs.
+    /// Training runs (under [`SplitSpec::RunTail`], every non-test run).
     pub train: Vec<usize>,
-    /// Validation runs (from the training side of the test split).
+    /// Validation runs, held out whole (from the training side of the test split); empty under
+    /// [`SplitSpec::RunTail`].
     pub val: Vec<usize>,
     /// Test runs.
     pub test: Vec<usize>,
+    /// Training runs whose end gave the validation windows ([`SplitSpec::RunTail`] only: the
+    /// training runs long enough to give windows on both sides of their boundary); empty
+    /// otherwise.
+    pub val_tail: Vec<usize>,
+}
+
+impl LearningSplit {
+    /// The runs [`LearningData::val`]'s windows come from, the list its `origin.run` indexes:
+    /// `val_tail` under [`SplitSpec::RunTail`], `val` otherwise (at most one is non-empty).
+    pub fn val_window_runs(&self) -> &[usize] {
+        if self.val_tail.is_empty() {
+            &self.val
+        } else {
+            &self.val_tail
+        }
+    }
 }
 
 /// Everything a sequence model trains and is tested on.
 ///
 /// The window sets are scaled with [`LearningData::scaler`]; a window's `origin.run` indexes
 /// the matching index list of [`LearningData::split`] (for example
-/// `split.train[train.origin[i].run]` is its run in [`LearningData::runs`]).
+/// `split.train[train.origin[i].run]` is its run in [`LearningData::runs`]; for validation
+/// windows the list is [`LearningSplit::val_window_runs`]), and its `origin.start` is a sample
+/// index of that whole run.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LearningData {
     /// The settings used.
@@ -285,7 +384,8 @@ pub struct LearningData {
     pub runs: Vec<Run>,
     /// Which runs are used for what.
     pub split: LearningSplit,
-    /// Min–max scaler fit on the training runs only.
+    /// Min–max scaler fit on the training runs only (under [`SplitSpec::RunTail`], on their
+    /// samples before the validation block: see [`LearningData::prepare`]).
     pub scaler: MinMaxScaler,
     /// Scaled training windows.
     pub train: WindowSet,
@@ -297,36 +397,55 @@ pub struct LearningData {
 
 impl LearningData {
     /// Resamples, splits (seeded), fits the scaler on the training runs and cuts scaled windows.
+    ///
+    /// Under [`SplitSpec::RunTail`] the scaler is fit on the samples before each cut run's
+    /// validation block (`0 .. cut`, the gap included) and on the whole of each uncut training
+    /// run: the validation block stays unseen like a validation run under [`SplitSpec::Run`],
+    /// so early stopping measures the model on samples that shaped nothing, not even the
+    /// feature ranges.
     pub fn prepare(runs: &[Run], config: &LearningConfig, seed: u64) -> Result<Self, DatasetError> {
         let runs = resample_runs(runs, config.dt_s)?;
-        let split = match config.split {
+        let spec = config.windows;
+        let pick = |idx: &[usize]| -> Vec<&Run> { idx.iter().map(|&i| &runs[i]).collect() };
+        let scaled = |mut set: WindowSet, scaler: &MinMaxScaler| {
+            scaler.scale_set(&mut set);
+            set
+        };
+        let (split, scaler, train, val) = match config.split {
+            SplitSpec::RunTail {
+                n_test,
+                val_fraction,
+            } => {
+                let outer = split_by_run(&runs, n_test, seed)?;
+                let tail = tail_split(&pick(&outer.train), spec, val_fraction)?;
+                let val_tail = tail.cut.iter().map(|&(r, _)| outer.train[r]).collect();
+                let scaler = fit_prefixes(&runs, &outer.train, &tail.cut, spec.d_tl_cap_m)?;
+                let split = LearningSplit {
+                    train: outer.train,
+                    val: Vec::new(),
+                    test: outer.test,
+                    val_tail,
+                };
+                let (train, val) = (scaled(tail.train, &scaler), scaled(tail.val, &scaler));
+                (split, scaler, train, val)
+            }
             SplitSpec::Run { n_test, n_val } => {
                 let outer = split_by_run(&runs, n_test, seed)?;
-                validation(outer, n_val, |pool, n| {
+                let split = validation(outer, n_val, |pool, n| {
                     check_count("validation runs", n, pool.len())?;
                     Ok(split_pool(pool, n, &mut rng_for(seed, VAL_STREAM)))
-                })?
+                })?;
+                whole_run_parts(&runs, split, spec)?
             }
             SplitSpec::Participant { n_test, n_val } => {
                 let outer = split_by_participant(&runs, n_test, seed)?;
-                validation(outer, n_val, |pool, n| {
+                let split = validation(outer, n_val, |pool, n| {
                     split_participants(&runs, pool, n, &mut rng_for(seed, VAL_STREAM))
-                })?
+                })?;
+                whole_run_parts(&runs, split, spec)?
             }
         };
-        let pick = |idx: &[usize]| -> Vec<&Run> { idx.iter().map(|&i| &runs[i]).collect() };
-        let spec = config.windows;
-        let scaler = MinMaxScaler::fit(&pick(&split.train), spec.d_tl_cap_m)?;
-        let windows = |idx: &[usize]| -> Result<WindowSet, DatasetError> {
-            let mut set = WindowSet::build(&pick(idx), spec)?;
-            scaler.scale_set(&mut set);
-            Ok(set)
-        };
-        let (train, val, test) = (
-            windows(&split.train)?,
-            windows(&split.val)?,
-            windows(&split.test)?,
-        );
+        let test = scaled(WindowSet::build(&pick(&split.test), spec)?, &scaler);
         Ok(Self {
             config: *config,
             runs,
@@ -337,6 +456,127 @@ impl LearningData {
             test,
         })
     }
+}
+
+/// The scaler and the scaled training and validation windows of a whole-run split.
+fn whole_run_parts(
+    runs: &[Run],
+    split: LearningSplit,
+    spec: WindowSpec,
+) -> Result<(LearningSplit, MinMaxScaler, WindowSet, WindowSet), DatasetError> {
+    let pick = |idx: &[usize]| -> Vec<&Run> { idx.iter().map(|&i| &runs[i]).collect() };
+    let scaler = MinMaxScaler::fit(&pick(&split.train), spec.d_tl_cap_m)?;
+    let windows = |idx: &[usize]| -> Result<WindowSet, DatasetError> {
+        let mut set = WindowSet::build(&pick(idx), spec)?;
+        scaler.scale_set(&mut set);
+        Ok(set)
+    };
+    let (train, val) = (windows(&split.train)?, windows(&split.val)?);
+    Ok((split, scaler, train, val))
+}
+
+/// The unscaled windows of [`SplitSpec::RunTail`]'s training runs, split at each run's boundary.
+struct TailSplit {
+    /// Training windows; `origin.run` indexes the training runs.
+    train: WindowSet,
+    /// Validation windows; `origin.run` indexes `cut`.
+    val: WindowSet,
+    /// (Index into the training runs, first sample of the validation block) of every run cut,
+    /// ascending.
+    cut: Vec<(usize, usize)>,
+}
+
+/// Which side of its run's boundary a window falls on.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Side {
+    Train,
+    Gap,
+    Val,
+}
+
+/// Cuts the windows of `train` runs at each run's validation block ([`SplitSpec::RunTail`]).
+fn tail_split(
+    train: &[&Run],
+    spec: WindowSpec,
+    val_fraction: f64,
+) -> Result<TailSplit, DatasetError> {
+    let all = WindowSet::build(train, spec)?;
+    let boundary: Vec<usize> = train
+        .iter()
+        .map(|r| {
+            let n = r.len();
+            n - ((val_fraction * n as f64).round() as usize).min(n)
+        })
+        .collect();
+    let side = |w: usize| {
+        let o = all.origin[w];
+        let cut = boundary[o.run];
+        if o.start >= cut {
+            Side::Val
+        } else if o.start + spec.span() <= cut {
+            Side::Train
+        } else {
+            Side::Gap
+        }
+    };
+    // A run is cut only if it gives windows on both sides.
+    let mut has = vec![(false, false); train.len()];
+    for w in 0..all.len() {
+        let h = &mut has[all.origin[w].run];
+        match side(w) {
+            Side::Train => h.0 = true,
+            Side::Val => h.1 = true,
+            Side::Gap => {}
+        }
+    }
+    let is_cut = |r: usize| has[r] == (true, true);
+    let (mut train_idx, mut val_idx) = (Vec::new(), Vec::new());
+    for w in 0..all.len() {
+        match (is_cut(all.origin[w].run), side(w)) {
+            (false, _) | (true, Side::Train) => train_idx.push(w),
+            (true, Side::Val) => val_idx.push(w),
+            (true, Side::Gap) => {}
+        }
+    }
+    let cut: Vec<(usize, usize)> = (0..train.len())
+        .filter(|&r| is_cut(r))
+        .map(|r| (r, boundary[r]))
+        .collect();
+    let mut val = all.select(&val_idx);
+    for o in &mut val.origin {
+        // Windows are in run order, so the search always finds the run.
+        o.run = cut.partition_point(|&(r, _)| r < o.run);
+    }
+    Ok(TailSplit {
+        train: all.select(&train_idx),
+        val,
+        cut,
+    })
+}
+
+/// A min–max scaler fit on the training runs `train` (indices into `runs`), each whole except
+/// the runs in `cut` (index into `train`, boundary), of which only samples `0 .. boundary`.
+fn fit_prefixes(
+    runs: &[Run],
+    train: &[usize],
+    cut: &[(usize, usize)],
+    d_tl_cap_m: f64,
+) -> Result<MinMaxScaler, DatasetError> {
+    let mut min = [f64::INFINITY; N_INPUTS];
+    let mut max = [f64::NEG_INFINITY; N_INPUTS];
+    for (r, &i) in train.iter().enumerate() {
+        let f = learn::features(&runs[i], d_tl_cap_m);
+        let end = cut
+            .binary_search_by_key(&r, |&(c, _)| c)
+            .map_or(f.len(), |k| cut[k].1);
+        for s in &f[..end] {
+            for k in 0..N_INPUTS {
+                min[k] = min[k].min(s[k]);
+                max[k] = max[k].max(s[k]);
+            }
+        }
+    }
+    Ok(MinMaxScaler::new(min, max)?)
 }
 
 /// Takes `n_val` validation runs out of the training side of `outer` with `inner`.
@@ -350,6 +590,7 @@ fn validation(
             train: outer.train,
             val: Vec::new(),
             test: outer.test,
+            val_tail: Vec::new(),
         });
     }
     let s = inner(&outer.train, n_val)?;
@@ -357,5 +598,6 @@ fn validation(
         train: s.train,
         val: s.test,
         test: outer.test,
+        val_tail: Vec::new(),
     })
 }
