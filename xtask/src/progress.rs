@@ -148,51 +148,37 @@ fn bar(len: u64, what: &str) -> ProgressBar {
     pb
 }
 
-/// Cohort calibration progress: one unit per generation of every run.
-pub struct CalibrationProgress {
-    reporter: Reporter,
-    budget: u64,
-    done: Vec<u64>,
-}
+/// Cohort calibration progress: `pipeline::calibration::GaProgress` shown by a [`Reporter`].
+pub struct CalibrationProgress(pipeline::calibration::GaProgress<Reporter>);
 
 impl CalibrationProgress {
     /// Progress of `runs` runs of at most `generations` generations each.
     pub fn new(runs: usize, generations: usize) -> Self {
-        let budget = generations as u64 + 1;
         let mut reporter = Reporter::new();
-        reporter.begin("calibrate", runs as u64 * budget);
-        Self {
+        reporter.begin("calibrate", runs as u64 * (generations as u64 + 1));
+        Self(pipeline::calibration::GaProgress::new(
             reporter,
-            budget,
-            done: vec![0; runs],
-        }
+            runs,
+            generations,
+        ))
     }
 
     /// Ends the display.
     pub fn finish(&mut self) {
-        self.reporter.end("");
+        self.0.progress_mut().end("");
     }
 }
 
 impl calibrate::ManyObserver for CalibrationProgress {
     fn on_generation(&mut self, problem: usize, stats: &calibrate::GenerationStats) {
-        if let Some(d) = self.done.get_mut(problem) {
-            *d += 1;
-            self.reporter
-                .step(1, &format!("best {:.3} m/s", stats.best_cost));
-        }
+        self.0.on_generation(problem, stats);
     }
 
     fn on_finish(
         &mut self,
         problem: usize,
-        _result: &Result<calibrate::Solution, calibrate::CalibrateError>,
+        result: &Result<calibrate::Solution, calibrate::CalibrateError>,
     ) {
-        // A run that stopped early gives back the rest of its budget.
-        if let Some(d) = self.done.get_mut(problem) {
-            let rest = self.budget.saturating_sub(*d);
-            *d = self.budget;
-            self.reporter.step(rest, "");
-        }
+        self.0.on_finish(problem, result);
     }
 }

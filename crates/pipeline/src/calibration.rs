@@ -281,14 +281,34 @@ pub struct CalibrationSummary {
     pub runs: Vec<RunGenes>,
 }
 
-/// Forwards the GA's generations to a [`Progress`], one unit per generation of any run.
-struct Observer<'p, P: Progress> {
-    progress: &'p mut P,
+/// Forwards the GA's generations to a [`Progress`] as [`Stage::Calibration`] units: one per
+/// generation (plus generation 0) of each run; a run that stops early gives back the rest of
+/// its budget, so the units always add up to `runs × (generations + 1)`.
+#[derive(Debug)]
+pub struct GaProgress<P: Progress> {
+    progress: P,
     budget: u64,
     done: Vec<u64>,
 }
 
-impl<P: Progress> calibrate::ManyObserver for Observer<'_, P> {
+impl<P: Progress> GaProgress<P> {
+    /// Progress of `runs` GA runs of at most `generations` generations each (pass `&mut p` to
+    /// keep using `p` afterwards).
+    pub fn new(progress: P, runs: usize, generations: usize) -> Self {
+        Self {
+            progress,
+            budget: generations as u64 + 1,
+            done: vec![0; runs],
+        }
+    }
+
+    /// The progress it reports to.
+    pub fn progress_mut(&mut self) -> &mut P {
+        &mut self.progress
+    }
+}
+
+impl<P: Progress> calibrate::ManyObserver for GaProgress<P> {
     fn on_generation(&mut self, problem: usize, stats: &calibrate::GenerationStats) {
         if let Some(d) = self.done.get_mut(problem) {
             *d += 1;
@@ -327,11 +347,7 @@ fn fit_all(
     pairs: &[(&traces::Run, &traces::Advisory)],
     progress: &mut impl Progress,
 ) -> Result<RunFits> {
-    let mut observer = Observer {
-        progress,
-        budget: plan.ga().generations() as u64 + 1,
-        done: vec![0; pairs.len()],
-    };
+    let mut observer = GaProgress::new(&mut *progress, pairs.len(), plan.ga().generations());
     let fits = edm::calibrate_pairs(
         &data.route,
         pairs,

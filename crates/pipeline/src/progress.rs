@@ -71,6 +71,20 @@ pub trait Progress: Send {
     }
 }
 
+impl<P: Progress + ?Sized> Progress for &mut P {
+    fn start(&mut self, stage: Stage, total: u64) {
+        (**self).start(stage, total);
+    }
+
+    fn advance(&mut self, stage: Stage, units: u64, message: &str) {
+        (**self).advance(stage, units, message);
+    }
+
+    fn finish(&mut self, stage: Stage, seconds: f64, summary: &str) {
+        (**self).finish(stage, seconds, summary);
+    }
+}
+
 /// Shows nothing.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct Silent;
