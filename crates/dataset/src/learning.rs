@@ -17,8 +17,8 @@ use rand::SeedableRng;
 use rand::seq::index;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use traces::learn::{self, MinMaxScaler, N_INPUTS, WindowSet, WindowSpec};
-use traces::{Run, RunRules, derive};
+use traces::learn::{MinMaxScaler, WindowSet, WindowSpec};
+use traces::{Channels, Run, RunRules, derive};
 
 use crate::DatasetError;
 
@@ -419,7 +419,7 @@ impl LearningData {
                 let outer = split_by_run(&runs, n_test, seed)?;
                 let tail = tail_split(&pick(&outer.train), spec, val_fraction)?;
                 let val_tail = tail.cut.iter().map(|&(r, _)| outer.train[r]).collect();
-                let scaler = fit_prefixes(&runs, &outer.train, &tail.cut, spec.d_tl_cap_m)?;
+                let scaler = fit_prefixes(&runs, &outer.train, &tail.cut, spec)?;
                 let split = LearningSplit {
                     train: outer.train,
                     val: Vec::new(),
@@ -465,7 +465,7 @@ fn whole_run_parts(
     spec: WindowSpec,
 ) -> Result<(LearningSplit, MinMaxScaler, WindowSet, WindowSet), DatasetError> {
     let pick = |idx: &[usize]| -> Vec<&Run> { idx.iter().map(|&i| &runs[i]).collect() };
-    let scaler = MinMaxScaler::fit(&pick(&split.train), spec.d_tl_cap_m)?;
+    let scaler = fit_scaler(&pick(&split.train), spec)?;
     let windows = |idx: &[usize]| -> Result<WindowSet, DatasetError> {
         let mut set = WindowSet::build(&pick(idx), spec)?;
         scaler.scale_set(&mut set);
@@ -560,23 +560,57 @@ fn fit_prefixes(
     runs: &[Run],
     train: &[usize],
     cut: &[(usize, usize)],
-    d_tl_cap_m: f64,
+    spec: WindowSpec,
 ) -> Result<MinMaxScaler, DatasetError> {
-    let mut min = [f64::INFINITY; N_INPUTS];
-    let mut max = [f64::NEG_INFINITY; N_INPUTS];
+    let heads = cut
+        .iter()
+        .map(|&(r, end)| head(&runs[train[r]], end))
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut fitted: Vec<&Run> = Vec::with_capacity(train.len());
     for (r, &i) in train.iter().enumerate() {
-        let f = learn::features(&runs[i], d_tl_cap_m);
-        let end = cut
-            .binary_search_by_key(&r, |&(c, _)| c)
-            .map_or(f.len(), |k| cut[k].1);
-        for s in &f[..end] {
-            for k in 0..N_INPUTS {
-                min[k] = min[k].min(s[k]);
-                max[k] = max[k].max(s[k]);
-            }
-        }
+        fitted.push(match cut.binary_search_by_key(&r, |&(c, _)| c) {
+            Ok(k) => &heads[k],
+            Err(_) => &runs[i],
+        });
     }
-    Ok(MinMaxScaler::new(min, max)?)
+    fit_scaler(&fitted, spec)
+}
+
+/// The one scaler fit of this module, so that every split reads the features the same way.
+fn fit_scaler(runs: &[&Run], spec: WindowSpec) -> Result<MinMaxScaler, DatasetError> {
+    Ok(MinMaxScaler::fit(runs, spec.d_tl_cap_m)?)
+}
+
+/// The first `n` (≥ 2) samples of `run`, fed to the same scaler fit as whole runs rather than
+/// recomputing features here. No minimum duration: it is a fitting input, not a usable run.
+fn head(run: &Run, n: usize) -> Result<Run, DatasetError> {
+    let mut c = run.channels().clone();
+    // Exhaustive, so a new channel fails to compile instead of being left long.
+    let Channels {
+        t_s,
+        x_m,
+        v_mps,
+        a_mps2,
+        v_ref_mps,
+        v_limit_mps,
+        d_tl_m,
+        tl_phase,
+        err_mps,
+    } = &mut c;
+    t_s.truncate(n);
+    x_m.truncate(n);
+    v_mps.truncate(n);
+    a_mps2.truncate(n);
+    v_ref_mps.truncate(n);
+    v_limit_mps.truncate(n);
+    d_tl_m.truncate(n);
+    tl_phase.truncate(n);
+    err_mps.truncate(n);
+    let rules = RunRules {
+        min_duration_s: 0.0,
+        ..RunRules::default()
+    };
+    Ok(Run::new(run.run_id(), run.driver_id(), c, &rules)?)
 }
 
 /// Takes `n_val` validation runs out of the training side of `outer` with `inner`.
