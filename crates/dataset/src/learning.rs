@@ -152,8 +152,8 @@ pub enum SplitSpec {
     /// training window, and the up to `span − 1` starts in between, whose windows straddle the
     /// boundary, are dropped. So a training and a validation window of a run start at least
     /// `span` samples apart and share no sample. A run that would give no window on one side
-    /// of its boundary is not cut: all its windows are training windows (so no validation
-    /// window at all is possible, for example when every run is shorter than `span / val_fraction`).
+    /// of its boundary is not cut: all its windows are training windows (so the validation set
+    /// can be empty, for example when every run is shorter than about `span / val_fraction`).
     RunTail {
         /// Test runs (paper: 5).
         n_test: usize,
