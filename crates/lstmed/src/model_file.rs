@@ -1,5 +1,6 @@
 //! Model directories (`docs/model-format.md`): `model.safetensors` with PyTorch names,
-//! `config.json` with the configuration, window geometry, scaler, format version and a digest
+//! `config.json` with the configuration, window geometry (and the acceleration input the
+//! features use), scaler, format version and a digest
 //! of the weights, and `train_log.csv`. The three files are written as one atomic set. Loading
 //! checks every field the network and its data depend on against this build and against the
 //! rest of the file, and names the file and the field when one is wrong.
@@ -8,7 +9,9 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
-use traces::learn::{F_DTL, INPUT_NAMES, MinMaxScaler, N_INPUTS, OUTPUT_FEATURES, WindowSpec};
+use traces::learn::{
+    AccelInput, F_DTL, INPUT_NAMES, MinMaxScaler, N_INPUTS, OUTPUT_FEATURES, WindowSpec,
+};
 
 use crate::atomic::{read, write_dir};
 use crate::config::{LstmedConfig, LstmedConfigRaw};
@@ -48,19 +51,41 @@ const REQUIRED_CONFIG: [&str; 7] = [
     "sample_step_s",
 ];
 
-/// `config.json`, with the scaler as `S`: [`MinMaxScaler`] when writing, [`StoredScaler`]
-/// when reading.
+/// `config.json`, with the window as `W` and the scaler as `S`: [`WindowSpec`] and
+/// [`MinMaxScaler`] when writing, [`StoredWindow`] and [`StoredScaler`] when reading.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
-struct ModelFile<S> {
+struct ModelFile<W, S> {
     format_version: u32,
     model: String,
     config: LstmedConfigRaw,
-    window: WindowSpec,
+    window: W,
     scaler: S,
     inputs: Vec<String>,
     outputs: Vec<String>,
     weights_fnv1a64: String,
+}
+
+/// The window as stored, before its checks. Unknown fields are refused: `accel` has a
+/// default, so a misspelt key would otherwise load silently as the recorded acceleration.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct StoredWindow {
+    history: usize,
+    horizon: usize,
+    stride: usize,
+    d_tl_cap_m: f64,
+    /// `None` when absent (a file from before the field); any JSON value otherwise, so that a
+    /// wrong one is reported by field rather than as a JSON error.
+    #[serde(default, deserialize_with = "present")]
+    accel: Option<serde_json::Value>,
+}
+
+/// A present field as `Some`, `null` included (absent fields take the `default`, `None`).
+fn present<'de, D: serde::Deserializer<'de>>(
+    d: D,
+) -> std::result::Result<Option<serde_json::Value>, D::Error> {
+    serde_json::Value::deserialize(d).map(Some)
 }
 
 /// The scaler as stored, before its checks: lists, so that a wrong count is reported by field,
@@ -164,15 +189,33 @@ fn check_scaler(path: &Path, s: &StoredScaler) -> Result<MinMaxScaler> {
     MinMaxScaler::new(min, max).map_err(|e| bad(path, "scaler", e.to_string()))
 }
 
-/// The window geometry: the configuration's history and horizon, a positive stride, and a
+/// The acceleration input: absent in files written before the choice existed, which read
+/// [`AccelInput::Recorded`] (all they could have been trained with); otherwise one of the
+/// names of [`AccelInput::name`].
+fn check_accel(path: &Path, accel: Option<&serde_json::Value>) -> Result<AccelInput> {
+    let Some(v) = accel else {
+        return Ok(AccelInput::Recorded);
+    };
+    v.as_str().and_then(AccelInput::from_name).ok_or_else(|| {
+        let names: Vec<&str> = AccelInput::ALL.iter().map(|a| a.name()).collect();
+        bad(
+            path,
+            "window.accel",
+            format!("{v}, this build reads one of {names:?} (absent: \"recorded\")"),
+        )
+    })
+}
+
+/// The window geometry: the configuration's history and horizon, a positive stride, a
 /// positive finite distance cap that the scaler's distance range lies within (every distance
-/// feature is capped, so a fitted scaler never exceeds the cap it was fitted with).
+/// feature is capped, so a fitted scaler never exceeds the cap it was fitted with), and a known
+/// acceleration input. Returns the spec.
 fn check_window(
     path: &Path,
-    w: &WindowSpec,
+    w: &StoredWindow,
     cfg: &LstmedConfig,
     scaler: &MinMaxScaler,
-) -> Result<()> {
+) -> Result<WindowSpec> {
     for (field, found, expected) in [
         ("window.history", w.history, cfg.history()),
         ("window.horizon", w.horizon, cfg.horizon()),
@@ -205,7 +248,13 @@ fn check_window(
             ),
         ));
     }
-    Ok(())
+    Ok(WindowSpec {
+        history: w.history,
+        horizon: w.horizon,
+        stride: w.stride,
+        d_tl_cap_m: w.d_tl_cap_m,
+        accel: check_accel(path, w.accel.as_ref())?,
+    })
 }
 
 /// Every field the network or its data depend on must be recorded, not defaulted.
@@ -300,7 +349,8 @@ impl Lstmed {
     /// errors"): a missing file, malformed JSON, another format version (in `config.json` or
     /// in the weights' header), another model kind, feature names other than this build's or
     /// in another order, a missing or invalid configuration field, a window that does not fit
-    /// the configuration, a scaler with the wrong count, a non-finite bound or `min > max`, a
+    /// the configuration or names an unknown acceleration input (a window without one, as
+    /// written before the field existed, reads `recorded`), a scaler with the wrong count, a non-finite bound or `min > max`, a
     /// truncated or malformed weights file, a missing, unexpected, misshapen or non-f32
     /// tensor, a non-finite weight, or bytes that do not match the recorded digest.
     pub fn load(dir: &Path) -> Result<Self> {
@@ -324,7 +374,7 @@ impl Lstmed {
                 supported: FORMAT_VERSION,
             });
         }
-        let file: ModelFile<StoredScaler> =
+        let file: ModelFile<StoredWindow, StoredScaler> =
             serde_json::from_value(value.clone()).map_err(json_err)?;
         if file.model != MODEL_KIND {
             return Err(bad(
@@ -344,7 +394,7 @@ impl Lstmed {
             e => e,
         })?;
         let scaler = check_scaler(&cfg_path, &file.scaler)?;
-        check_window(&cfg_path, &file.window, &cfg, &scaler)?;
+        let window = check_window(&cfg_path, &file.window, &cfg, &scaler)?;
         let arch = Architecture::new(&cfg);
         let w_path = dir.join(WEIGHTS_FILE);
         let bytes = read(&w_path)?;
@@ -360,6 +410,6 @@ impl Lstmed {
                 found: digest,
             });
         }
-        Self::new(cfg, file.window, scaler, weights)
+        Self::new(cfg, window, scaler, weights)
     }
 }

@@ -243,6 +243,15 @@ impl Session {
         digest.write(&all.fingerprint().to_le_bytes());
         let (train, val, val_runs) = match val {
             Some(v) => {
+                // Validating on other features than training would select the wrong epoch.
+                if v.spec.accel != data.spec.accel {
+                    return Err(LstmedError::Data(format!(
+                        "the validation windows' acceleration input is `{}`, the training \
+                         windows' `{}`",
+                        v.spec.accel.name(),
+                        data.spec.accel.name()
+                    )));
+                }
                 let vw = Windows::from_set(v, cfg)?;
                 digest.write(&vw.fingerprint().to_le_bytes());
                 (all, (vw.n > 0).then_some(vw), Vec::new())
@@ -447,7 +456,11 @@ impl Session {
     fn restore(dir: &Path, data: &WindowSet, val: Option<&WindowSet>) -> Result<Self> {
         let (run, state) = checkpoint::read_dir(dir)?;
         let mut s = Self::new(&run.cfg, &run.scaler, data, val)?;
-        if s.fingerprint != run.data_fnv1a64 || s.val_runs != run.val_runs {
+        // The digest covers the values, the acceleration input says what one of them means.
+        if s.fingerprint != run.data_fnv1a64
+            || s.val_runs != run.val_runs
+            || s.train.spec.accel != run.window.accel
+        {
             return Err(LstmedError::Checkpoint {
                 path: dir.to_path_buf(),
                 reason: "the training data differ from those the checkpoint was trained on".into(),

@@ -14,7 +14,7 @@ use lstmed::io::{CONFIG_FILE, LOG_FILE, WEIGHTS_FILE};
 use lstmed::{Lstmed, LstmedConfigRaw, LstmedError};
 use serde_json::json;
 use tempfile::TempDir;
-use traces::learn::{INPUT_NAMES, MinMaxScaler};
+use traces::learn::{AccelInput, INPUT_NAMES, MinMaxScaler};
 
 /// A freshly saved tiny model in its own temporary directory.
 fn fresh() -> TempDir {
@@ -369,6 +369,94 @@ fn a_distance_cap_below_the_scalers_distance_range_is_refused() {
     edit_config(d.path(), |v| v["window"]["d_tl_cap_m"] = json!(100.0));
     let reason = assert_bad(d.path(), CONFIG_FILE, "window.d_tl_cap_m");
     assert!(reason.starts_with("100 m is below the scaler's d_tl_m max 500 m"));
+}
+
+#[test]
+fn a_model_file_without_window_accel_loads_as_recorded() {
+    // Model files written before the acceleration choice existed have no `window.accel`; all
+    // of them were trained on the recorded channel.
+    let d = tempfile::tempdir().unwrap();
+    let m = saved(d.path(), tiny_raw(), 5);
+    assert_eq!(
+        std::fs::read_to_string(cfg_path(&d))
+            .unwrap()
+            .matches("\"accel\": \"recorded\"")
+            .count(),
+        1
+    );
+    edit_config(d.path(), |v| {
+        let w = v["window"].as_object_mut().unwrap();
+        assert!(w.remove("accel").is_some());
+        let mut keys: Vec<&String> = w.keys().collect();
+        keys.sort();
+        assert_eq!(keys, ["d_tl_cap_m", "history", "horizon", "stride"]);
+    });
+    let l = Lstmed::load(d.path()).unwrap();
+    assert_eq!(l.spec().accel, AccelInput::Recorded);
+    assert_eq!(l.spec(), m.spec());
+    let (x, known) = raw_windows(m.config(), 2, 4);
+    assert_eq!(
+        l.predict_batch(&x, &known, 2).unwrap(),
+        m.predict_batch(&x, &known, 2).unwrap()
+    );
+    // Saving it again records the choice explicitly.
+    let again = tempfile::tempdir().unwrap();
+    l.save(again.path(), &[]).unwrap();
+    let v: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(cfg_path(&again)).unwrap()).unwrap();
+    assert_eq!(v["window"]["accel"], json!("recorded"));
+}
+
+#[test]
+fn a_window_accel_of_each_kind_is_read_back() {
+    for (name, want) in [
+        ("recorded", AccelInput::Recorded),
+        ("backward_difference", AccelInput::BackwardDifference),
+    ] {
+        let d = fresh();
+        edit_config(d.path(), |v| v["window"]["accel"] = json!(name));
+        assert_eq!(Lstmed::load(d.path()).unwrap().spec().accel, want);
+    }
+}
+
+#[test]
+fn an_unknown_window_accel_is_refused() {
+    for bad in [
+        json!("forward_difference"),
+        json!("Recorded"),
+        json!(1),
+        json!(null),
+    ] {
+        let d = fresh();
+        edit_config(d.path(), |v| v["window"]["accel"] = bad.clone());
+        let reason = assert_bad(d.path(), CONFIG_FILE, "window.accel");
+        assert!(
+            reason.starts_with(&format!("{bad}, "))
+                && reason.contains("[\"recorded\", \"backward_difference\"]"),
+            "{reason}"
+        );
+    }
+}
+
+#[test]
+fn an_unknown_window_field_is_a_json_error() {
+    // A misspelt `accel` must not load silently as the recorded acceleration.
+    let d = fresh();
+    edit_config(d.path(), |v| {
+        let w = v["window"].as_object_mut().unwrap();
+        w.remove("accel");
+        w.insert("acel".into(), json!("backward_difference"));
+    });
+    match load_err(d.path()) {
+        LstmedError::Json { path, source } => {
+            assert_eq!(path, cfg_path(&d));
+            assert!(
+                source.to_string().contains("unknown field `acel`"),
+                "{source}"
+            );
+        }
+        e => panic!("expected Json, got {e:?}"),
+    }
 }
 
 #[test]

@@ -9,6 +9,10 @@
 //! `[n, horizon, 2]`. Window `i` covers samples `start .. start + history` of its run as history
 //! and `start + history .. start + history + horizon` as horizon: the first target sample
 //! directly follows the last history sample.
+//!
+//! The acceleration input is a choice of the spec ([`AccelInput`]): the run's recorded channel
+//! (the default, what every model trained so far read) or the backward difference of speed,
+//! the one definition a closed-loop rollout can reproduce from the model's own speeds.
 
 use serde::{Deserialize, Serialize};
 
@@ -46,6 +50,66 @@ pub const OUTPUT_FEATURES: [usize; N_OUTPUTS] = [F_V, F_ERR];
 /// Which input feature each known channel is (advisory, phase).
 pub const KNOWN_FEATURES: [usize; N_KNOWN] = [F_VREF, F_PHASE];
 
+/// Which acceleration the acceleration input (`a_mps2`, index [`F_A`]) is.
+///
+/// Serialised as `"recorded"` / `"backward_difference"` (the field `accel` of a
+/// [`WindowSpec`]); a spec stored without the field (every model file written before the
+/// choice existed) reads as [`AccelInput::Recorded`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AccelInput {
+    /// The run's recorded acceleration channel `a_mps2`, as is. For recorded and simulated
+    /// drives it carries the pedal lag of the vehicle, which a closed-loop rollout cannot
+    /// reproduce from predicted speeds: it feeds the backward difference instead, so the model
+    /// reads in closed loop a different definition than it was trained on. The default, so
+    /// that nothing changes unless asked.
+    #[default]
+    Recorded,
+    /// The backward difference of speed over the run's step between the two samples,
+    /// `(v[i] − v[i−1]) / (t[i] − t[i−1])`, and exactly 0 at the first sample of a run (there
+    /// is no earlier speed; a rollout's seed history then starts the same way). A function of
+    /// the speeds and times alone, so a rollout computes it identically from its own speeds.
+    BackwardDifference,
+}
+
+impl AccelInput {
+    /// Both choices, in declaration order.
+    pub const ALL: [AccelInput; 2] = [AccelInput::Recorded, AccelInput::BackwardDifference];
+
+    /// The name serde reads and writes (`"recorded"`, `"backward_difference"`).
+    pub fn name(self) -> &'static str {
+        match self {
+            AccelInput::Recorded => "recorded",
+            AccelInput::BackwardDifference => "backward_difference",
+        }
+    }
+
+    /// The choice named `name` ([`AccelInput::name`]), if any.
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|a| a.name() == name)
+    }
+
+    /// The acceleration input of a sample at time `t_s` with speed `v_mps` and recorded
+    /// acceleration `a_mps2`, given the previous sample's `(t_s, v_mps)` (`None` at the first
+    /// sample of a run). The one place the definition lives: [`WindowSpec::features`] and a
+    /// closed-loop rollout both call it.
+    #[inline]
+    pub fn value(self, prev: Option<(f64, f64)>, t_s: f64, v_mps: f64, a_mps2: f64) -> f64 {
+        match (self, prev) {
+            (AccelInput::Recorded, _) => a_mps2,
+            (AccelInput::BackwardDifference, None) => 0.0,
+            (AccelInput::BackwardDifference, Some((t0, v0))) => (v_mps - v0) / (t_s - t0),
+        }
+    }
+}
+
+/// What a stored [`WindowSpec`] without `accel` was trained with: the recorded channel, the
+/// only definition before the choice existed. Deliberately not `AccelInput::default()`, so
+/// that changing the default for new specs cannot reinterpret old model files.
+fn accel_of_specs_without_it() -> AccelInput {
+    AccelInput::Recorded
+}
+
 /// Window geometry, in samples of the (already resampled) runs.
 ///
 /// | field | meaning | unit | default | range |
@@ -54,10 +118,12 @@ pub const KNOWN_FEATURES: [usize; N_KNOWN] = [F_VREF, F_PHASE];
 /// | `horizon` | samples predicted | samples | 5 (5 s at 1 Hz) | ≥ 1 |
 /// | `stride` | samples between consecutive window starts | samples | 1 | ≥ 1 |
 /// | `d_tl_cap_m` | distances to a light beyond this (and "no light ahead") read as this | m | 500 | finite, > 0 |
+/// | `accel` | what the acceleration input is ([`AccelInput`]) | — | `recorded` | `recorded`, `backward_difference` |
 ///
 /// The fields are public for compatibility (model files and callers build the struct
 /// directly); [`WindowSpec::new`] and [`WindowSpec::check`] return a checked spec, and every
-/// consumer in this crate checks the spec it is given.
+/// consumer in this crate checks the spec it is given. [`WindowSpec::new`] takes the recorded
+/// acceleration; [`WindowSpec::with_accel`] picks the other.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct WindowSpec {
     /// History samples fed to the encoder (paper: 30 s at 1 Hz = 30).
@@ -68,6 +134,9 @@ pub struct WindowSpec {
     pub stride: usize,
     /// Distances to a light beyond this (and "no light ahead") read as this, m.
     pub d_tl_cap_m: f64,
+    /// What the acceleration input is; `recorded` when a stored spec lacks the field.
+    #[serde(default = "accel_of_specs_without_it")]
+    pub accel: AccelInput,
 }
 
 impl Default for WindowSpec {
@@ -77,12 +146,14 @@ impl Default for WindowSpec {
             horizon: 5,
             stride: 1,
             d_tl_cap_m: 500.0,
+            accel: AccelInput::Recorded,
         }
     }
 }
 
 impl WindowSpec {
-    /// A checked spec from its parts ([`WindowSpec::check`]).
+    /// A checked spec from its parts ([`WindowSpec::check`]), with the recorded acceleration
+    /// ([`AccelInput::Recorded`]).
     pub fn new(
         history: usize,
         horizon: usize,
@@ -94,8 +165,15 @@ impl WindowSpec {
             horizon,
             stride,
             d_tl_cap_m,
+            accel: AccelInput::Recorded,
         }
         .check()
+    }
+
+    /// The same spec with acceleration input `accel` (every choice is valid, so a checked
+    /// spec stays checked).
+    pub fn with_accel(self, accel: AccelInput) -> Self {
+        Self { accel, ..self }
     }
 
     /// Checks the geometry and returns the spec, validated: history, horizon and stride
@@ -114,6 +192,27 @@ impl WindowSpec {
     pub fn span(&self) -> usize {
         self.history + self.horizon
     }
+
+    /// The feature vector of every sample of `run` under this spec: distances capped at
+    /// `d_tl_cap_m`, the acceleration input as `accel` says. What [`WindowSet::build`] and
+    /// [`MinMaxScaler::fit_for`] read, and what a model trained on them must be fed.
+    pub fn features(&self, run: &Run) -> Vec<[f64; N_INPUTS]> {
+        let c = run.channels();
+        (0..run.len())
+            .map(|i| {
+                let prev = i.checked_sub(1).map(|j| (c.t_s[j], c.v_mps[j]));
+                feature_row(
+                    c.v_mps[i],
+                    self.accel.value(prev, c.t_s[i], c.v_mps[i], c.a_mps2[i]),
+                    c.d_tl_m[i],
+                    c.v_ref_mps[i],
+                    c.tl_phase[i],
+                    c.err_mps[i],
+                    self.d_tl_cap_m,
+                )
+            })
+            .collect()
+    }
 }
 
 /// The distance cap must be a positive distance: a NaN or negative cap would turn every
@@ -130,7 +229,8 @@ fn check_cap(d_tl_cap_m: f64) -> Result<(), TraceError> {
 
 /// The feature vector of one sample, in [`INPUT_NAMES`] order. The one place that maps
 /// channels to features: windows, and anything that builds features sample by sample (a
-/// closed-loop rollout), go through it.
+/// closed-loop rollout), go through it. `a_mps2` is the acceleration input already chosen by
+/// the spec ([`AccelInput::value`]).
 #[inline]
 pub fn feature_row(
     v_mps: f64,
@@ -151,22 +251,16 @@ pub fn feature_row(
     ]
 }
 
-/// The feature vector of every sample of a run.
+/// The feature vector of every sample of a run with the recorded acceleration
+/// ([`AccelInput::Recorded`]) and distances capped at `d_tl_cap_m`. For a spec's own choice
+/// use [`WindowSpec::features`]; this form stays for callers that only have a cap.
 pub fn features(run: &Run, d_tl_cap_m: f64) -> Vec<[f64; N_INPUTS]> {
-    let c = run.channels();
-    (0..run.len())
-        .map(|i| {
-            feature_row(
-                c.v_mps[i],
-                c.a_mps2[i],
-                c.d_tl_m[i],
-                c.v_ref_mps[i],
-                c.tl_phase[i],
-                c.err_mps[i],
-                d_tl_cap_m,
-            )
-        })
-        .collect()
+    WindowSpec {
+        d_tl_cap_m,
+        accel: AccelInput::Recorded,
+        ..WindowSpec::default()
+    }
+    .features(run)
 }
 
 /// Where a window comes from.
@@ -194,7 +288,8 @@ pub struct WindowSet {
 }
 
 impl WindowSet {
-    /// Cuts every run into windows of `spec`; runs shorter than one window give none.
+    /// Cuts every run into windows of `spec` (features by [`WindowSpec::features`], so the
+    /// acceleration input follows `spec.accel`); runs shorter than one window give none.
     pub fn build(runs: &[&Run], spec: WindowSpec) -> Result<Self, TraceError> {
         let spec = spec.check()?;
         let mut set = Self {
@@ -205,7 +300,7 @@ impl WindowSet {
             origin: Vec::new(),
         };
         for (r, run) in runs.iter().enumerate() {
-            let f = features(run, spec.d_tl_cap_m);
+            let f = spec.features(run);
             if f.len() < spec.span() {
                 continue;
             }
@@ -302,17 +397,30 @@ impl MinMaxScaler {
         Ok(Self { min, max })
     }
 
-    /// Fits on the samples of `runs`, with distances to a light capped at `d_tl_cap_m` (finite,
-    /// > 0).
+    /// Fits on the samples of `runs`, with the recorded acceleration ([`features`]) and
+    /// distances to a light capped at `d_tl_cap_m` (finite, > 0). A model whose spec reads
+    /// another acceleration needs [`MinMaxScaler::fit_for`].
     pub fn fit(runs: &[&Run], d_tl_cap_m: f64) -> Result<Self, TraceError> {
+        let spec = WindowSpec {
+            d_tl_cap_m,
+            accel: AccelInput::Recorded,
+            ..WindowSpec::default()
+        };
+        Self::fit_for(runs, &spec)
+    }
+
+    /// Fits on the samples of `runs` as `spec` computes their features
+    /// ([`WindowSpec::features`]): the cap (finite, > 0) and the acceleration input of the
+    /// windows the scaler will scale. The geometry (history, horizon, stride) is not used.
+    pub fn fit_for(runs: &[&Run], spec: &WindowSpec) -> Result<Self, TraceError> {
         if runs.is_empty() {
             return Err(TraceError::Learn("cannot fit a scaler on no runs".into()));
         }
-        check_cap(d_tl_cap_m)?;
+        check_cap(spec.d_tl_cap_m)?;
         let mut min = [f64::INFINITY; N_INPUTS];
         let mut max = [f64::NEG_INFINITY; N_INPUTS];
         for run in runs {
-            for s in features(run, d_tl_cap_m) {
+            for s in spec.features(run) {
                 for k in 0..N_INPUTS {
                     min[k] = min[k].min(s[k]);
                     max[k] = max[k].max(s[k]);

@@ -13,7 +13,7 @@ use lstmed::{Lstmed, LstmedConfig, LstmedConfigRaw, LstmedError};
 use rand::Rng;
 use safetensors::SafeTensors;
 use safetensors::tensor::{Dtype, TensorView};
-use traces::learn::{MinMaxScaler, WindowSet, WindowSpec};
+use traces::learn::{AccelInput, MinMaxScaler, WindowSet, WindowSpec};
 use traces::{Channels, Phase, Run, RunRules};
 
 /// History and horizon of the fixtures.
@@ -68,6 +68,7 @@ pub fn spec() -> WindowSpec {
         horizon: HORIZON,
         stride: 1,
         d_tl_cap_m: 500.0,
+        accel: AccelInput::Recorded,
     }
 }
 
@@ -76,6 +77,17 @@ pub fn scaled_set(runs: &[Run]) -> (WindowSet, MinMaxScaler) {
     let refs: Vec<&Run> = runs.iter().collect();
     let scaler = MinMaxScaler::fit(&refs, 500.0).unwrap();
     let mut set = WindowSet::build(&refs, spec()).unwrap();
+    scaler.scale_set(&mut set);
+    (set, scaler)
+}
+
+/// Windows of `runs` with acceleration input `accel`, scaled by a scaler fitted on the same
+/// features.
+pub fn scaled_set_with(runs: &[Run], accel: AccelInput) -> (WindowSet, MinMaxScaler) {
+    let refs: Vec<&Run> = runs.iter().collect();
+    let spec = spec().with_accel(accel);
+    let scaler = MinMaxScaler::fit_for(&refs, &spec).unwrap();
+    let mut set = WindowSet::build(&refs, spec).unwrap();
     scaler.scale_set(&mut set);
     (set, scaler)
 }
