@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context as _;
 use clap::Args;
-use pipeline::{DataSource, PlanRaw};
+use pipeline::{DataSource, PlanRaw, SplitSpec};
 
 use crate::output::Staging;
 
@@ -34,10 +34,39 @@ pub struct ReproduceArgs {
     /// Seed of everything random (study, split, GA, training).
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// How runs are split: `paper` (test runs drawn at random, every other run fits the models,
+    /// early stopping on the last tenth of each), `runs` (validation runs held out whole) or
+    /// `participants` (no test participant in training at all).
+    #[arg(long, value_enum, default_value_t = Split::Paper)]
+    split: Split,
+    /// The LSTM's acceleration input: `recorded` (the paper's) or `backward-difference` (of
+    /// its speeds, exactly as its closed-loop rollout computes it).
+    #[arg(long, value_enum, default_value_t = Accel::Recorded)]
+    accel: Accel,
     /// Noise on the LSTM's training inputs (scaled units; 0, the paper's setting, by default);
     /// its measured effect is in docs/lstmed.md.
     #[arg(long, default_value_t = 0.0)]
     input_noise: f64,
+}
+
+/// The split choices of the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Split {
+    /// The paper's: every non-test run fits the models.
+    Paper,
+    /// Validation runs held out whole (full: 6, quick: 3).
+    Runs,
+    /// By participant (full: 2 test and 3 validation participants; quick: 1 and 1).
+    Participants,
+}
+
+/// The acceleration-input choices of the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Accel {
+    /// The recorded `a_mps2` channel.
+    Recorded,
+    /// The 1-s backward difference of the speed.
+    BackwardDifference,
 }
 
 /// The expected-values file of the quick or the full reference plan.
@@ -65,10 +94,31 @@ pub fn plan_of(a: &ReproduceArgs) -> PlanRaw {
         },
         _ => base.source.clone(),
     };
+    let n_test = match base.split {
+        SplitSpec::RunTail { n_test, .. }
+        | SplitSpec::Run { n_test, .. }
+        | SplitSpec::Participant { n_test, .. } => n_test,
+    };
+    let split = match a.split {
+        Split::Paper => base.split,
+        Split::Runs => SplitSpec::Run {
+            n_test,
+            n_val: if a.quick { 3 } else { 6 },
+        },
+        Split::Participants => SplitSpec::Participant {
+            n_test: if a.quick { 1 } else { 2 },
+            n_val: if a.quick { 1 } else { 3 },
+        },
+    };
     PlanRaw {
         source,
         seed: a.seed,
         input_noise: a.input_noise,
+        split,
+        accel: match a.accel {
+            Accel::Recorded => traces::learn::AccelInput::Recorded,
+            Accel::BackwardDifference => traces::learn::AccelInput::BackwardDifference,
+        },
         ..base
     }
 }
@@ -86,6 +136,12 @@ pub fn run(a: &ReproduceArgs) -> anyhow::Result<std::process::ExitCode> {
         }
         if a.input_noise != 0.0 {
             drop.push(format!("--input-noise {}", a.input_noise));
+        }
+        if a.split != Split::Paper {
+            drop.push("--split".to_owned());
+        }
+        if a.accel != Accel::Recorded {
+            drop.push("--accel".to_owned());
         }
         anyhow::bail!(
             "--check and --bless concern the reference plans only (the virtual study, seed 1, \

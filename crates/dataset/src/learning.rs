@@ -214,6 +214,9 @@ pub struct LearningConfigRaw {
     pub d_tl_cap_m: f64,
     /// The split.
     pub split: SplitSpec,
+    /// What the acceleration input is: `recorded` (the run's `a_mps2` channel) or
+    /// `backward_difference` (of the model-rate speeds, as a closed-loop rollout computes it).
+    pub accel: traces::learn::AccelInput,
 }
 
 impl Default for LearningConfigRaw {
@@ -229,6 +232,7 @@ impl Default for LearningConfigRaw {
                 n_test: 5,
                 n_val: 6,
             },
+            accel: w.accel,
         }
     }
 }
@@ -260,7 +264,8 @@ impl LearningConfigRaw {
             steps("horizon_s", self.horizon_s)?,
             steps("stride_s", self.stride_s)?,
             self.d_tl_cap_m,
-        )?;
+        )?
+        .with_accel(self.accel);
         let n_test = match self.split {
             SplitSpec::Run { n_test, .. }
             | SplitSpec::Participant { n_test, .. }
@@ -578,7 +583,7 @@ fn fit_prefixes(
 
 /// The one scaler fit of this module, so that every split reads the features the same way.
 fn fit_scaler(runs: &[&Run], spec: WindowSpec) -> Result<MinMaxScaler, DatasetError> {
-    Ok(MinMaxScaler::fit(runs, spec.d_tl_cap_m)?)
+    Ok(MinMaxScaler::fit_for(runs, &spec)?)
 }
 
 /// The first `n` (≥ 2) samples of `run`, fed to the same scaler fit as whole runs rather than

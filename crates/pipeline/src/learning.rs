@@ -36,9 +36,10 @@ impl Learning {
         self.ids(&self.data.split.train)
     }
 
-    /// Ids of the validation runs.
+    /// Ids of the runs the validation windows come from: validation runs held out whole, or
+    /// under the paper's split the training runs whose last part gave them.
     pub fn val_ids(&self) -> Vec<&str> {
-        self.ids(&self.data.split.val)
+        self.ids(self.data.split.val_window_runs())
     }
 
     fn ids(&self, idx: &[usize]) -> Vec<&str> {

@@ -34,13 +34,15 @@
 //! A tiny plan runs in about a second, for trying a change or a new stage:
 //!
 //! ```
-//! use pipeline::{DataSource, ModelId, PlanRaw};
+//! use pipeline::{DataSource, ModelId, PlanRaw, SplitSpec};
 //!
 //! let plan = PlanRaw {
 //!     name: "tiny".into(),
 //!     source: DataSource::VirtualStudy { participants: 3 },
-//!     n_test: 1,
-//!     n_val: 1,
+//!     split: SplitSpec::RunTail {
+//!         n_test: 1,
+//!         val_fraction: 0.1,
+//!     },
 //!     population: 10,
 //!     generations: 1,
 //!     epochs: 1,
@@ -82,6 +84,7 @@ use std::time::Instant;
 
 pub use calibration::Calibration;
 pub use data::{StudyData, StudyRun};
+pub use dataset::learning::SplitSpec;
 pub use error::{PipelineError, Result};
 pub use learning::Learning;
 pub use model_id::ModelId;

@@ -10,6 +10,7 @@ use dataset::study::{StudyConfig, StudyConfigRaw};
 use edm::EdmParams;
 use lstmed::{LstmedConfig, LstmedConfigRaw};
 use serde::{Deserialize, Serialize};
+use traces::learn::AccelInput;
 
 use crate::{PipelineError, Result};
 
@@ -31,6 +32,10 @@ pub enum DataSource {
     },
 }
 
+/// Share of each training run, at its end, whose windows stop the LSTM's training early
+/// under the paper's split (`SplitSpec::RunTail`).
+pub const VAL_FRACTION: f64 = 0.1;
+
 /// A reproduction's settings, unchecked. [`PlanRaw::full`] is the paper-sized study,
 /// [`PlanRaw::quick`] the reduced one CI runs.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -42,10 +47,8 @@ pub struct PlanRaw {
     pub source: DataSource,
     /// Seed of everything random (study, split, GA, training).
     pub seed: u64,
-    /// Test runs (held out of training and scored).
-    pub n_test: usize,
-    /// Validation runs (for early stopping), taken from the training side.
-    pub n_val: usize,
+    /// Which runs test the models and where the LSTM's early-stopping windows come from.
+    pub split: SplitSpec,
     /// GA population.
     pub population: usize,
     /// GA generations at most.
@@ -54,39 +57,49 @@ pub struct PlanRaw {
     pub epochs: usize,
     /// Gaussian noise on the LSTM's scaled training inputs (0: the paper's setting).
     pub input_noise: f64,
+    /// The LSTM's acceleration input: the recorded channel (the paper's) or the backward
+    /// difference of its speeds (what a closed-loop rollout can compute).
+    pub accel: AccelInput,
 }
 
 impl PlanRaw {
-    /// The paper-sized study: 36 virtual participants, 5 test runs, the default GA budget and
-    /// training epochs.
+    /// The paper-sized study: 36 virtual participants, 5 test runs and every other run
+    /// fitting the models (the paper's 66/5 when 71 runs are kept), early stopping on the last
+    /// tenth of each training run, the default GA budget and training epochs.
     pub fn full() -> Self {
         let ga = edm::default_ga();
         Self {
             name: "full".to_owned(),
             source: DataSource::VirtualStudy { participants: 36 },
             seed: 1,
-            n_test: 5,
-            n_val: 6,
+            split: SplitSpec::RunTail {
+                n_test: 5,
+                val_fraction: VAL_FRACTION,
+            },
             population: ga.population,
             generations: ga.generations,
             epochs: LstmedConfigRaw::default().epochs,
             input_noise: 0.0,
+            accel: AccelInput::Recorded,
         }
     }
 
-    /// The reduced study CI runs: 12 participants, 3 test and 3 validation runs, population
-    /// 24 for at most 20 generations, 20 epochs.
+    /// The reduced study CI runs: 12 participants, 3 test runs, the same split rule,
+    /// population 24 for at most 20 generations, 20 epochs.
     pub fn quick() -> Self {
         Self {
             name: "quick".to_owned(),
             source: DataSource::VirtualStudy { participants: 12 },
             seed: 1,
-            n_test: 3,
-            n_val: 3,
+            split: SplitSpec::RunTail {
+                n_test: 3,
+                val_fraction: VAL_FRACTION,
+            },
             population: 24,
             generations: 20,
             epochs: 20,
             input_noise: 0.0,
+            accel: AccelInput::Recorded,
         }
     }
 
@@ -100,8 +113,14 @@ impl PlanRaw {
         if self.name.trim().is_empty() {
             return Err(bad("name", format!("{:?}", self.name), "must not be empty"));
         }
-        if self.n_test == 0 {
-            return Err(bad("n_test", "0".into(), "at least one test run"));
+        let (n_test, n_val) = match self.split {
+            SplitSpec::Run { n_test, n_val } => (n_test, n_val),
+            SplitSpec::RunTail { n_test, .. } => (n_test, 0),
+            // Participants drive twice each.
+            SplitSpec::Participant { n_test, n_val } => (2 * n_test, 2 * n_val),
+        };
+        if n_test == 0 {
+            return Err(bad("split.n_test", "0".into(), "at least one test run"));
         }
         let source = match &self.source {
             DataSource::VirtualStudy { participants } => {
@@ -112,13 +131,13 @@ impl PlanRaw {
                 .check()?;
                 // Raw runs before outlier removal; the data stage re-checks the kept ones.
                 let raw = participants * cfg.runs_per_participant();
-                if raw < self.n_test + self.n_val + 1 {
+                if raw < n_test + n_val + 1 {
                     return Err(bad(
                         "source.virtual_study.participants",
                         participants.to_string(),
                         &format!(
-                            "{raw} runs cannot hold {} test, {} validation and a training run",
-                            self.n_test, self.n_val
+                            "{raw} runs cannot hold {n_test} test, {n_val} validation and a \
+                             training run"
                         ),
                     ));
                 }
@@ -150,10 +169,8 @@ impl PlanRaw {
             dt_s: step,
             history_s: history as f64 * step,
             horizon_s: horizon as f64 * step,
-            split: SplitSpec::Run {
-                n_test: self.n_test,
-                n_val: self.n_val,
-            },
+            split: self.split,
+            accel: self.accel,
             ..LearningConfigRaw::default()
         }
         .check()?;
@@ -266,10 +283,13 @@ mod tests {
         let cases: [(PlanRaw, &str); 4] = [
             (
                 PlanRaw {
-                    n_test: 0,
+                    split: SplitSpec::Run {
+                        n_test: 0,
+                        n_val: 1,
+                    },
                     ..PlanRaw::quick()
                 },
-                "n_test",
+                "split.n_test",
             ),
             (
                 PlanRaw {
@@ -280,14 +300,17 @@ mod tests {
             ),
             (
                 PlanRaw {
-                    source: DataSource::VirtualStudy { participants: 2 },
+                    source: DataSource::VirtualStudy { participants: 1 },
                     ..PlanRaw::quick()
                 },
                 "source.virtual_study.participants",
             ),
             (
                 PlanRaw {
-                    n_test: 30,
+                    split: SplitSpec::Participant {
+                        n_test: 10,
+                        n_val: 2,
+                    },
                     ..PlanRaw::quick()
                 },
                 "source.virtual_study.participants",
@@ -303,6 +326,14 @@ mod tests {
 
     #[test]
     fn sub_configurations_are_checked_up_front() {
+        let raw = PlanRaw {
+            split: SplitSpec::RunTail {
+                n_test: 3,
+                val_fraction: 0.7,
+            },
+            ..PlanRaw::quick()
+        };
+        assert!(matches!(raw.check(), Err(PipelineError::Dataset(_))));
         let raw = PlanRaw {
             population: 1,
             ..PlanRaw::quick()

@@ -62,18 +62,28 @@ pub fn render(r: &Results) -> Result<String> {
     );
     let _ = writeln!(
         s,
-        "Configuration `{}` (seed {}), data: {}. {} runs: {} training, {} validation ({}), {} \
-         test ({}); {} training, {} validation and {} test windows (30 s history, 5 s horizon, \
+        "Configuration `{}` (seed {}), data: {}. {} runs: {} training, {} test ({}); validation \
+         windows {}; {} training, {} validation and {} test windows (30 s history, 5 s horizon, \
          1 Hz).\n",
         r.plan.name,
         r.plan.seed,
         d.source,
         d.runs,
         d.train_runs,
-        d.val_runs.len(),
-        d.val_runs.join(", "),
         d.test_runs.len(),
         d.test_runs.join(", "),
+        match r.plan.split {
+            dataset::learning::SplitSpec::RunTail { val_fraction, .. } => format!(
+                "from the last {:.0} % of {} training runs",
+                100.0 * val_fraction,
+                d.val_runs.len()
+            ),
+            _ => format!(
+                "from {} held-out runs ({})",
+                d.val_runs.len(),
+                d.val_runs.join(", ")
+            ),
+        },
         d.train_windows,
         d.val_windows,
         d.test_windows
@@ -410,7 +420,7 @@ fn training_section(s: &mut String, r: &Results) {
     let _ = writeln!(
         s,
         "## LSTM training\n\n{} epochs, best epoch {}, best validation loss {}, final training \
-         loss {} (scaled MSE); input noise {}.\n",
+         loss {} (scaled MSE); input noise {}; acceleration input: {}.\n",
         t.epochs,
         t.best_epoch.map_or("-".into(), |e| e.to_string()),
         t.best_val_loss.map_or("-".into(), |v| fmt_num(v, 5)),
@@ -419,6 +429,12 @@ fn training_section(s: &mut String, r: &Results) {
             format!("σ = {}", t.input_noise)
         } else {
             "none".to_owned()
+        },
+        match r.plan.accel {
+            traces::learn::AccelInput::Recorded => "the recorded channel",
+            traces::learn::AccelInput::BackwardDifference => {
+                "the backward difference of the speed (as its closed loop computes it)"
+            }
         }
     );
 }

@@ -59,7 +59,8 @@ pub struct DataSummary {
     pub removed: Vec<String>,
     /// Test run ids, in split order.
     pub test_runs: Vec<String>,
-    /// Validation run ids.
+    /// Ids of the runs the validation windows come from (whole validation runs, or training
+    /// runs whose last part gave them).
     pub val_runs: Vec<String>,
     /// Training runs.
     pub train_runs: usize,

@@ -11,8 +11,10 @@ fn tiny() -> PlanRaw {
     PlanRaw {
         name: "tiny".to_owned(),
         source: DataSource::VirtualStudy { participants: 3 },
-        n_test: 1,
-        n_val: 1,
+        split: pipeline::SplitSpec::RunTail {
+            n_test: 1,
+            val_fraction: 0.1,
+        },
         population: 10,
         generations: 1,
         epochs: 1,
@@ -78,8 +80,12 @@ fn stages_hand_forward_what_the_next_needs() {
     assert_eq!(r.data.runs, 5);
     assert_eq!(r.data.removed.len(), 1);
     assert_eq!(r.data.test_runs.len(), 1);
-    assert_eq!(r.data.val_runs.len(), 1);
-    assert_eq!(r.data.train_runs, 3);
+    // The paper's split: every other run trains, and each gives validation windows from its
+    // last tenth.
+    assert_eq!(r.data.train_runs, 4);
+    assert_eq!(r.data.val_runs.len(), 4);
+    assert!(r.data.val_windows > 0);
+    assert!(!r.data.val_runs.contains(&r.data.test_runs[0]));
     for reference in pipeline::calibration::FitReference::ALL {
         let fits = o.calibration.fits(reference);
         assert_eq!(fits.all().len(), 5);
@@ -330,11 +336,13 @@ fn each_test_run_gets_every_edm_variant_it_can_have() {
                 })
                 .collect();
             v.sort_by(f64::total_cmp);
-            assert_eq!(
-                value,
-                v[v.len() / 2],
-                "gene {g} (an odd number of training runs)"
-            );
+            let n = v.len();
+            let median = if n % 2 == 1 {
+                v[n / 2]
+            } else {
+                0.5 * (v[n / 2 - 1] + v[n / 2])
+            };
+            assert_eq!(value, median, "gene {g}");
         }
     }
 }

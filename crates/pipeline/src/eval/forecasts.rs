@@ -111,12 +111,16 @@ pub fn lstm(
     let set = &learning.data.test;
     let spec = model.spec();
     let (h, p) = (spec.history, spec.horizon);
-    if set.spec.history != h || set.spec.horizon != p {
+    if set.spec.history != h || set.spec.horizon != p || set.spec.accel != spec.accel {
         return Err(PipelineError::Empty {
             stage: Stage::Evaluation,
             what: format!(
-                "the model reads {h} and predicts {p} steps; the windows hold {} and {}",
-                set.spec.history, set.spec.horizon
+                "the model reads {h} steps ({} acceleration) and predicts {p}; the windows hold \
+                 {} ({}) and {}",
+                spec.accel.name(),
+                set.spec.history,
+                set.spec.accel.name(),
+                set.spec.horizon
             ),
         });
     }
