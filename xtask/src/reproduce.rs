@@ -35,7 +35,8 @@ pub struct ReproduceArgs {
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// How runs are split: `paper` (test runs drawn at random, every other run fits the models,
-    /// early stopping on the last tenth of each), `runs` (validation runs held out whole) or
+    /// a fixed number of epochs), `paper-tail` (the same, early stopping on the last tenth of
+    /// each training run), `runs` (validation runs held out whole for early stopping) or
     /// `participants` (no test participant in training at all).
     #[arg(long, value_enum, default_value_t = Split::Paper)]
     split: Split,
@@ -52,8 +53,10 @@ pub struct ReproduceArgs {
 /// The split choices of the command line.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Split {
-    /// The paper's: every non-test run fits the models.
+    /// The paper's: every non-test run fits the models, for a fixed number of epochs.
     Paper,
+    /// Every non-test run fits; early stopping on the last tenth of each.
+    PaperTail,
     /// Validation runs held out whole (full: 6, quick: 3).
     Runs,
     /// By participant (full: 2 test and 3 validation participants; quick: 1 and 1).
@@ -101,6 +104,10 @@ pub fn plan_of(a: &ReproduceArgs) -> PlanRaw {
     };
     let split = match a.split {
         Split::Paper => base.split,
+        Split::PaperTail => SplitSpec::RunTail {
+            n_test,
+            val_fraction: pipeline::plan::VAL_FRACTION,
+        },
         Split::Runs => SplitSpec::Run {
             n_test,
             n_val: if a.quick { 3 } else { 6 },
