@@ -155,7 +155,8 @@ pub fn lstm(
 
 /// A physical predictor's forecasts from the recorded state at each origin, `horizon` steps of
 /// the model rate ahead, integrated at [`FINE_DT_S`]. Its tracking error is its speed minus
-/// the advisory at the position its own speeds reach (trapezoid rule).
+/// the advisory at the position its own speeds reach (trapezoid rule). A predictor that
+/// extrapolates an acceleration is given the LSTM's acceleration input at the origin.
 pub fn physical(
     model: ModelId,
     p: &dyn Predictor,
@@ -176,8 +177,13 @@ pub fn physical(
     let per = (dt_model / FINE_DT_S).round() as usize;
     let mut out = RunForecasts::new(case.id, horizon);
     for &o in origins {
-        // The acceleration the LSTM reads at the same origin.
-        ctx.start_a_mps2 = Some(c1.a_mps2[o.index]);
+        // The acceleration the LSTM reads at the same origin, by the same definition.
+        let prev = o.index.checked_sub(1).map(|p| (c1.t_s[p], c1.v_mps[p]));
+        ctx.start_a_mps2 =
+            Some(
+                case.accel
+                    .value(prev, c1.t_s[o.index], c1.v_mps[o.index], c1.a_mps2[o.index]),
+            );
         let start = State {
             t_s: c1.t_s[o.index],
             x_m: c1.x_m[o.index],

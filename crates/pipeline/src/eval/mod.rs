@@ -45,6 +45,9 @@ pub struct TestCase<'a> {
     pub edm: BTreeMap<ModelId, EdmParams>,
     /// Its windows, as indices into the learning stage's test set, in time order.
     pub windows: Vec<usize>,
+    /// How the LSTM's acceleration input is defined; the constant-acceleration baseline
+    /// reads the same value at each origin.
+    pub accel: traces::learn::AccelInput,
 }
 
 /// The test runs of the split, each joined by id with its data, 1 Hz run, windows and the
@@ -101,6 +104,7 @@ pub fn test_cases<'a>(
                 advisory: &sr.advisory,
                 edm,
                 windows: learning.test_windows_of(id),
+                accel: learning.data.config.windows().accel,
             })
         })
         .collect()
