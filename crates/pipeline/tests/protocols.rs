@@ -129,14 +129,16 @@ fn protocol2_refuses_models_forecasting_other_origins() {
     assert!(err.to_string().contains("not 3"), "{err}");
 }
 
-fn run(id: &str, v: &[f64]) -> Run {
+/// A toy run at step `dt` s with speeds `v` against a 10 m/s advisory (positions by the
+/// trapezoid rule).
+fn run_at(id: &str, dt: f64, v: &[f64]) -> Run {
     let n = v.len();
     let mut x = vec![0.0; n];
     for i in 1..n {
-        x[i] = x[i - 1] + 0.5 * (v[i - 1] + v[i]);
+        x[i] = x[i - 1] + 0.5 * (v[i - 1] + v[i]) * dt;
     }
     let ch = Channels {
-        t_s: (0..n).map(|i| i as f64).collect(),
+        t_s: (0..n).map(|i| dt * i as f64).collect(),
         x_m: x,
         v_mps: v.to_vec(),
         a_mps2: vec![0.0; n],
@@ -158,34 +160,15 @@ fn run(id: &str, v: &[f64]) -> Run {
     .expect("valid toy run")
 }
 
+fn run(id: &str, v: &[f64]) -> Run {
+    run_at(id, 1.0, v)
+}
+
 #[test]
 fn drives_align_on_the_recorded_times_the_model_covers() {
     // The model drives 4 s at 0.5 s steps; the recording lasts 6 s at 1 s.
-    let model = {
-        let v: Vec<f64> = (0..9).map(|i| 10.0 + f64::from(i)).collect();
-        let n = v.len();
-        let ch = Channels {
-            t_s: (0..n).map(|i| 0.5 * i as f64).collect(),
-            x_m: (0..n).map(|i| 10.0 * i as f64).collect(),
-            v_mps: v.clone(),
-            a_mps2: vec![0.0; n],
-            v_ref_mps: vec![10.0; n],
-            v_limit_mps: vec![20.0; n],
-            d_tl_m: vec![None; n],
-            tl_phase: vec![Phase::None; n],
-            err_mps: v.iter().map(|v| v - 10.0).collect(),
-        };
-        Run::new(
-            "m",
-            "d",
-            ch,
-            &RunRules {
-                min_duration_s: 1.0,
-                ..RunRules::default()
-            },
-        )
-        .expect("valid")
-    };
+    let v: Vec<f64> = (0..9).map(|i| 10.0 + f64::from(i)).collect();
+    let model = run_at("m", 0.5, &v);
     let rec = run("r", &[10.0; 7]);
     let d = Drive::align(&model, &rec, 6.0);
     assert_eq!(d.t_s, [0.0, 1.0, 2.0, 3.0, 4.0]);

@@ -22,6 +22,14 @@ fn tiny() -> PlanRaw {
     }
 }
 
+/// The tiny plan's first two stages, run again (they are deterministic and fast).
+fn stages_1_2() -> (pipeline::Plan, StudyData, pipeline::Learning) {
+    let plan = tiny().check().expect("plan");
+    let data = pipeline::data::load(&plan).expect("data");
+    let learning = pipeline::learning::prepare(&plan, &data).expect("learning");
+    (plan, data, learning)
+}
+
 /// One tiny reproduction shared by the tests, with the progress it reported.
 fn outcome() -> &'static (Outcome, Recorder) {
     static ONCE: OnceLock<(Outcome, Recorder)> = OnceLock::new();
@@ -244,9 +252,7 @@ fn recorded_runs_get_a_rebuilt_advisory_and_unique_ids() {
 #[test]
 fn a_physical_forecast_from_a_cruise_is_exact_for_constant_speed() {
     let (o, _) = outcome();
-    let plan = tiny().check().expect("plan");
-    let data = pipeline::data::load(&plan).expect("data");
-    let learning = pipeline::learning::prepare(&plan, &data).expect("learning");
+    let (plan, data, learning) = stages_1_2();
     let cases = pipeline::eval::test_cases(&data, &learning, &o.calibration, plan.base_params())
         .expect("cases");
     let case = &cases[0];
@@ -296,9 +302,7 @@ fn the_report_fixture_is_of_this_schema() {
 #[test]
 fn each_test_run_gets_every_edm_variant_it_can_have() {
     let (o, _) = outcome();
-    let plan = tiny().check().expect("plan");
-    let data = pipeline::data::load(&plan).expect("data");
-    let learning = pipeline::learning::prepare(&plan, &data).expect("learning");
+    let (plan, data, learning) = stages_1_2();
     let cases = pipeline::eval::test_cases(&data, &learning, &o.calibration, plan.base_params())
         .expect("cases");
     for case in &cases {
