@@ -78,6 +78,9 @@ pub fn render(r: &Results) -> Result<String> {
                 100.0 * val_fraction,
                 d.val_runs.len()
             ),
+            _ if d.val_runs.is_empty() => {
+                "none (a fixed number of epochs, no early stopping)".to_owned()
+            }
             _ => format!(
                 "from {} held-out runs ({})",
                 d.val_runs.len(),
