@@ -169,7 +169,11 @@ fn reproduce_failing_in_a_stage_leaves_the_previous_output_untouched() {
     assert!(!out.status.success());
     assert!(text.contains("missing.csv"), "{text}");
     // Each cause once, although the library error embeds its source.
-    assert_eq!(text.matches("No such file or directory").count(), 1, "{text}");
+    assert_eq!(
+        text.matches("No such file or directory").count(),
+        1,
+        "{text}"
+    );
     assert_eq!(
         std::fs::read_to_string(out_dir.join("report.md")).unwrap(),
         "previous"
