@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 use clap::{Args, Subcommand};
 use dataset::{ReadOptions, check_runs, read_route};
-use traces::RunRules;
+use traces::{RunRules, RunRulesRaw};
 
 /// Trace-file commands.
 #[derive(Debug, Subcommand)]
@@ -23,13 +23,13 @@ pub struct CheckArgs {
     #[arg(long)]
     route: Option<PathBuf>,
     /// Allowed deviation of a step from the run's step, as a fraction of it (finite, in [0, 1)).
-    #[arg(long, default_value_t = RunRules::default().step_tolerance, value_parser = fraction_below_one)]
+    #[arg(long, default_value_t = RunRules::DEFAULT.step_tolerance(), value_parser = fraction_below_one)]
     step_tolerance: f64,
     /// Shortest usable run, s (finite, ≥ 0).
-    #[arg(long, default_value_t = RunRules::default().min_duration_s, value_parser = non_negative)]
+    #[arg(long, default_value_t = RunRules::DEFAULT.min_duration_s(), value_parser = non_negative)]
     min_duration: f64,
     /// Allowed |err − (v − v_ref)|, m/s (finite, ≥ 0).
-    #[arg(long, default_value_t = RunRules::default().err_tolerance_mps, value_parser = non_negative)]
+    #[arg(long, default_value_t = RunRules::DEFAULT.err_tolerance_mps(), value_parser = non_negative)]
     err_tolerance: f64,
 }
 
@@ -92,11 +92,12 @@ fn check(a: &CheckArgs) -> anyhow::Result<ExitCode> {
     };
     let opts = ReadOptions {
         route: route.as_ref(),
-        rules: RunRules {
+        rules: RunRulesRaw {
             step_tolerance: a.step_tolerance,
             min_duration_s: a.min_duration,
             err_tolerance_mps: a.err_tolerance,
-        },
+        }
+        .check()?,
     };
     for file in &a.files {
         match check_runs(file, &opts) {

@@ -611,10 +611,7 @@ fn head(run: &Run, n: usize) -> Result<Run, DatasetError> {
     d_tl_m.truncate(n);
     tl_phase.truncate(n);
     err_mps.truncate(n);
-    let rules = RunRules {
-        min_duration_s: 0.0,
-        ..RunRules::default()
-    };
+    let rules = RunRules::DEFAULT.without_min_duration();
     Ok(Run::new(run.run_id(), run.driver_id(), c, &rules)?)
 }
 

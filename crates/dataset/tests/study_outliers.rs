@@ -6,7 +6,7 @@ use dataset::study::{
     self, Fault, OutlierRules, OutlierRulesRaw, RemovalReason, StudyConfig, StudyConfigRaw,
 };
 use proptest::prelude::*;
-use traces::{Advisory, Channels, Phase, Route, RouteSpec, Run, RunRules};
+use traces::{Advisory, Channels, Phase, Route, RouteSpec, Run, RunRulesRaw};
 
 fn route() -> Route {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../fixtures/route.toml");
@@ -134,10 +134,12 @@ fn synthetic() -> Channels {
 }
 
 fn run(c: Channels) -> Run {
-    let rules = RunRules {
+    let rules = RunRulesRaw {
         min_duration_s: 10.0,
-        ..RunRules::default()
-    };
+        ..RunRulesRaw::default()
+    }
+    .check()
+    .unwrap();
     Run::new("s", "d", c, &rules).unwrap()
 }
 

@@ -48,10 +48,7 @@ pub struct SimOptions {
 
 impl SimOptions {
     /// The rules a simulated run is checked against by default.
-    pub const SIM_RULES: RunRules = RunRules {
-        min_duration_s: 0.0,
-        ..RunRules::DEFAULT
-    };
+    pub const SIM_RULES: RunRules = RunRules::DEFAULT.without_min_duration();
 }
 
 impl Default for SimOptions {

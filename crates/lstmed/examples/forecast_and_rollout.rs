@@ -40,10 +40,7 @@ fn synthetic_run(id: usize, n: usize) -> Result<Run, traces::TraceError> {
         x += 0.5 * (v + v_next);
         v = v_next;
     }
-    let rules = RunRules {
-        min_duration_s: 0.0,
-        ..RunRules::default()
-    };
+    let rules = RunRules::DEFAULT.without_min_duration();
     Run::new(format!("r{id}"), "d0", c, &rules)
 }
 

@@ -91,10 +91,7 @@ fn slice(run: &Run, from: usize, to: usize) -> Result<Run> {
         tl_phase: c.tl_phase[from..to].to_vec(),
         err_mps: c.err_mps[from..to].to_vec(),
     };
-    let rules = RunRules {
-        min_duration_s: 0.0,
-        ..RunRules::default()
-    };
+    let rules = RunRules::DEFAULT.without_min_duration();
     Ok(Run::new(run.run_id(), run.driver_id(), ch, &rules)?)
 }
 

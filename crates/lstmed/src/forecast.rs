@@ -332,10 +332,7 @@ fn drive(
         }
         tr.push(route, advisory, t_new, x_new, v_new, (v_new - v) / dt_s);
     }
-    let rules = RunRules {
-        min_duration_s: 0.0,
-        ..RunRules::default()
-    };
+    let rules = RunRules::DEFAULT.without_min_duration();
     Ok(Rollout {
         run: Run::new(run_id, "lstmed", tr.ch, &rules)?,
         clamped_steps,
@@ -375,10 +372,7 @@ mod tests {
             c.err_mps.push(v[i] - 4.0);
             x += 0.5 * (v[i] + next);
         }
-        let rules = RunRules {
-            min_duration_s: 0.0,
-            ..RunRules::default()
-        };
+        let rules = RunRules::DEFAULT.without_min_duration();
         Run::new("rec", "d", c, &rules).unwrap()
     }
 

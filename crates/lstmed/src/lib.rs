@@ -11,10 +11,7 @@
 //! use traces::{Advisory, AdvisoryBasis, Channels, Phase, RouteSpec, Run, RunRules, ZoneSpec};
 //!
 //! // Synthetic 1 Hz runs: the driver closes 30 % of the gap to a stepping advisory each second.
-//! let rules = RunRules {
-//!     min_duration_s: 0.0,
-//!     ..RunRules::default()
-//! };
+//! let rules = RunRules::DEFAULT.without_min_duration();
 //! let runs: Vec<Run> = (0..4)
 //!     .map(|id| {
 //!         let mut c = Channels::with_capacity(60);

@@ -112,10 +112,7 @@ fn windows_end_in_the_models_drive_and_keep_the_recorded_targets() {
             ch.tl_phase.push(c.tl_phase[i]);
             ch.err_mps.push(c.err_mps[i]);
         }
-        let rules = RunRules {
-            min_duration_s: 0.0,
-            ..RunRules::default()
-        };
+        let rules = RunRules::DEFAULT.without_min_duration();
         Run::new("seed", "d", ch, &rules).unwrap()
     };
     let rolled = rollout(

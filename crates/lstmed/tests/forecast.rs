@@ -103,10 +103,7 @@ fn rolling_forecast_matches_the_window_set() {
 fn check_rollout(r: &Run, route: &Route, advisory: &Advisory) {
     let c = r.channels();
     // A valid run under the default rules (minus the minimum duration).
-    let rules = RunRules {
-        min_duration_s: 0.0,
-        ..RunRules::default()
-    };
+    let rules = RunRules::DEFAULT.without_min_duration();
     Run::new(r.run_id(), r.driver_id(), c.clone(), &rules).unwrap();
     for i in 0..r.len() {
         assert!(c.v_mps[i] >= 0.0);

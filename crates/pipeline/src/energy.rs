@@ -506,10 +506,7 @@ mod tests {
 
     /// A recorded run at 0.1 s holding `v` m/s from `x0` for `n` samples, shown `v_ref(k)`.
     fn run(x0: f64, v: f64, n: usize, v_ref: impl Fn(usize) -> f64) -> Run {
-        let rules = RunRules {
-            min_duration_s: 0.0,
-            ..RunRules::default()
-        };
+        let rules = RunRules::DEFAULT.without_min_duration();
         let mut b = RunBuilder::with_capacity(n, &rules);
         for k in 0..n {
             b.push(Sample {

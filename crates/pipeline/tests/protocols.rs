@@ -9,7 +9,7 @@ use pipeline::eval::{
     CaseDrives, CaseForecasts, Drive, Origin, Paired, RunForecasts, protocol1, protocol2, protocol3,
 };
 use traces::sanity::DriveViolations;
-use traces::{Channels, Phase, Run, RunRules};
+use traces::{Channels, Phase, Run, RunRulesRaw};
 
 const TOL: f64 = 1e-12;
 
@@ -153,10 +153,12 @@ fn run_at(id: &str, dt: f64, v: &[f64]) -> Run {
         id,
         "d",
         ch,
-        &RunRules {
+        &RunRulesRaw {
             min_duration_s: 1.0,
-            ..RunRules::default()
-        },
+            ..RunRulesRaw::default()
+        }
+        .check()
+        .unwrap(),
     )
     .expect("valid toy run")
 }

@@ -166,6 +166,16 @@ pub enum TraceError {
         /// Why it is refused.
         reason: &'static str,
     },
+    /// A run-validation rule is out of its range.
+    #[error("run rules: {field} = {value} is invalid: {reason}")]
+    RunRule {
+        /// The field of `RunRulesRaw`.
+        field: &'static str,
+        /// The value found.
+        value: f64,
+        /// Why it is refused.
+        reason: &'static str,
+    },
     /// A run id or driver id is empty.
     #[error("empty {what} id")]
     EmptyId {

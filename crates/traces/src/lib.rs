@@ -98,4 +98,4 @@ pub use route::{
     LightState, MPS_PER_MPH, Route, RouteCursor, RouteSpec, Signal, SignalSpec, Stop, StopKind,
     StopSignSpec, Zone, ZoneSpec,
 };
-pub use run::{Channels, Phase, Run, RunBuilder, RunRules, Sample, columns};
+pub use run::{Channels, Phase, Run, RunBuilder, RunRules, RunRulesRaw, Sample, columns};

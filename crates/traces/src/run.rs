@@ -198,9 +198,9 @@ impl RunBuilder {
         let prev = c.t_s.last().copied();
         if c.t_s.len() == 1 {
             self.dt = s.t_s - c.t_s[0];
-            self.tol = self.rules.step_tolerance * self.dt.abs();
+            self.tol = self.rules.step_tolerance() * self.dt.abs();
         }
-        self.ok &= sample_ok(&s, prev, self.dt, self.tol, self.rules.err_tolerance_mps);
+        self.ok &= sample_ok(&s, prev, self.dt, self.tol, self.rules.err_tolerance_mps());
         c.t_s.push(s.t_s);
         c.x_m.push(s.x_m);
         c.v_mps.push(s.v_mps);
@@ -244,24 +244,96 @@ impl RunBuilder {
     }
 }
 
-/// What [`Run::new`] accepts. The defaults suit 10 Hz simulator or logger data.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct RunRules {
-    /// Allowed deviation of any step from the run's first step, as a fraction of that step.
+/// What [`Run::new`] accepts, as written (a file, a flag, a struct literal): check it into
+/// [`RunRules`]. The defaults suit 10 Hz simulator or logger data.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RunRulesRaw {
+    /// Allowed deviation of any step from the run's first step, as a fraction of that step;
+    /// finite, in [0, 1) (a whole step would accept a repeated time stamp).
     pub step_tolerance: f64,
-    /// Shortest usable run, s (default 60: longer than one 30 s + 5 s learning window).
+    /// Shortest usable run, s; finite, ≥ 0 (default 60: longer than one 30 s + 5 s learning
+    /// window).
     pub min_duration_s: f64,
-    /// Allowed |err − (v − v_ref)|, m/s.
+    /// Allowed |err − (v − v_ref)|, m/s; finite, ≥ 0.
     pub err_tolerance_mps: f64,
 }
 
+impl Default for RunRulesRaw {
+    fn default() -> Self {
+        RunRules::DEFAULT.raw()
+    }
+}
+
+impl RunRulesRaw {
+    /// The rules, if every field is in its range. A NaN would turn a comparison-based check off
+    /// and a negative tolerance would refuse every run, so both are refused here, by field.
+    pub fn check(&self) -> Result<RunRules, TraceError> {
+        let bad = |field: &'static str, value: f64, reason: &'static str| {
+            Err(TraceError::RunRule {
+                field,
+                value,
+                reason,
+            })
+        };
+        let fields = [
+            ("step_tolerance", self.step_tolerance),
+            ("min_duration_s", self.min_duration_s),
+            ("err_tolerance_mps", self.err_tolerance_mps),
+        ];
+        for (field, value) in fields {
+            if !(value.is_finite() && value >= 0.0) {
+                return bad(field, value, "must be finite and ≥ 0");
+            }
+        }
+        if self.step_tolerance >= 1.0 {
+            return bad("step_tolerance", self.step_tolerance, "must be < 1");
+        }
+        Ok(RunRules(*self))
+    }
+}
+
+/// What [`Run::new`] accepts, checked ([`RunRulesRaw::check`]); [`RunRules::DEFAULT`] for the
+/// defaults.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RunRules(RunRulesRaw);
+
 impl RunRules {
     /// The defaults as a constant, for other constants to build on.
-    pub const DEFAULT: Self = Self {
+    pub const DEFAULT: Self = Self(RunRulesRaw {
         step_tolerance: 0.02,
         min_duration_s: 60.0,
         err_tolerance_mps: 0.01,
-    };
+    });
+
+    /// These rules with no minimum duration: for simulated drives and resampled pieces, whose
+    /// length is the caller's choice (always valid, so no check is needed).
+    pub const fn without_min_duration(self) -> Self {
+        Self(RunRulesRaw {
+            min_duration_s: 0.0,
+            ..self.0
+        })
+    }
+
+    /// The fields, to edit and check again.
+    pub const fn raw(&self) -> RunRulesRaw {
+        self.0
+    }
+
+    /// Allowed deviation of a step from the first, as a fraction of it.
+    pub const fn step_tolerance(&self) -> f64 {
+        self.0.step_tolerance
+    }
+
+    /// Shortest usable run, s.
+    pub const fn min_duration_s(&self) -> f64 {
+        self.0.min_duration_s
+    }
+
+    /// Allowed |err − (v − v_ref)|, m/s.
+    pub const fn err_tolerance_mps(&self) -> f64 {
+        self.0.err_tolerance_mps
+    }
 }
 
 impl Default for RunRules {
@@ -398,7 +470,7 @@ fn validate(run: &str, c: &Channels, rules: &RunRules) -> Result<f64, TraceError
         }
     }
     let dt = if n >= 2 { c.t_s[1] - c.t_s[0] } else { 0.0 };
-    let tol = rules.step_tolerance * dt.abs();
+    let tol = rules.step_tolerance() * dt.abs();
     // A cheap branch-free pass decides whether each block of rows is valid; only a failing
     // block is re-scanned row by row through the detailed check that builds the error (the
     // same conditions, so the same verdict and the same first failing row).
@@ -414,7 +486,7 @@ fn validate(run: &str, c: &Channels, rules: &RunRules) -> Result<f64, TraceError
         phase: &c.tl_phase[..n],
         dt,
         tol,
-        err_tol: rules.err_tolerance_mps,
+        err_tol: rules.err_tolerance_mps(),
     };
     const BLOCK: usize = 64;
     for start in (0..n).step_by(BLOCK) {
@@ -434,12 +506,12 @@ fn validate(run: &str, c: &Channels, rules: &RunRules) -> Result<f64, TraceError
 fn mean_step(run: &str, t: &[f64], rules: &RunRules) -> Result<f64, TraceError> {
     let n = t.len();
     let duration_s = if n >= 2 { t[n - 1] - t[0] } else { 0.0 };
-    if n < 2 || duration_s < rules.min_duration_s {
+    if n < 2 || duration_s < rules.min_duration_s() {
         return Err(TraceError::TooShort {
             run: run.to_owned(),
             samples: n,
             duration_s,
-            min_duration_s: rules.min_duration_s,
+            min_duration_s: rules.min_duration_s(),
         });
     }
     Ok(duration_s / (n - 1) as f64)
@@ -608,13 +680,13 @@ fn check_row(
         }
     }
     let expected = c.v_mps[i] - c.v_ref_mps[i];
-    if (c.err_mps[i] - expected).abs() > rules.err_tolerance_mps {
+    if (c.err_mps[i] - expected).abs() > rules.err_tolerance_mps() {
         return Err(TraceError::ErrorInconsistent {
             run: run.to_owned(),
             row,
             value: c.err_mps[i],
             expected,
-            tolerance: rules.err_tolerance_mps,
+            tolerance: rules.err_tolerance_mps(),
         });
     }
     Ok(())

@@ -31,10 +31,7 @@ fn hand_made_run() -> Run {
         ],
         err_mps: v.iter().zip(v_ref).map(|(v, r)| v - r).collect(),
     };
-    let rules = RunRules {
-        min_duration_s: 0.0,
-        ..RunRules::default()
-    };
+    let rules = RunRules::DEFAULT.without_min_duration();
     Run::new("hand", "d", c, &rules).unwrap()
 }
 

@@ -253,7 +253,7 @@ proptest! {
             t_s: t,
             v_mps: v,
         };
-        let rules = RunRules { min_duration_s: 0.0, ..RunRules::default() };
+        let rules = RunRules::DEFAULT.without_min_duration();
         match Run::new("p", "d", c.clone(), &rules) {
             Ok(r) => {
                 prop_assert!(r.channels().v_mps.iter().all(|v| *v >= 0.0));
@@ -358,7 +358,7 @@ proptest! {
             !(finite && speeds && light && time && err)
         };
         let first_bad = (0..n).find(|&i| bad(i));
-        let rules = RunRules { min_duration_s: 0.0, ..RunRules::default() };
+        let rules = RunRules::DEFAULT.without_min_duration();
         // Built sample by sample, the run (or the error) is the same.
         let mut b = RunBuilder::with_capacity(0, &rules);
         for i in 0..n {
@@ -420,4 +420,97 @@ fn builder_reports_what_run_new_reports() {
     let run = b.finish("r", "d").unwrap();
     assert_eq!(run.len(), 701);
     assert!((run.dt_s() - 0.1).abs() < 1e-12);
+}
+
+#[test]
+fn every_bad_run_rule_is_refused_naming_its_field() {
+    let ok = RunRulesRaw::default();
+    assert_eq!(ok.check().unwrap(), RunRules::DEFAULT);
+    assert_eq!(RunRules::DEFAULT.raw(), ok);
+    let no_min = RunRules::DEFAULT.without_min_duration();
+    assert_eq!(no_min.min_duration_s(), 0.0);
+    assert_eq!(no_min.step_tolerance(), RunRules::DEFAULT.step_tolerance());
+    // The edges of the ranges are accepted.
+    let edges = RunRulesRaw {
+        step_tolerance: 0.0,
+        min_duration_s: 0.0,
+        err_tolerance_mps: 0.0,
+    };
+    assert_eq!(edges.check().unwrap().raw(), edges);
+    let cases = [
+        (
+            RunRulesRaw {
+                step_tolerance: f64::NAN,
+                ..ok
+            },
+            "step_tolerance",
+            "finite",
+        ),
+        (
+            RunRulesRaw {
+                step_tolerance: -0.01,
+                ..ok
+            },
+            "step_tolerance",
+            "finite",
+        ),
+        (
+            RunRulesRaw {
+                step_tolerance: 1.0,
+                ..ok
+            },
+            "step_tolerance",
+            "< 1",
+        ),
+        (
+            RunRulesRaw {
+                min_duration_s: f64::INFINITY,
+                ..ok
+            },
+            "min_duration_s",
+            "finite",
+        ),
+        (
+            RunRulesRaw {
+                min_duration_s: -1.0,
+                ..ok
+            },
+            "min_duration_s",
+            "finite",
+        ),
+        (
+            RunRulesRaw {
+                err_tolerance_mps: f64::NAN,
+                ..ok
+            },
+            "err_tolerance_mps",
+            "finite",
+        ),
+        (
+            RunRulesRaw {
+                err_tolerance_mps: -1e-9,
+                ..ok
+            },
+            "err_tolerance_mps",
+            "finite",
+        ),
+    ];
+    for (raw, field, why) in cases {
+        match raw.check() {
+            Err(e @ TraceError::RunRule { field: f, .. }) => {
+                assert_eq!(f, field);
+                let msg = e.to_string();
+                assert!(msg.contains(field) && msg.contains(why), "{msg}");
+            }
+            other => panic!("{field}: {other:?}"),
+        }
+    }
+}
+
+#[test]
+fn run_rules_read_from_toml_or_json_refuse_unknown_fields() {
+    let raw: RunRulesRaw = serde_json::from_str(r#"{"min_duration_s": 5.0}"#).unwrap();
+    assert_eq!(raw.min_duration_s, 5.0);
+    assert_eq!(raw.step_tolerance, RunRules::DEFAULT.step_tolerance());
+    assert!(serde_json::from_str::<RunRulesRaw>(r#"{"min_duration": 5.0}"#).is_err());
 }

@@ -35,10 +35,7 @@ fn road() -> Route {
 
 /// A 1 Hz drive through `legs`: each `(speed, seconds)` held, position integrated exactly.
 fn drive(legs: &[(f64, usize)]) -> Run {
-    let rules = RunRules {
-        min_duration_s: 0.0,
-        ..RunRules::default()
-    };
+    let rules = RunRules::DEFAULT.without_min_duration();
     let mut b = RunBuilder::with_capacity(64, &rules);
     let (mut t, mut x, mut v_prev) = (0.0, 0.0, legs[0].0);
     let mut push = |t: f64, x: f64, v: f64| {

@@ -369,7 +369,7 @@ pub(crate) fn plant(run: Run, rng: &mut impl Rng) -> Result<(Run, Fault), Datase
     // short for that the fault becomes a dropout.
     let x_end = at_fraction * c.x_m[n - 1];
     let keep = c.x_m.partition_point(|&x| x < x_end).max(2);
-    if kind == 3 && c.t_s[keep - 1] - c.t_s[0] < RunRules::default().min_duration_s + 10.0 {
+    if kind == 3 && c.t_s[keep - 1] - c.t_s[0] < RunRules::DEFAULT.min_duration_s() + 10.0 {
         kind = 0;
     }
     // A stretch of 8–20 s starting in the middle part of the run, at a moment of driving.

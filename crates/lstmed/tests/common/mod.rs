@@ -47,10 +47,7 @@ pub fn synthetic_run(id: usize, n: usize, gain: f64, offset: f64, seed: u64) -> 
         x += 0.5 * (v + v_next);
         v = v_next;
     }
-    let rules = RunRules {
-        min_duration_s: 0.0,
-        ..RunRules::default()
-    };
+    let rules = RunRules::DEFAULT.without_min_duration();
     Run::new(format!("r{id}"), format!("d{}", id % 3), c, &rules).unwrap()
 }
 
