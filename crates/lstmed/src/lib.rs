@@ -155,7 +155,7 @@ pub use train::{
 };
 
 /// Not part of the API: no stability promise, hidden from the documentation. The crate's own
-/// integration tests (`tests/ops_grad.rs`, `tests/train.rs`, `tests/common`) and benchmarks
+/// integration tests (`tests/it/ops_grad.rs`, `tests/it/train.rs`, `tests/common`) and benchmarks
 /// (`benches/lstm.rs`) reach the custom ops, the cell kernels, the seeded streams, the split by
 /// run and one bare training step here, because they are separate crates.
 ///

@@ -181,7 +181,7 @@ pub fn normal_pdf(z: f64) -> f64 {
 
 #[cfg(test)]
 mod tests {
-    //! Symmetries and special points; the accuracy table is in `tests/probabilistic.rs`.
+    //! Symmetries and special points; the accuracy table is in `tests/it/probabilistic.rs`.
 
     use super::*;
 

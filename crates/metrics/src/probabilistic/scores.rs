@@ -484,7 +484,7 @@ pub fn joint_coverage(
 
 #[cfg(test)]
 mod tests {
-    //! The private pieces; the public functions are tested in `tests/probabilistic.rs`.
+    //! The private pieces; the public functions are tested in `tests/it/probabilistic.rs`.
 
     use super::*;
 

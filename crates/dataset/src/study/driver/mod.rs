@@ -565,7 +565,7 @@ mod fixtures {
     /// The step of the unit tests, s.
     pub(super) const DT: f64 = 0.1;
 
-    /// A calm driver with central traits (as in `tests/study_driver.rs`).
+    /// A calm driver with central traits (as in `tests/it/study_driver.rs`).
     pub(super) fn quiet() -> DriverTraits {
         DriverTraits {
             reaction_s: 1.0,

@@ -1,0 +1,121 @@
+//! Calibration with the real genetic algorithm: noisy EDM runs with known parameters are
+//! calibrated back to them, in parallel, deterministically.
+
+use crate::common;
+
+use edm::{
+    EdmParams, EdmParamsRaw, SimOptions, calibrate_runs, calibration, default_ga, simulate_run,
+};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+use traces::{AdvisoryBasis, Run, RunRules};
+
+fn truths() -> Vec<EdmParams> {
+    let base = calibration("moderate").unwrap().params.to_raw();
+    [
+        (1.9, 2.6, 5.0, 0.8, 1.15),
+        (1.2, 3.2, 3.0, -0.5, 0.9),
+        (2.5, 2.0, 6.0, 1.5, 1.4),
+    ]
+    .iter()
+    .map(|&(a, b, delta, theta0, c1)| {
+        EdmParamsRaw {
+            a,
+            b,
+            delta,
+            theta0,
+            c1,
+            ..base
+        }
+        .check()
+        .unwrap()
+    })
+    .collect()
+}
+
+/// EDM runs over the fixture route against its posted limits, speed noise σ = 0.1 m/s.
+fn noisy_runs() -> Vec<Run> {
+    let route = common::fixture_route();
+    let adv = common::limit_advisory(&route);
+    let noise = Normal::new(0.0, 0.1).unwrap();
+    truths()
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let clean = simulate_run(&route, &adv, p, &SimOptions::default()).unwrap();
+            let mut rng = ChaCha8Rng::seed_from_u64(100 + i as u64);
+            let mut ch = clean.into_channels();
+            for k in 0..ch.len() {
+                ch.v_mps[k] = (ch.v_mps[k] + noise.sample(&mut rng)).max(0.0);
+                ch.err_mps[k] = ch.v_mps[k] - ch.v_ref_mps[k];
+            }
+            Run::new(format!("r{i}"), "d", ch, &RunRules::default()).unwrap()
+        })
+        .collect()
+}
+
+#[test]
+fn ga_recovers_known_parameters() {
+    let route = common::fixture_route();
+    let runs = noisy_runs();
+    // A larger budget than the cohort default: recovery to within the tolerances below is the
+    // claim tested, and the default's 40 × 80 sometimes settles in a neighbouring basin.
+    let ga = calibrate::GaConfigRaw {
+        population: 60,
+        generations: 120,
+        stall_generations: Some(30),
+        ..default_ga()
+    }
+    .check()
+    .unwrap();
+    let base = truths()[0];
+    let fits = calibrate_runs(
+        &route,
+        &runs,
+        AdvisoryBasis::Position,
+        &base,
+        &ga,
+        2024,
+        &mut calibrate::Silent,
+    );
+    // Tolerances: a, b, delta, theta0, c1. b and c1 only show while braking for the five
+    // stops, so they are looser than a and theta0.
+    let tol = [0.15, 0.3, 1.0, 0.1, 0.15];
+    for (fit, truth) in fits.iter().zip(truths()) {
+        let fit = fit.as_ref().unwrap();
+        // The residual is the noise (σ = 0.1 m/s) plus a little model mismatch.
+        assert!(fit.rmse_mps < 0.2, "{}: rmse {}", fit.run_id, fit.rmse_mps);
+        let (got, want) = (fit.params.to_genome(), truth.to_genome());
+        for g in 0..5 {
+            assert!(
+                (got[g] - want[g]).abs() <= tol[g],
+                "{}: {} = {} (true {})",
+                fit.run_id,
+                edm::GENES[g],
+                got[g],
+                want[g]
+            );
+        }
+        assert!(fit.generations <= 120 && fit.evaluations > 0);
+    }
+    // Same seed, same result on another thread count.
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    let again = pool.install(|| {
+        calibrate_runs(
+            &route,
+            &runs,
+            AdvisoryBasis::Position,
+            &base,
+            &ga,
+            2024,
+            &mut calibrate::Silent,
+        )
+    });
+    for (a, b) in fits.iter().zip(&again) {
+        assert_eq!(a.as_ref().unwrap(), b.as_ref().unwrap());
+    }
+}

@@ -1,0 +1,263 @@
+//! The command line end to end on the fixtures: exit codes and what it prints.
+
+use crate::common;
+use common::{fixture, xtask};
+
+#[test]
+fn help_lists_every_subcommand() {
+    let out = xtask().arg("--help").output().unwrap();
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    for sub in ["traces", "edm", "calibrate", "study", "lstmed", "reproduce"] {
+        assert!(text.contains(sub), "{sub} missing from:\n{text}");
+    }
+}
+
+#[test]
+fn traces_check_accepts_the_fixtures() {
+    let out = xtask()
+        .args(["traces", "check"])
+        .arg(fixture("traces-small.csv"))
+        .arg(fixture("traces-small.parquet"))
+        .arg("--route")
+        .arg(fixture("route.toml"))
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text}");
+    assert!(text.contains("5 stops (3 lights): ok"), "{text}");
+    assert_eq!(
+        text.matches("2 runs, 2 valid, 0 invalid").count(),
+        2,
+        "{text}"
+    );
+    // Samples, duration, distance, speed range of the first run.
+    assert!(
+        text.contains("demo-r1               610     60.9 s     609.0 m"),
+        "{text}"
+    );
+}
+
+#[test]
+fn traces_check_fails_on_a_bad_cell_and_names_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let bad = dir.path().join("bad.csv");
+    let text = std::fs::read_to_string(fixture("traces-small.csv")).unwrap();
+    let mut lines: Vec<String> = text.lines().map(str::to_owned).collect();
+    let v = lines[0].split(',').position(|c| c == "v_mps").unwrap();
+    let mut cells: Vec<String> = lines[7].split(',').map(str::to_owned).collect();
+    cells[v] = "NaN".into();
+    lines[7] = cells.join(",");
+    std::fs::write(&bad, lines.join("\n")).unwrap();
+    let out = xtask()
+        .args(["traces", "check"])
+        .arg(&bad)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("run demo-r1, row 7, column v_mps"), "{err}");
+}
+
+#[test]
+fn edm_calibrations_lists_ten_names_first() {
+    let out = xtask().args(["edm", "calibrations"]).output().unwrap();
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    let names: Vec<&str> = text
+        .lines()
+        .filter_map(|l| l.split_whitespace().next())
+        .collect();
+    assert_eq!(names.len(), 10, "{text}");
+    assert_eq!(names[0], "gentle");
+    assert_eq!(names[9], "aggressive");
+}
+
+#[test]
+fn edm_advisory_then_simulate_gives_a_checkable_trace() {
+    let dir = tempfile::tempdir().unwrap();
+    let adv = dir.path().join("adv.csv");
+    let out = xtask()
+        .args(["edm", "advisory", "--calibration", "moderate", "--route"])
+        .arg(fixture("route.toml"))
+        .arg("--out")
+        .arg(&adv)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let trace = dir.path().join("sim.parquet");
+    let out = xtask()
+        .args(["edm", "simulate", "--calibration", "brisk", "--route"])
+        .arg(fixture("route.toml"))
+        .arg("--advisory")
+        .arg(&adv)
+        .arg("--out")
+        .arg(&trace)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let out = xtask()
+        .args(["traces", "check"])
+        .arg(&trace)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success() && text.contains("1 runs, 1 valid"),
+        "{text}"
+    );
+    // The whole route is driven: about 8 km.
+    assert!(text.contains("8046") || text.contains("8047"), "{text}");
+}
+
+#[test]
+fn reproduce_check_refuses_a_non_default_input_noise_before_any_work() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = xtask()
+        .args([
+            "reproduce",
+            "--quick",
+            "--check",
+            "--input-noise",
+            "0.01",
+            "--out",
+        ])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(text.contains("drop --input-noise 0.01"), "{text}");
+    // Nothing was written: the refusal comes before the data stage.
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+}
+
+#[test]
+fn reproduce_failing_in_a_stage_leaves_the_previous_output_untouched() {
+    let dir = tempfile::tempdir().unwrap();
+    let out_dir = dir.path().join("out");
+    std::fs::create_dir_all(&out_dir).unwrap();
+    std::fs::write(out_dir.join("report.md"), "previous").unwrap();
+    let out = xtask()
+        .args(["reproduce", "--quick", "--data"])
+        .arg(dir.path().join("missing.csv"))
+        .arg("--route")
+        .arg(fixture("route.toml"))
+        .arg("--out")
+        .arg(&out_dir)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(text.contains("missing.csv"), "{text}");
+    // Each cause once, although the library error embeds its source.
+    assert_eq!(
+        text.matches("No such file or directory").count(),
+        1,
+        "{text}"
+    );
+    assert_eq!(
+        std::fs::read_to_string(out_dir.join("report.md")).unwrap(),
+        "previous"
+    );
+    // No staging folder is left beside it.
+    let names: Vec<String> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(names, ["out"], "{names:?}");
+}
+
+#[test]
+fn calibrate_with_cma_es_keeps_to_the_ga_budget() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut rows = Vec::new();
+    for optimizer in ["ga", "cma-es"] {
+        let out_csv = dir.path().join(format!("{optimizer}.csv"));
+        let out = xtask()
+            .args(["calibrate", "--data"])
+            .arg(fixture("traces-small.parquet"))
+            .arg("--route")
+            .arg(fixture("route.toml"))
+            .arg("--out")
+            .arg(&out_csv)
+            .args([
+                "--population",
+                "10",
+                "--generations",
+                "3",
+                "--optimizer",
+                optimizer,
+            ])
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let text = std::fs::read_to_string(&out_csv).unwrap();
+        let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+        let col = |name: &str| header.iter().position(|c| *c == name).unwrap();
+        let (evals, rmse) = (col("evaluations"), col("rmse_mps"));
+        for line in text.lines().skip(1) {
+            let cells: Vec<&str> = line.split(',').collect();
+            let e: usize = cells[evals].parse().unwrap();
+            let r: f64 = cells[rmse].parse().unwrap();
+            // The budget is population × (generations + 1) = 40 evaluations.
+            assert!(e <= 40, "{optimizer}: {e} evaluations");
+            assert!(r.is_finite() && r > 0.0 && r < 5.0, "{optimizer}: rmse {r}");
+            rows.push((optimizer, r));
+        }
+    }
+    assert_eq!(rows.len(), 4);
+}
+
+#[test]
+fn a_closed_stdout_ends_quietly_with_the_sigpipe_status() {
+    use std::process::Stdio;
+    let mut child = xtask()
+        .args(["edm", "calibrations"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Close the only reading end before the child writes: its first line meets a closed pipe.
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(141), "stderr: {err}");
+    assert!(err.is_empty(), "nothing on stderr, got: {err}");
+}
+
+#[test]
+fn traces_check_refuses_nan_and_negative_tolerances_before_reading() {
+    for (flag, value) in [
+        ("--step-tolerance", "NaN"),
+        ("--step-tolerance", "-0.1"),
+        ("--step-tolerance", "1.5"),
+        ("--err-tolerance", "inf"),
+        ("--min-duration", "-1"),
+    ] {
+        let out = xtask()
+            .args(["traces", "check"])
+            .arg(fixture("traces-small.csv"))
+            .arg(format!("{flag}={value}"))
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{flag} {value}: {err}");
+        assert!(
+            err.contains(flag) && err.contains("out of range"),
+            "{flag} {value}: {err}"
+        );
+    }
+}
