@@ -1,5 +1,5 @@
 //! Throughput of the closed-form road-load kernel (samples per second, one core) and, for
-//! scale, one FASTSim simulation of UDDS.
+//! scale, FASTSim simulations of an 8-minute trace (feature `fastsim`).
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use energy::RoadLoadModel;
@@ -28,5 +28,28 @@ fn bench(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, bench);
+/// One FASTSim simulation of an 8-minute 10 Hz trace, for scale against the kernel above (and
+/// to check that the build profile keeps FASTSim's run time: docs/build.md).
+#[cfg(feature = "fastsim")]
+fn bench_fastsim(c: &mut Criterion) {
+    use energy::{EnergyModel, SpeedTrace, fastsim::FastSim};
+    let v = trace(4800);
+    let mut g = c.benchmark_group("fastsim");
+    g.sample_size(10);
+    for name in ["2012-ford-fusion", "2022-renault-zoe-ze50-r135"] {
+        let model = FastSim::named(name).unwrap();
+        g.bench_function(format!("trace_energy/{name}/4800"), |b| {
+            b.iter(|| {
+                let t = SpeedTrace::new(0.1, std::hint::black_box(&v)).unwrap();
+                model.trace_energy(&t).unwrap()
+            })
+        });
+    }
+    g.finish();
+}
+
+#[cfg(not(feature = "fastsim"))]
+fn bench_fastsim(_: &mut Criterion) {}
+
+criterion_group!(benches, bench, bench_fastsim);
 criterion_main!(benches);

@@ -18,7 +18,11 @@
 //!    at files that exist and, for `#anchor`s into Markdown, at headings that exist;
 //! 6. no `todo!`, `unimplemented!` or `dbg!` in code;
 //! 7. `fn check` returns the checked type, never `Result<()>`; no `Deref` impl for a type named
-//!    `…Config` or `…Params` (a raw type is checked into its own type, not wrapped).
+//!    `…Config` or `…Params` (a raw type is checked into its own type, not wrapped);
+//! 8. each member's integration tests are one test binary, `tests/it/main.rs` with a module per
+//!    concern: no other `.rs` file directly in `tests/` (each would be one more binary to
+//!    compile and link against the whole dependency graph; docs/build.md measures it), and every
+//!    `.rs` file in `tests/it/` is declared in its `main.rs`, so none is silently left out.
 //!
 //! Source rules 2, 3, 6 and 7 look at code only: a small lexer blanks comments and string and
 //! char literals first, so docs may mention `anyhow::Error` and this file may name the macros it
@@ -219,6 +223,39 @@ fn markdown_links_resolve() {
         }
     }
     report("relative Markdown links resolve", bad);
+}
+
+#[test]
+fn one_integration_test_binary_per_member() {
+    let mut bad = Vec::new();
+    let mut members = subdirs(&root().join("crates"));
+    members.push(root().join("xtask"));
+    for member in members {
+        let tests = member.join("tests");
+        for f in files_in(&tests, "rs") {
+            bad.push(format!(
+                "{}: a test binary of its own; make it a module of tests/it/main.rs",
+                rel(&f)
+            ));
+        }
+        let it = tests.join("it");
+        let Some(main) = read(&it.join("main.rs")) else {
+            continue;
+        };
+        let declared: BTreeSet<String> = code_only(&main)
+            .lines()
+            .filter_map(|l| l.trim().strip_prefix("mod "))
+            .filter_map(|l| l.strip_suffix(';'))
+            .map(|m| m.trim().to_owned())
+            .collect();
+        for f in files_in(&it, "rs") {
+            let stem = f.file_stem().and_then(|s| s.to_str()).unwrap_or_default();
+            if stem != "main" && !declared.contains(stem) {
+                bad.push(format!("{}: not declared in tests/it/main.rs", rel(&f)));
+            }
+        }
+    }
+    report("integration tests in one binary per member", bad);
 }
 
 #[test]
