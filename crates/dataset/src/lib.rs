@@ -66,4 +66,6 @@ pub use advisory_file::{parse_advisory, read_advisory, write_advisory};
 pub use error::DatasetError;
 pub use route_file::{parse_route, read_route, write_route};
 pub use table::{TableColumn, write_table};
-pub use trace_file::{ReadOptions, RunCheck, TraceFormat, check_runs, read_runs, write_runs};
+pub use trace_file::{
+    BATCH_ROWS, ReadOptions, RunCheck, RunStream, TraceFormat, check_runs, read_runs, write_runs,
+};

@@ -66,27 +66,35 @@ pub struct RunCheck {
     pub result: Result<Run, DatasetError>,
 }
 
-/// Reads every run of a trace file; the first invalid run is an error.
+/// Reads every run of a trace file. A file-level problem anywhere (see [`check_runs`]) is the
+/// error, before any run that breaks a rule of the trace model; of those, the first. Runs are
+/// read one at a time ([`RunStream`]); only the result is held whole.
 pub fn read_runs(path: impl AsRef<Path>, opts: &ReadOptions<'_>) -> Result<Vec<Run>, DatasetError> {
-    check_runs(path, opts)?
-        .into_iter()
-        .map(|c| c.result)
-        .collect()
+    let mut runs = Vec::new();
+    let mut invalid = None;
+    for check in RunStream::open(path, opts)? {
+        match check?.result {
+            Ok(run) => runs.push(run),
+            Err(e) => {
+                invalid.get_or_insert(e);
+            }
+        }
+    }
+    match invalid {
+        Some(e) => Err(e),
+        None => Ok(runs),
+    }
 }
 
 /// Reads a trace file and validates each run separately. File-level problems (unreadable, no
 /// rows, missing column, wrong type, bad cell) are an `Err`; a run that breaks a rule of the trace
-/// model is reported in its own [`RunCheck`] so the other runs still load.
+/// model is reported in its own [`RunCheck`] so the other runs still load. This collects a
+/// [`RunStream`]; iterate one to hold a run at a time.
 pub fn check_runs(
     path: impl AsRef<Path>,
     opts: &ReadOptions<'_>,
 ) -> Result<Vec<RunCheck>, DatasetError> {
-    let path = path.as_ref();
-    let table = match TraceFormat::from_path(path)? {
-        TraceFormat::Csv => read_csv_table(path)?,
-        TraceFormat::Parquet => read_parquet_table(path)?,
-    };
-    assemble(path, table, opts)
+    RunStream::open(path, opts)?.collect()
 }
 
 /// Writes runs to a trace file, format by extension, atomically. Every column is written.
@@ -169,6 +177,51 @@ impl Table {
     }
 }
 
+impl Cells {
+    /// Rows `lo..hi`, copied.
+    fn slice(&self, lo: usize, hi: usize) -> Self {
+        match self {
+            Self::Text(v) => Self::Text(v[lo..hi].to_vec()),
+            Self::Float(v) => Self::Float(v[lo..hi].to_vec()),
+            Self::Int(v) => Self::Int(v[lo..hi].to_vec()),
+        }
+    }
+
+    /// Drops the first `n` rows.
+    fn drain_front(&mut self, n: usize) {
+        match self {
+            Self::Text(v) => drop(v.drain(..n)),
+            Self::Float(v) => drop(v.drain(..n)),
+            Self::Int(v) => drop(v.drain(..n)),
+        }
+    }
+
+    /// Appends the rows of `other`: of the same kind, since a column's kind follows from the
+    /// file's schema (CSV: always text).
+    fn append(&mut self, other: Self) {
+        match (self, other) {
+            (Self::Text(a), Self::Text(b)) => a.extend(b),
+            (Self::Float(a), Self::Float(b)) => a.extend(b),
+            (Self::Int(a), Self::Int(b)) => a.extend(b),
+            // Not reachable from a file; kept exact rather than guessed: integers as floats
+            // are what the float parser would make of them.
+            (Self::Float(a), Self::Int(b)) => a.extend(b.into_iter().map(|x| x.map(|x| x as f64))),
+            (this, other) => {
+                let text = |c: &Self| -> Vec<Option<String>> {
+                    match c {
+                        Self::Text(v) => v.clone(),
+                        Self::Float(v) => v.iter().map(|x| x.map(|x| x.to_string())).collect(),
+                        Self::Int(v) => v.iter().map(|x| x.map(|x| x.to_string())).collect(),
+                    }
+                };
+                let mut all = text(this);
+                all.extend(text(&other));
+                *this = Self::Text(all);
+            }
+        }
+    }
+}
+
 fn polars_err(path: &Path) -> impl Fn(PolarsError) -> DatasetError + '_ {
     move |source| DatasetError::Polars {
         file: path.to_path_buf(),
@@ -233,21 +286,225 @@ fn csv_header(path: &Path, file: &File) -> Result<Vec<String>, DatasetError> {
     Ok(names)
 }
 
-fn read_csv_table(path: &Path) -> Result<Table, DatasetError> {
-    let file = open(path)?;
-    if file.metadata().map(|m| m.len()).unwrap_or(0) == 0 {
-        return Err(DatasetError::Empty {
-            file: path.to_path_buf(),
-        });
+/// Rows a batch holds at most by default: ≈ 5 MB of decoded Parquet columns, ≈ 40 MB of CSV
+/// text cells, small beside a run of hours and large enough that polars' per-call cost vanishes.
+pub const BATCH_ROWS: usize = 65_536;
+
+/// Where batches of rows come from: a CSV file cut into runs of whole records, or a Parquet
+/// file's row groups (a row group larger than a batch read in slices of it).
+enum Source {
+    Csv {
+        reader: std::io::BufReader<File>,
+        /// The header line as written (BOM and line end kept): each batch is parsed as a small
+        /// CSV file of its own, so polars reads it exactly as it would read the whole file.
+        header: Vec<u8>,
+        done: bool,
+    },
+    Parquet {
+        metadata: polars::io::parquet::metadata::FileMetadataRef,
+        wanted: Vec<&'static str>,
+        /// Rows of each row group.
+        groups: Vec<usize>,
+        /// Row group of the next row, and its first row.
+        group: usize,
+        group_start: usize,
+        next_row: usize,
+        total: usize,
+    },
+}
+
+impl Source {
+    fn open(path: &Path) -> Result<Self, DatasetError> {
+        match TraceFormat::from_path(path)? {
+            TraceFormat::Csv => Self::open_csv(path),
+            TraceFormat::Parquet => Self::open_parquet(path),
+        }
     }
-    let header = csv_header(path, &file)?;
-    unique_names(path, header.iter().map(String::as_str))?;
-    let file = open(path)?;
-    // Every column as text: cells are parsed below, so errors can name their row.
+
+    fn open_csv(path: &Path) -> Result<Self, DatasetError> {
+        use std::io::BufRead as _;
+        let file = open(path)?;
+        if file.metadata().map(|m| m.len()).unwrap_or(0) == 0 {
+            return Err(DatasetError::Empty {
+                file: path.to_path_buf(),
+            });
+        }
+        let header = csv_header(path, &file)?;
+        unique_names(path, header.iter().map(String::as_str))?;
+        let mut reader = std::io::BufReader::with_capacity(1 << 20, open(path)?);
+        let mut header = Vec::new();
+        reader
+            .read_until(b'\n', &mut header)
+            .map_err(|source| DatasetError::Io {
+                file: path.to_path_buf(),
+                source,
+            })?;
+        if !header.ends_with(b"\n") {
+            header.push(b'\n');
+        }
+        Ok(Self::Csv {
+            reader,
+            header,
+            done: false,
+        })
+    }
+
+    fn open_parquet(path: &Path) -> Result<Self, DatasetError> {
+        let mut reader = ParquetReader::new(open(path)?);
+        // Names from the Parquet schema itself: polars' Arrow schema refuses a repeated name
+        // with an error of its own.
+        let metadata = reader.get_metadata().map_err(polars_err(path))?.clone();
+        unique_names(path, metadata.schema().fields().iter().map(|f| f.name()))?;
+        let schema = reader.schema().map_err(polars_err(path))?;
+        // Every type is judged from the schema before anything is decoded, and only the known
+        // columns are decoded: polars cannot hold some Arrow types (a map, a decimal of more
+        // than 38 digits), and an extra column must not fail the read.
+        let mut wanted = Vec::new();
+        for (name, field) in schema.iter() {
+            let Some(column) = known_name(name) else {
+                continue;
+            };
+            if let Err(hint) = parquet_accepts(column, &field.dtype) {
+                return Err(DatasetError::WrongType {
+                    file: path.to_path_buf(),
+                    column,
+                    found: arrow_name(&field.dtype),
+                    expected: parquet_expected(column),
+                    hint,
+                });
+            }
+            wanted.push(column);
+        }
+        let groups: Vec<usize> = metadata.row_groups.iter().map(|g| g.num_rows()).collect();
+        Ok(Self::Parquet {
+            total: metadata.num_rows,
+            metadata,
+            wanted,
+            groups,
+            group: 0,
+            group_start: 0,
+            next_row: 0,
+        })
+    }
+
+    /// The next batch of at most `batch_rows` rows (a Parquet batch never spans two row
+    /// groups), or `None` at the end of the file.
+    fn next_batch(&mut self, path: &Path, batch_rows: usize) -> Result<Option<Table>, DatasetError> {
+        match self {
+            Self::Csv {
+                reader,
+                header,
+                done,
+            } => {
+                if *done {
+                    return Ok(None);
+                }
+                let mut bytes = header.clone();
+                let records = read_records(path, reader, &mut bytes, batch_rows)?;
+                if records < batch_rows {
+                    *done = true;
+                }
+                if records == 0 {
+                    return Ok(None);
+                }
+                csv_batch(path, bytes).map(Some)
+            }
+            Self::Parquet {
+                metadata,
+                wanted,
+                groups,
+                group,
+                group_start,
+                next_row,
+                total,
+            } => {
+                if *next_row >= *total {
+                    return Ok(None);
+                }
+                if wanted.is_empty() {
+                    // No known column: the caller reports the missing ones from the names.
+                    *next_row = *total;
+                    return Ok(Some(Table {
+                        rows: *total,
+                        columns: Vec::new(),
+                    }));
+                }
+                while *group < groups.len() && *next_row >= *group_start + groups[*group] {
+                    *group_start += groups[*group];
+                    *group += 1;
+                }
+                let group_end = groups
+                    .get(*group)
+                    .map_or(*total, |n| *group_start + n)
+                    .min(*total);
+                let len = (group_end - *next_row).min(batch_rows).max(1);
+                // A fresh reader per batch: its memory map of the file is dropped with it, so
+                // the pages of rows already read do not stay counted in the process.
+                let mut reader = ParquetReader::new(open(path)?);
+                reader.set_metadata(metadata.clone());
+                let df = reader
+                    .with_columns(Some(wanted.iter().map(|c| (*c).to_owned()).collect()))
+                    .with_slice(Some((*next_row, len)))
+                    // Only the row groups the slice overlaps are decoded on this path.
+                    .read_parallel(ParallelStrategy::RowGroups)
+                    .finish()
+                    .map_err(polars_err(path))?;
+                *next_row += len;
+                let mut columns = Vec::with_capacity(wanted.len());
+                for column in wanted.iter() {
+                    let c = df.column(column).map_err(polars_err(path))?;
+                    columns.push(((*column).to_owned(), parquet_cells(path, column, c)?));
+                }
+                Ok(Some(Table {
+                    rows: df.height(),
+                    columns,
+                }))
+            }
+        }
+    }
+}
+
+/// Appends up to `max` whole CSV records (a quoted field may hold line breaks) to `out`;
+/// returns how many.
+fn read_records(
+    path: &Path,
+    reader: &mut std::io::BufReader<File>,
+    out: &mut Vec<u8>,
+    max: usize,
+) -> Result<usize, DatasetError> {
+    use std::io::BufRead as _;
+    let mut records = 0;
+    let mut quoted = false;
+    while records < max {
+        let start = out.len();
+        let n = reader
+            .read_until(b'\n', out)
+            .map_err(|source| DatasetError::Io {
+                file: path.to_path_buf(),
+                source,
+            })?;
+        if n == 0 {
+            if quoted {
+                records += 1;
+            }
+            break;
+        }
+        let quotes = out[start..].iter().filter(|&&b| b == b'"').count();
+        quoted ^= quotes % 2 == 1;
+        if !quoted {
+            records += 1;
+        }
+    }
+    Ok(records)
+}
+
+/// One CSV batch (the header line and whole records) as text cells.
+fn csv_batch(path: &Path, bytes: Vec<u8>) -> Result<Table, DatasetError> {
+    // Every column as text: cells are parsed later, so errors can name their row.
     let df = CsvReadOptions::default()
         .with_has_header(true)
         .with_infer_schema_length(Some(0))
-        .into_reader_with_file_handle(file)
+        .into_reader_with_file_handle(std::io::Cursor::new(bytes))
         .finish()
         .map_err(polars_err(path))?;
     let mut columns = Vec::with_capacity(df.width());
@@ -262,54 +519,6 @@ fn read_csv_table(path: &Path) -> Result<Table, DatasetError> {
             })
             .collect();
         columns.push((c.name().to_string(), Cells::Text(cells)));
-    }
-    Ok(Table {
-        rows: df.height(),
-        columns,
-    })
-}
-
-fn read_parquet_table(path: &Path) -> Result<Table, DatasetError> {
-    let mut reader = ParquetReader::new(open(path)?);
-    // Names from the Parquet schema itself: polars' Arrow schema refuses a repeated name with an
-    // error of its own.
-    let metadata = reader.get_metadata().map_err(polars_err(path))?;
-    unique_names(path, metadata.schema().fields().iter().map(|f| f.name()))?;
-    let rows = reader.num_rows().map_err(polars_err(path))?;
-    let schema = reader.schema().map_err(polars_err(path))?;
-    // Every type is judged from the schema before anything is decoded, and only the known
-    // columns are decoded: polars cannot hold some Arrow types (a map, a decimal of more than
-    // 38 digits), and an extra column must not fail the read.
-    let mut wanted = Vec::new();
-    for (name, field) in schema.iter() {
-        let Some(column) = known_name(name) else {
-            continue;
-        };
-        if let Err(hint) = parquet_accepts(column, &field.dtype) {
-            return Err(DatasetError::WrongType {
-                file: path.to_path_buf(),
-                column,
-                found: arrow_name(&field.dtype),
-                expected: parquet_expected(column),
-                hint,
-            });
-        }
-        wanted.push(column);
-    }
-    if wanted.is_empty() {
-        return Ok(Table {
-            rows,
-            columns: Vec::new(),
-        });
-    }
-    let df = reader
-        .with_columns(Some(wanted.iter().map(|c| (*c).to_owned()).collect()))
-        .finish()
-        .map_err(polars_err(path))?;
-    let mut columns = Vec::with_capacity(wanted.len());
-    for column in wanted {
-        let c = df.column(column).map_err(polars_err(path))?;
-        columns.push((column.to_owned(), parquet_cells(path, column, c)?));
     }
     Ok(Table {
         rows: df.height(),
@@ -545,19 +754,40 @@ fn expected_type(column: &'static str) -> &'static str {
 /// Per-row context for error messages.
 struct Ctx<'a> {
     file: &'a Path,
-    run_ids: &'a [String],
+    /// The run the rows belong to.
+    run: &'a str,
+    /// File row (from 0) of the first row.
+    row0: usize,
 }
 
 impl Ctx<'_> {
-    fn run(&self, i: usize) -> String {
-        self.run_ids.get(i).cloned().unwrap_or_default()
+    fn run(&self, _i: usize) -> String {
+        self.run.to_owned()
+    }
+
+    /// A row's number in the file (from 1, header excluded).
+    fn row(&self, i: usize) -> usize {
+        self.row0 + i + 1
+    }
+
+    /// Ids (the driver's): text, or integers written in decimal.
+    fn ids(&self, cells: Cells, column: &'static str) -> Result<Vec<String>, DatasetError> {
+        let v: Vec<Option<String>> = match cells {
+            Cells::Text(v) => v,
+            Cells::Int(v) => v.into_iter().map(|x| x.map(|x| x.to_string())).collect(),
+            Cells::Float(_) => return Err(self.wrong_type(column, "f64")),
+        };
+        v.into_iter()
+            .enumerate()
+            .map(|(i, s)| s.ok_or_else(|| self.missing(i, column)))
+            .collect()
     }
 
     fn missing(&self, i: usize, column: &'static str) -> DatasetError {
         DatasetError::MissingValue {
             file: self.file.to_path_buf(),
             run: self.run(i),
-            row: i + 1,
+            row: self.row(i),
             column,
         }
     }
@@ -576,7 +806,7 @@ impl Ctx<'_> {
         DatasetError::BadValue {
             file: self.file.to_path_buf(),
             run: self.run(i),
-            row: i + 1,
+            row: self.row(i),
             column,
             value,
             expected,
@@ -584,13 +814,7 @@ impl Ctx<'_> {
     }
 
     fn wrong_type(&self, column: &'static str, found: &str) -> DatasetError {
-        DatasetError::WrongType {
-            file: self.file.to_path_buf(),
-            column,
-            found: found.to_owned(),
-            expected: expected_type(column),
-            hint: "",
-        }
+        wrong_type(self.file, column, found)
     }
 
     /// Floats with empty cells kept as `None`.
@@ -673,217 +897,399 @@ fn parse_float(s: &str) -> Option<f64> {
     s.parse::<f64>().ok()
 }
 
-fn text_ids(
-    file: &Path,
-    cells: Cells,
-    column: &'static str,
-    run_ids: &[String],
-) -> Result<Vec<String>, DatasetError> {
-    let ctx = Ctx { file, run_ids };
-    let v: Vec<Option<String>> = match cells {
-        Cells::Text(v) => v,
-        Cells::Int(v) => v.into_iter().map(|x| x.map(|x| x.to_string())).collect(),
-        Cells::Float(_) => return Err(ctx.wrong_type(column, "f64")),
-    };
-    v.into_iter()
-        .enumerate()
-        .map(|(i, s)| s.ok_or_else(|| ctx.missing(i, column)))
-        .collect()
+/// Which of the optional columns a file has, judged once from its names.
+#[derive(Debug, Clone, Copy)]
+struct Layout {
+    driver: bool,
+    x: bool,
+    a: bool,
+    v_limit: bool,
+    err: bool,
+    /// `d_tl_m` and `tl_phase` (they go together).
+    light: bool,
 }
 
-fn assemble(
-    path: &Path,
-    mut table: Table,
-    opts: &ReadOptions<'_>,
-) -> Result<Vec<RunCheck>, DatasetError> {
-    if table.rows == 0 {
-        return Err(DatasetError::Empty {
+impl Layout {
+    /// The columns a file must have, in the order the whole-file reader always checked them.
+    fn check(path: &Path, table: &Table, opts: &ReadOptions<'_>) -> Result<Self, DatasetError> {
+        let has = |c: &str| table.columns.iter().any(|(n, _)| n == c);
+        let missing = |column: &'static str, hint: &'static str| DatasetError::MissingColumn {
             file: path.to_path_buf(),
-        });
+            column,
+            hint,
+        };
+        for c in [col::RUN_ID, col::T, col::V, col::V_REF] {
+            if !has(c) {
+                return Err(missing(c, ""));
+            }
+        }
+        const ROUTE_HINT: &str = " (give a route file to derive it)";
+        if opts.route.is_none() {
+            for c in [col::V_LIMIT, col::D_TL, col::TL_PHASE] {
+                if !has(c) {
+                    return Err(missing(c, ROUTE_HINT));
+                }
+            }
+        }
+        const PAIR_HINT: &str = " (d_tl_m and tl_phase go together)";
+        match (has(col::D_TL), has(col::TL_PHASE)) {
+            (true, false) => return Err(missing(col::TL_PHASE, PAIR_HINT)),
+            (false, true) => return Err(missing(col::D_TL, PAIR_HINT)),
+            _ => {}
+        }
+        Ok(Self {
+            driver: has(col::DRIVER_ID),
+            x: has(col::X),
+            a: has(col::A),
+            v_limit: has(col::V_LIMIT),
+            err: has(col::ERR),
+            light: has(col::D_TL),
+        })
     }
-    let missing = |column: &'static str, hint: &'static str| DatasetError::MissingColumn {
+}
+
+/// The runs of a trace file, read and validated one at a time with bounded memory
+/// (`docs/scale.md`): it holds the rows of the run being assembled and one batch of rows
+/// ([`BATCH_ROWS`] unless [`RunStream::with_batch_rows`] says otherwise), and the id and first
+/// row of every run seen, to refuse a run that comes back.
+///
+/// It yields exactly what [`check_runs`] returns, in file order: an `Ok` [`RunCheck`] per run
+/// (a run that breaks a rule of the trace model carries its error there), and a file-level
+/// problem as one `Err`, after which it ends. The errors are found in row order: a bad cell is
+/// reported after the runs before its own are yielded, and with the same message, row and
+/// column as the whole-file reader gives, whatever the batch size.
+pub struct RunStream<'a> {
+    path: std::path::PathBuf,
+    opts: ReadOptions<'a>,
+    source: Source,
+    layout: Layout,
+    batch_rows: usize,
+    /// Rows read and not yet yielded (the run id column apart, parsed as it arrives).
+    buf: Table,
+    ids: Vec<Option<String>>,
+    /// File row (from 0) of `buf`'s first row.
+    buf_row0: usize,
+    /// Index in `buf` of the current run's first row, and how far its id was compared.
+    pos: usize,
+    scan: usize,
+    eof: bool,
+    finished: bool,
+    seen: std::collections::HashMap<String, usize>,
+    peak_rows: usize,
+}
+
+impl<'a> RunStream<'a> {
+    /// Opens a trace file (format by extension) and reads its first batch: an unreadable or
+    /// empty file, a repeated or missing column or a column of the wrong type is an `Err` here.
+    pub fn open(path: impl AsRef<Path>, opts: &ReadOptions<'a>) -> Result<Self, DatasetError> {
+        Self::open_with(path.as_ref(), opts, BATCH_ROWS)
+    }
+
+    /// As [`RunStream::open`], batches of at most `batch_rows` rows (at least 1).
+    pub fn with_batch_rows(
+        path: impl AsRef<Path>,
+        opts: &ReadOptions<'a>,
+        batch_rows: usize,
+    ) -> Result<Self, DatasetError> {
+        Self::open_with(path.as_ref(), opts, batch_rows.max(1))
+    }
+
+    fn open_with(
+        path: &Path,
+        opts: &ReadOptions<'a>,
+        batch_rows: usize,
+    ) -> Result<Self, DatasetError> {
+        let mut source = Source::open(path)?;
+        let first = source.next_batch(path, batch_rows)?;
+        let Some(mut first) = first.filter(|t| t.rows > 0) else {
+            return Err(DatasetError::Empty {
+                file: path.to_path_buf(),
+            });
+        };
+        let layout = Layout::check(path, &first, opts)?;
+        let ids = batch_ids(path, &mut first)?;
+        let mut s = Self {
+            path: path.to_path_buf(),
+            opts: *opts,
+            source,
+            layout,
+            batch_rows,
+            peak_rows: first.rows,
+            buf: first,
+            ids,
+            buf_row0: 0,
+            pos: 0,
+            scan: 0,
+            eof: false,
+            finished: false,
+            seen: std::collections::HashMap::new(),
+        };
+        s.scan = s.pos;
+        Ok(s)
+    }
+
+    /// The most rows this stream has held at once so far: at most the longest run's rows plus
+    /// one batch.
+    pub fn peak_buffered_rows(&self) -> usize {
+        self.peak_rows
+    }
+
+    /// Reads the next batch into the buffer, dropping the rows already yielded.
+    fn pull(&mut self) -> Result<(), DatasetError> {
+        let Some(mut batch) = self.source.next_batch(&self.path, self.batch_rows)? else {
+            self.eof = true;
+            return Ok(());
+        };
+        let ids = batch_ids(&self.path, &mut batch)?;
+        let pos = self.pos;
+        for (_, c) in &mut self.buf.columns {
+            c.drain_front(pos);
+        }
+        self.ids.drain(..pos);
+        self.buf.rows -= pos;
+        self.buf_row0 += pos;
+        self.scan -= pos;
+        self.pos = 0;
+        for (name, cells) in batch.columns {
+            match self.buf.columns.iter_mut().find(|(n, _)| *n == name) {
+                Some((_, c)) => c.append(cells),
+                None => {
+                    return Err(DatasetError::MissingColumn {
+                        file: self.path.clone(),
+                        column: known_name(&name).unwrap_or(col::RUN_ID),
+                        hint: " (a batch of the file lacks it)",
+                    });
+                }
+            }
+        }
+        self.buf.rows += batch.rows;
+        self.ids.extend(ids);
+        self.peak_rows = self.peak_rows.max(self.buf.rows);
+        Ok(())
+    }
+
+    fn step(&mut self) -> Result<Option<RunCheck>, DatasetError> {
+        loop {
+            if self.pos == self.buf.rows {
+                if self.eof {
+                    return Ok(None);
+                }
+                self.pull()?;
+                continue;
+            }
+            let missing_id = |s: &Self, i: usize| DatasetError::MissingValue {
+                file: s.path.clone(),
+                run: String::new(),
+                row: s.buf_row0 + i + 1,
+                column: col::RUN_ID,
+            };
+            let Some(first) = self.ids[self.pos].clone() else {
+                return Err(missing_id(self, self.pos));
+            };
+            while self.scan < self.buf.rows {
+                match &self.ids[self.scan] {
+                    None => return Err(missing_id(self, self.scan)),
+                    Some(id) if *id != first => break,
+                    Some(_) => self.scan += 1,
+                }
+            }
+            if self.scan == self.buf.rows && !self.eof {
+                self.pull()?;
+                continue;
+            }
+            let (lo, hi) = (self.pos, self.scan);
+            let row0 = self.buf_row0 + lo;
+            if let Some(&first_row) = self.seen.get(&first) {
+                return Err(DatasetError::RunNotContiguous {
+                    file: self.path.clone(),
+                    run: first,
+                    row: row0 + 1,
+                    first_row: first_row + 1,
+                });
+            }
+            self.seen.insert(first.clone(), row0);
+            let block = Table {
+                rows: hi - lo,
+                columns: self
+                    .buf
+                    .columns
+                    .iter()
+                    .map(|(n, c)| (n.clone(), c.slice(lo, hi)))
+                    .collect(),
+            };
+            self.pos = hi;
+            return assemble_run(&self.path, block, row0, first, self.layout, &self.opts).map(Some);
+        }
+    }
+}
+
+impl std::fmt::Debug for RunStream<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("RunStream")
+            .field("path", &self.path)
+            .field("batch_rows", &self.batch_rows)
+            .field("next_row", &(self.buf_row0 + self.pos))
+            .field("buffered_rows", &(self.buf.rows - self.pos))
+            .finish_non_exhaustive()
+    }
+}
+
+impl Iterator for RunStream<'_> {
+    type Item = Result<RunCheck, DatasetError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        if self.finished {
+            return None;
+        }
+        let r = self.step().transpose();
+        if !matches!(r, Some(Ok(_))) {
+            self.finished = true;
+        }
+        r
+    }
+}
+
+/// Takes a batch's run ids out of it.
+fn batch_ids(path: &Path, batch: &mut Table) -> Result<Vec<Option<String>>, DatasetError> {
+    match batch.take(col::RUN_ID) {
+        Some(Cells::Text(v)) => Ok(v),
+        Some(Cells::Int(v)) => Ok(v.into_iter().map(|x| x.map(|x| x.to_string())).collect()),
+        Some(Cells::Float(_)) => Err(wrong_type(path, col::RUN_ID, "f64")),
+        None => Err(DatasetError::MissingColumn {
+            file: path.to_path_buf(),
+            column: col::RUN_ID,
+            hint: "",
+        }),
+    }
+}
+
+fn wrong_type(path: &Path, column: &'static str, found: &str) -> DatasetError {
+    DatasetError::WrongType {
         file: path.to_path_buf(),
         column,
-        hint,
-    };
-    let run_ids = text_ids(
-        path,
-        table
-            .take(col::RUN_ID)
-            .ok_or_else(|| missing(col::RUN_ID, ""))?,
-        col::RUN_ID,
-        &[],
-    )?;
+        found: found.to_owned(),
+        expected: expected_type(column),
+        hint: "",
+    }
+}
+
+/// Validates one run: `table` holds exactly its rows, the first being file row `row0` (from 0).
+fn assemble_run(
+    path: &Path,
+    mut table: Table,
+    row0: usize,
+    run_id: String,
+    layout: Layout,
+    opts: &ReadOptions<'_>,
+) -> Result<RunCheck, DatasetError> {
+    let n = table.rows;
     let ctx = Ctx {
         file: path,
-        run_ids: &run_ids,
+        run: &run_id,
+        row0,
+    };
+    let missing = |column: &'static str| DatasetError::MissingColumn {
+        file: path.to_path_buf(),
+        column,
+        hint: "",
     };
     let driver_ids = match table.take(col::DRIVER_ID) {
-        Some(c) => text_ids(path, c, col::DRIVER_ID, &run_ids)?,
-        None => run_ids.clone(),
+        Some(c) if layout.driver => ctx.ids(c, col::DRIVER_ID)?,
+        _ => vec![run_id.clone(); n],
     };
     let mut required = |column: &'static str| -> Result<Vec<f64>, DatasetError> {
-        ctx.floats(
-            table.take(column).ok_or_else(|| missing(column, ""))?,
-            column,
-        )
+        ctx.floats(table.take(column).ok_or_else(|| missing(column))?, column)
     };
     let t = required(col::T)?;
     let v = required(col::V)?;
     let v_ref = required(col::V_REF)?;
-    let mut optional = |column: &'static str| -> Result<Option<Vec<f64>>, DatasetError> {
-        table
-            .take(column)
-            .map(|c| ctx.floats(c, column))
-            .transpose()
+    let mut optional = |column: &'static str, present: bool| -> Result<Option<Vec<f64>>, DatasetError> {
+        match table.take(column) {
+            Some(c) if present => ctx.floats(c, column).map(Some),
+            _ => Ok(None),
+        }
     };
-    let x = optional(col::X)?;
-    let a = optional(col::A)?;
-    let v_limit = optional(col::V_LIMIT)?;
-    let err = optional(col::ERR)?;
-    let d_tl = table
-        .take(col::D_TL)
-        .map(|c| ctx.floats_opt(c, col::D_TL))
-        .transpose()?;
-    let phase = table
-        .take(col::TL_PHASE)
-        .map(|c| ctx.phases(c))
-        .transpose()?;
-    const ROUTE_HINT: &str = " (give a route file to derive it)";
-    if opts.route.is_none() {
-        if v_limit.is_none() {
-            return Err(missing(col::V_LIMIT, ROUTE_HINT));
-        }
-        if d_tl.is_none() {
-            return Err(missing(col::D_TL, ROUTE_HINT));
-        }
-        if phase.is_none() {
-            return Err(missing(col::TL_PHASE, ROUTE_HINT));
-        }
-    }
-    match (&d_tl, &phase) {
-        (Some(_), None) => {
-            return Err(missing(col::TL_PHASE, " (d_tl_m and tl_phase go together)"));
-        }
-        (None, Some(_)) => return Err(missing(col::D_TL, " (d_tl_m and tl_phase go together)")),
-        _ => {}
-    }
+    let x = optional(col::X, layout.x)?;
+    let a = optional(col::A, layout.a)?;
+    let v_limit = optional(col::V_LIMIT, layout.v_limit)?;
+    let err = optional(col::ERR, layout.err)?;
+    let (d_tl, phase) = if layout.light {
+        let d = ctx.floats_opt(table.take(col::D_TL).ok_or_else(|| missing(col::D_TL))?, col::D_TL)?;
+        let p = ctx.phases(table.take(col::TL_PHASE).ok_or_else(|| missing(col::TL_PHASE))?)?;
+        (Some(d), Some(p))
+    } else {
+        (None, None)
+    };
 
-    // Split rows into contiguous runs.
-    let mut blocks: Vec<(usize, usize)> = Vec::new();
-    let mut seen = std::collections::HashMap::<&str, usize>::new();
-    let mut start = 0;
-    for i in 1..=run_ids.len() {
-        if i == run_ids.len() || run_ids[i] != run_ids[start] {
-            if let Some(&first) = seen.get(run_ids[start].as_str()) {
-                return Err(DatasetError::RunNotContiguous {
-                    file: path.to_path_buf(),
-                    run: run_ids[start].clone(),
-                    row: start + 1,
-                    first_row: first + 1,
-                });
-            }
-            seen.insert(&run_ids[start], start);
-            blocks.push((start, i));
-            start = i;
-        }
-    }
-
-    let mut out = Vec::with_capacity(blocks.len());
-    for (lo, hi) in blocks {
-        let run_id = run_ids[lo].clone();
-        let driver = driver_ids[lo].clone();
-        if let Some(k) = (lo..hi).find(|&k| driver_ids[k] != driver) {
-            return Err(DatasetError::DriverChanges {
-                file: path.to_path_buf(),
-                run: run_id,
-                row: k + 1,
-                expected: driver,
-                found: driver_ids[k].clone(),
-            });
-        }
-        let mut phases = Vec::new();
-        if let Some(p) = &phase {
-            for (k, &code) in p[lo..hi].iter().enumerate() {
-                match Phase::from_code(code) {
-                    Some(ph) => phases.push(ph),
-                    None => {
-                        let e = traces::TraceError::BadPhase {
-                            run: run_id.clone(),
-                            row: lo + k + 1,
-                            code,
-                        };
-                        return Err(DatasetError::Invalid {
-                            file: path.to_path_buf(),
-                            source: e,
-                        });
-                    }
-                }
-            }
-        }
-        let ts = t[lo..hi].to_vec();
-        let vs = v[lo..hi].to_vec();
-        let vrefs = v_ref[lo..hi].to_vec();
-        let xs = match &x {
-            Some(x) => x[lo..hi].to_vec(),
-            None => position_from_speed(&ts, &vs, 0.0),
-        };
-        let accel = match &a {
-            Some(a) => a[lo..hi].to_vec(),
-            None => acceleration_from_speed(&ts, &vs),
-        };
-        let errs = match &err {
-            Some(e) => e[lo..hi].to_vec(),
-            None => vs.iter().zip(&vrefs).map(|(v, r)| v - r).collect(),
-        };
-        let derived = opts.route.map(|r| route_channels(r, &ts, &xs));
-        let (limits, d, ph) = match derived {
-            Some((lim, d, ph)) => (
-                v_limit.as_ref().map_or(lim, |l| l[lo..hi].to_vec()),
-                d_tl.as_ref().map_or(d, |d| d[lo..hi].to_vec()),
-                if phase.is_some() { phases } else { ph },
-            ),
-            None => (
-                v_limit
-                    .as_ref()
-                    .map(|l| l[lo..hi].to_vec())
-                    .unwrap_or_default(),
-                d_tl.as_ref()
-                    .map(|d| d[lo..hi].to_vec())
-                    .unwrap_or_default(),
-                phases,
-            ),
-        };
-        let channels = Channels {
-            t_s: ts,
-            x_m: xs,
-            v_mps: vs,
-            a_mps2: accel,
-            v_ref_mps: vrefs,
-            v_limit_mps: limits,
-            d_tl_m: d,
-            tl_phase: ph,
-            err_mps: errs,
-        };
-        let beyond = opts
-            .route
-            .and_then(|r| beyond_route(path, &run_id, lo, &channels.x_m, r.length_m()));
-        let result = match beyond {
-            Some(e) => Err(e),
-            None => Run::new(run_id.clone(), driver, channels, &opts.rules).map_err(|e| {
-                DatasetError::Invalid {
-                    file: path.to_path_buf(),
-                    source: e.map_row(|r| lo + r),
-                }
-            }),
-        };
-        out.push(RunCheck {
-            run_id,
-            rows: (lo + 1, hi),
-            result,
+    let driver = driver_ids[0].clone();
+    if let Some(k) = driver_ids.iter().position(|d| *d != driver) {
+        return Err(DatasetError::DriverChanges {
+            file: path.to_path_buf(),
+            run: run_id,
+            row: row0 + k + 1,
+            expected: driver,
+            found: driver_ids[k].clone(),
         });
     }
-    Ok(out)
+    let mut phases = Vec::new();
+    if let Some(p) = &phase {
+        for (k, &code) in p.iter().enumerate() {
+            match Phase::from_code(code) {
+                Some(ph) => phases.push(ph),
+                None => {
+                    let e = traces::TraceError::BadPhase {
+                        run: run_id.clone(),
+                        row: row0 + k + 1,
+                        code,
+                    };
+                    return Err(DatasetError::Invalid {
+                        file: path.to_path_buf(),
+                        source: e,
+                    });
+                }
+            }
+        }
+    }
+    let xs = x.unwrap_or_else(|| position_from_speed(&t, &v, 0.0));
+    let accel = a.unwrap_or_else(|| acceleration_from_speed(&t, &v));
+    let errs = err.unwrap_or_else(|| v.iter().zip(&v_ref).map(|(v, r)| v - r).collect());
+    let derived = opts.route.map(|r| route_channels(r, &t, &xs));
+    let (limits, d, ph) = match derived {
+        Some((lim, dd, ph)) => (
+            v_limit.unwrap_or(lim),
+            d_tl.unwrap_or(dd),
+            if phase.is_some() { phases } else { ph },
+        ),
+        None => (v_limit.unwrap_or_default(), d_tl.unwrap_or_default(), phases),
+    };
+    let channels = Channels {
+        t_s: t,
+        x_m: xs,
+        v_mps: v,
+        a_mps2: accel,
+        v_ref_mps: v_ref,
+        v_limit_mps: limits,
+        d_tl_m: d,
+        tl_phase: ph,
+        err_mps: errs,
+    };
+    let beyond = opts
+        .route
+        .and_then(|r| beyond_route(path, &run_id, row0, &channels.x_m, r.length_m()));
+    let result = match beyond {
+        Some(e) => Err(e),
+        None => Run::new(run_id.clone(), driver, channels, &opts.rules).map_err(|e| {
+            DatasetError::Invalid {
+                file: path.to_path_buf(),
+                source: e.map_row(|r| row0 + r),
+            }
+        }),
+    };
+    Ok(RunCheck {
+        run_id,
+        rows: (row0 + 1, row0 + n),
+        result,
+    })
 }
 
 /// The error for a run that goes on past the route's end: any sample beyond `length_m` but the
