@@ -121,7 +121,7 @@ pub fn write_runs(path: impl AsRef<Path>, runs: &[Run]) -> Result<(), DatasetErr
 }
 
 /// The runs as a polars frame with the trace format's columns.
-fn runs_to_frame(runs: &[Run]) -> PolarsResult<DataFrame> {
+pub(crate) fn runs_to_frame(runs: &[Run]) -> PolarsResult<DataFrame> {
     let n: usize = runs.iter().map(Run::len).sum();
     let mut run_id = Vec::with_capacity(n);
     let mut driver_id = Vec::with_capacity(n);
