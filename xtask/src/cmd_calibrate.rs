@@ -31,9 +31,14 @@ impl From<Basis> for AdvisoryBasis {
 /// Arguments of `calibrate`.
 #[derive(Debug, Args)]
 pub struct CalibrateArgs {
-    /// Trace file with the runs to fit (.parquet or .csv).
+    /// Trace file with the runs to fit (.parquet or .csv), or a directory of them (read in
+    /// name order; file f of the list is fitted with GA seed `--seed` + f).
     #[arg(long)]
     data: PathBuf,
+    /// Fit only shard K of N of the files (contiguous blocks; docs/scale.md), writing the part
+    /// file `NAME.part-K-of-N.EXT` of `--out`; `merge` joins the parts.
+    #[arg(long, value_parser = crate::shard::parse)]
+    shard: Option<crate::shard::Shard>,
     /// Route file the runs were driven on.
     #[arg(long)]
     route: PathBuf,
@@ -124,13 +129,6 @@ pub fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
         );
     }
     let route = dataset::read_route(&a.route)?;
-    let runs = dataset::read_runs(
-        &a.data,
-        &ReadOptions {
-            route: Some(&route),
-            ..ReadOptions::default()
-        },
-    )?;
     let base = match &a.base {
         Some(p) => crate::cmd_edm::read_params(p)?,
         None => edm::calibration("moderate")?.params,
@@ -142,32 +140,19 @@ pub fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
     if let Some(g) = a.generations {
         ga.generations = g;
     }
+    let fitter = Fitter::new(a, &route, &base, &ga)?;
+    let files = crate::shard::dataset_files(std::slice::from_ref(&a.data))?;
     let started = std::time::Instant::now();
-    let fits = if a.optimizer == OptimizerArg::CmaEs {
-        calibrate_cmaes(
-            &route,
-            &runs,
-            a.basis.into(),
-            a.reference,
-            &base,
-            &ga,
-            a.seed,
-        )?
-    } else {
-        match a.reference {
-            crate::cmd_profile::Reference::Advisory => {
-                calibrate_all(&route, &runs, a.basis.into(), &base, &ga, a.seed)?
-            }
-            crate::cmd_profile::Reference::Limit => {
-                calibrate_against_limit(&route, &runs, &base, &ga, a.seed)?
-            }
-        }
-    };
+    let mut fits = Vec::new();
+    for (f, file) in crate::shard::select(a.shard, &files) {
+        fitter.file(&file, a.seed.wrapping_add(f as u64), &mut fits)?;
+    }
     let secs = started.elapsed().as_secs_f64();
-    write_fits(&a.out, &fits)?;
+    let out = crate::shard::output(a.shard, &a.out);
+    write_fits(&out, &fits)?;
     println!(
         "{}: {} runs calibrated in {:.1} s (population {}, at most {} generations)",
-        a.out.display(),
+        out.display(),
         fits.len(),
         secs,
         ga.population,
@@ -177,87 +162,111 @@ pub fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Calibrates every run with a progress bar; any run that fails is an error naming it.
-pub fn calibrate_all(
-    route: &Route,
-    runs: &[Run],
-    basis: AdvisoryBasis,
-    base: &EdmParams,
-    ga: &calibrate::GaConfigRaw,
-    seed: u64,
-) -> anyhow::Result<Vec<RunFit>> {
-    let ga = ga.check()?;
-    let mut progress = CalibrationProgress::new(runs.len(), ga.generations());
-    let fits = edm::calibrate_runs(route, runs, basis, base, &ga, seed, &mut progress);
-    progress.finish();
-    fits.into_iter()
-        .zip(runs)
-        .map(|(f, r)| f.with_context(|| format!("calibrating run {}", r.run_id())))
-        .collect()
+/// Runs fitted at once: enough to keep every thread busy, few enough that memory stays a few
+/// runs (the file is read run by run; docs/scale.md).
+fn chunk_runs() -> usize {
+    4 * std::thread::available_parallelism().map_or(1, |n| n.get())
 }
 
-/// As [`calibrate_all`], every run fitted against the route's speed limit; run `i` gets the
-/// same GA seed as there, so the two differ only in the reference.
-pub fn calibrate_against_limit(
-    route: &Route,
-    runs: &[Run],
-    base: &EdmParams,
-    ga: &calibrate::GaConfigRaw,
-    seed: u64,
-) -> anyhow::Result<Vec<RunFit>> {
-    let ga = ga.check()?;
-    let limit = edm::advisory_from_speed_limit(route)?;
-    let pairs: Vec<_> = runs.iter().map(|r| (r, &limit)).collect();
-    let mut progress = CalibrationProgress::new(runs.len(), ga.generations());
-    let fits = edm::calibrate_pairs(route, &pairs, base, &ga, seed, &mut progress);
-    progress.finish();
-    fits.into_iter()
-        .zip(runs)
-        .map(|(f, r)| f.with_context(|| format!("calibrating run {}", r.run_id())))
-        .collect()
+/// How every run is fitted: the optimiser, and what it is fitted against.
+struct Fitter<'a> {
+    route: &'a Route,
+    base: &'a EdmParams,
+    optimizer: calibrate::Optimizer,
+    /// Generations per run, for the progress display.
+    generations: usize,
+    /// `None`: each run against its own advisory, rebuilt with `basis`.
+    limit: Option<Advisory>,
+    basis: AdvisoryBasis,
 }
 
-/// CMA-ES on the GA's budget and initial genomes, against the advisory each run displayed
-/// (rebuilt with `basis`) or the speed limit.
-fn calibrate_cmaes(
-    route: &Route,
-    runs: &[Run],
-    basis: AdvisoryBasis,
-    reference: crate::cmd_profile::Reference,
-    base: &EdmParams,
-    ga: &calibrate::GaConfigRaw,
-    seed: u64,
-) -> anyhow::Result<Vec<RunFit>> {
-    let budget = ga.population * (ga.generations + 1);
-    let cma = calibrate::CmaesConfigRaw {
-        max_evaluations: budget,
-        stall_generations: None,
-        initial: ga.initial.clone(),
-        ..calibrate::CmaesConfigRaw::default()
+impl<'a> Fitter<'a> {
+    fn new(
+        a: &CalibrateArgs,
+        route: &'a Route,
+        base: &'a EdmParams,
+        ga: &calibrate::GaConfigRaw,
+    ) -> anyhow::Result<Self> {
+        let (optimizer, generations) = if a.optimizer == OptimizerArg::CmaEs {
+            // CMA-ES on the GA's budget and initial genomes.
+            let budget = ga.population * (ga.generations + 1);
+            let cma = calibrate::CmaesConfigRaw {
+                max_evaluations: budget,
+                stall_generations: None,
+                initial: ga.initial.clone(),
+                ..calibrate::CmaesConfigRaw::default()
+            }
+            .check()?;
+            let generations = budget / cma.population_for(edm::GENES.len());
+            (calibrate::Optimizer::Cmaes(cma), generations)
+        } else {
+            let ga = ga.check()?;
+            let generations = ga.generations();
+            (calibrate::Optimizer::Ga(ga), generations)
+        };
+        let limit = match a.reference {
+            crate::cmd_profile::Reference::Advisory => None,
+            crate::cmd_profile::Reference::Limit => Some(edm::advisory_from_speed_limit(route)?),
+        };
+        Ok(Self {
+            route,
+            base,
+            optimizer,
+            generations,
+            limit,
+            basis: a.basis.into(),
+        })
     }
-    .check()?;
-    let advisories: Vec<Advisory> = match reference {
-        crate::cmd_profile::Reference::Advisory => runs
-            .iter()
-            .map(|r| {
-                edm::advisory_from_run(r, basis)
-                    .with_context(|| format!("rebuilding the advisory of run {}", r.run_id()))
-            })
-            .collect::<anyhow::Result<_>>()?,
-        crate::cmd_profile::Reference::Limit => {
-            vec![edm::advisory_from_speed_limit(route)?; runs.len()]
+
+    /// Fits every run of `file`, read run by run and fitted [`chunk_runs`] at a time; run `j`
+    /// of the file gets the GA seed `calibrate::derive_seed(seed, j)` as if all were fitted
+    /// together. Any run that fails is an error naming it.
+    fn file(&self, file: &Path, seed: u64, fits: &mut Vec<RunFit>) -> anyhow::Result<()> {
+        let opts = ReadOptions {
+            route: Some(self.route),
+            ..ReadOptions::default()
+        };
+        let mut stream = dataset::RunStream::open(file, &opts)?;
+        let mut first = 0;
+        loop {
+            let mut runs: Vec<Run> = Vec::with_capacity(chunk_runs());
+            for c in stream.by_ref() {
+                runs.push(c?.result?);
+                if runs.len() == chunk_runs() {
+                    break;
+                }
+            }
+            if runs.is_empty() {
+                return Ok(());
+            }
+            let advisories: Vec<Advisory> = match &self.limit {
+                Some(limit) => vec![limit.clone(); runs.len()],
+                None => runs
+                    .iter()
+                    .map(|r| {
+                        edm::advisory_from_run(r, self.basis)
+                            .with_context(|| format!("rebuilding the advisory of run {}", r.run_id()))
+                    })
+                    .collect::<anyhow::Result<_>>()?,
+            };
+            let pairs: Vec<_> = runs.iter().zip(&advisories).collect();
+            let mut progress = CalibrationProgress::new(runs.len(), self.generations);
+            let done = edm::calibrate_pairs_from(
+                self.route,
+                &pairs,
+                self.base,
+                &self.optimizer,
+                seed,
+                first,
+                &mut progress,
+            );
+            progress.finish();
+            for (f, r) in done.into_iter().zip(&runs) {
+                fits.push(f.with_context(|| format!("calibrating run {}", r.run_id()))?);
+            }
+            first += runs.len();
         }
-    };
-    let pairs: Vec<_> = runs.iter().zip(&advisories).collect();
-    let generations = budget / cma.population_for(edm::GENES.len());
-    let mut progress = CalibrationProgress::new(runs.len(), generations);
-    let optimizer = calibrate::Optimizer::Cmaes(cma);
-    let fits = edm::calibrate_pairs_with(route, &pairs, base, &optimizer, seed, &mut progress);
-    progress.finish();
-    fits.into_iter()
-        .zip(runs)
-        .map(|(f, r)| f.with_context(|| format!("calibrating run {}", r.run_id())))
-        .collect()
+    }
 }
 
 /// Writes one row per run: ids, every calibrated parameter, fit RMSE, GA effort.

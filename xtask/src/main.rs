@@ -12,6 +12,7 @@ mod cmd_traces;
 mod output;
 mod progress;
 mod reproduce;
+mod shard;
 
 use clap::{Parser, Subcommand};
 
@@ -41,6 +42,9 @@ enum Command {
     Lstmed(cmd_lstmed::LstmedCmd),
     /// Energy of every run of a trace file for a vehicle (FASTSim or the road-load model).
     Energy(cmd_energy::EnergyArgs),
+    /// Merge the part files that commands run with `--shard K/N` wrote into one output, in K
+    /// order (docs/scale.md).
+    Merge(shard::MergeArgs),
     /// Reproduce the study end to end: data, calibration, training, the three protocols,
     /// report.md, results.json and figures.
     Reproduce(reproduce::ReproduceArgs),
@@ -79,6 +83,7 @@ fn main() -> std::process::ExitCode {
         Command::Study(c) => cmd_study::run(c).map(|()| std::process::ExitCode::SUCCESS),
         Command::Lstmed(c) => cmd_lstmed::run(c).map(|()| std::process::ExitCode::SUCCESS),
         Command::Energy(a) => cmd_energy::run(&a),
+        Command::Merge(a) => shard::merge(&a).map(|()| std::process::ExitCode::SUCCESS),
         Command::Reproduce(a) => reproduce::run(&a),
     };
     match result {

@@ -34,6 +34,6 @@ pub use cmaes::{CmaesConfig, CmaesConfigRaw, minimize_cmaes};
 pub use config::{BoundRepair, GaConfig, GaConfigRaw};
 pub use error::CalibrateError;
 pub use ga::{Solution, StopReason, minimize};
-pub use many::{Optimizer, derive_seed, minimize_many, minimize_many_with};
+pub use many::{Optimizer, derive_seed, minimize_many, minimize_many_from, minimize_many_with};
 pub use observer::{GenerationStats, ManyObserver, Observer, Silent};
 pub use problem::{FnProblem, Problem};

@@ -79,6 +79,19 @@ pub fn minimize_many_with<P: Problem>(
     seed: u64,
     observer: &mut (impl ManyObserver + Send),
 ) -> Vec<Result<Solution, CalibrateError>> {
+    minimize_many_from(problems, optimizer, seed, 0, observer)
+}
+
+/// [`minimize_many_with`] for problems `first..` of a longer list, given in batches (a list
+/// read as it goes): problem `i` here uses the seed `derive_seed(seed, first + i)`, so batches
+/// together give what the whole list gives. The observer sees indices within the batch.
+pub fn minimize_many_from<P: Problem>(
+    problems: &[P],
+    optimizer: &Optimizer,
+    seed: u64,
+    first: usize,
+    observer: &mut (impl ManyObserver + Send),
+) -> Vec<Result<Solution, CalibrateError>> {
     let (tx, rx) = mpsc::channel::<Message>();
     std::thread::scope(|scope| {
         // A dedicated thread drains the channel, so the workers can use every thread of the
@@ -100,7 +113,7 @@ pub fn minimize_many_with<P: Problem>(
                 let mut forward = |s: &GenerationStats| {
                     let _ = tx.send(Message::Generation(i, *s));
                 };
-                let r = optimizer.minimize(p, derive_seed(seed, i), &mut forward);
+                let r = optimizer.minimize(p, derive_seed(seed, first + i), &mut forward);
                 let _ = tx.send(Message::Finished(i, r.clone()));
                 r
             })

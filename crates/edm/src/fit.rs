@@ -251,11 +251,26 @@ pub fn calibrate_pairs_with(
     seed: u64,
     observer: &mut (impl calibrate::ManyObserver + Send),
 ) -> Vec<Result<RunFit, EdmError>> {
+    calibrate_pairs_from(route, pairs, base, optimizer, seed, 0, observer)
+}
+
+/// [`calibrate_pairs_with`] for pairs `first..` of a longer list given in batches (runs read
+/// from a file as it goes): pair `i` here uses the GA seed `calibrate::derive_seed(seed,
+/// first + i)`, so the batches together give the fits of the whole list.
+pub fn calibrate_pairs_from(
+    route: &Route,
+    pairs: &[(&Run, &Advisory)],
+    base: &EdmParams,
+    optimizer: &calibrate::Optimizer,
+    seed: u64,
+    first: usize,
+    observer: &mut (impl calibrate::ManyObserver + Send),
+) -> Vec<Result<RunFit, EdmError>> {
     let problems: Vec<EdmFit<'_>> = pairs
         .iter()
         .map(|(run, adv)| EdmFit::new(route, adv, run, *base))
         .collect();
-    let solutions = calibrate::minimize_many_with(&problems, optimizer, seed, observer);
+    let solutions = calibrate::minimize_many_from(&problems, optimizer, seed, first, observer);
     solutions
         .into_iter()
         .zip(&problems)
