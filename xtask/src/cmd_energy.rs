@@ -22,9 +22,13 @@ pub enum Backend {
 /// Arguments of `energy`.
 #[derive(Debug, Args)]
 pub struct EnergyArgs {
-    /// Trace file (Parquet or CSV) whose runs are scored.
+    /// Trace file (Parquet or CSV) whose runs are scored, or a directory of them (name order).
     #[arg(long, required_unless_present = "list_vehicles")]
     data: Option<PathBuf>,
+    /// Score only shard K of N of the files (contiguous blocks; docs/scale.md), writing
+    /// `energy.part-K-of-N.csv`; `merge OUT/energy.csv` joins the parts.
+    #[arg(long, value_parser = crate::shard::parse)]
+    shard: Option<crate::shard::Shard>,
     /// Route file, for trace files without the route channels.
     #[arg(long)]
     route: Option<PathBuf>,
@@ -57,32 +61,36 @@ pub fn run(a: &EnergyArgs) -> anyhow::Result<ExitCode> {
     };
     let models = models(vehicle, a.backend)?;
     let route = a.route.as_ref().map(dataset::read_route).transpose()?;
-    let runs = dataset::read_runs(
-        data,
-        &ReadOptions {
-            route: route.as_ref(),
-            ..ReadOptions::default()
-        },
-    )?;
+    let opts = ReadOptions {
+        route: route.as_ref(),
+        ..ReadOptions::default()
+    };
     let mut rows: Vec<Row> = Vec::new();
-    for run in &runs {
-        for m in &models {
-            let result = match &route {
-                Some(r) => m.run_energy(run, r),
-                None => energy::SpeedTrace::from_run(run).and_then(|t| m.trace_energy(&t)),
-            };
-            rows.push(Row {
-                run_id: run.run_id().to_owned(),
-                driver_id: run.driver_id().to_owned(),
-                backend: m.backend(),
-                vehicle: m.vehicle().to_owned(),
-                result: result.map_err(|e| e.to_string()),
-            });
+    let mut runs = 0usize;
+    let files = crate::shard::dataset_files(std::slice::from_ref(data))?;
+    for (_, file) in crate::shard::select(a.shard, &files) {
+        // Run by run: memory is one run and one batch (and a row per run scored).
+        for check in dataset::RunStream::open(&file, &opts)? {
+            let run = check?.result?;
+            runs += 1;
+            for m in &models {
+                let result = match &route {
+                    Some(r) => m.run_energy(&run, r),
+                    None => energy::SpeedTrace::from_run(&run).and_then(|t| m.trace_energy(&t)),
+                };
+                rows.push(Row {
+                    run_id: run.run_id().to_owned(),
+                    driver_id: run.driver_id().to_owned(),
+                    backend: m.backend(),
+                    vehicle: m.vehicle().to_owned(),
+                    result: result.map_err(|e| e.to_string()),
+                });
+            }
         }
     }
     print!("{}", table(&rows, a.backend == Backend::Both));
     std::fs::create_dir_all(&a.out)?;
-    let path = a.out.join("energy.csv");
+    let path = crate::shard::output(a.shard, &a.out.join("energy.csv"));
     write_csv(&path, &rows)?;
     let failed = rows.iter().filter(|r| r.result.is_err()).count();
     let missed = rows
@@ -92,7 +100,7 @@ pub fn run(a: &EnergyArgs) -> anyhow::Result<ExitCode> {
     println!(
         "{}: {} runs, {} rows; {} not followed, {} failed",
         path.display(),
-        runs.len(),
+        runs,
         rows.len(),
         missed,
         failed

@@ -286,31 +286,38 @@ pub fn train_with_progress(
 
 fn predict(a: &PredictArgs) -> anyhow::Result<()> {
     let model = Lstmed::load(&a.model)?;
-    let (_, runs) = load(&a.data, a.route.as_ref())?;
+    let route = a.route.as_ref().map(dataset::read_route).transpose()?;
+    let opts = ReadOptions {
+        route: route.as_ref(),
+        ..ReadOptions::default()
+    };
     let dt = model.config().sample_step_s();
     let hist = model.spec().history;
-    // Every forecast point is a row of eight columns (the run id a string), held in vectors and
-    // again in the table written: refuse a request that cannot fit before forecasting.
     let horizon = model.spec().horizon as f64;
-    let points: f64 = runs.iter().map(|r| r.duration_s() / dt * horizon).sum();
-    let longest_id = runs.iter().map(|r| r.run_id().len()).max().unwrap_or(0) as f64;
-    let point_bytes = (7.0 * 8.0 + 24.0 + longest_id) * 2.0;
-    within_budget(
-        "--model",
-        format!("(step {dt} s, horizon {horizon})"),
-        points * point_bytes,
-        &format!("forecasts for {} runs", runs.len()),
-        format!(
-            "{:.0} forecast points",
-            crate::cmd_ranges::MEMORY_BUDGET as f64 / point_bytes
-        ),
-    )?;
-    let (mut id, mut t, mut step, mut lead) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    let (mut vp, mut va, mut ep, mut ea) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    for run in &runs {
-        let r = traces::derive::resample(run, dt, &traces::RunRules::default())
+    // Run by run: the file is read one run at a time and each run's forecasts are written as
+    // they are made, so memory is one run's forecasts (checked against the budget before it
+    // is forecast), whatever the file's size.
+    let mut out = dataset::TableWriter::create(&a.out)?;
+    let (mut n, mut sq) = (0usize, 0.0f64);
+    for check in dataset::RunStream::open(&a.data, &opts)? {
+        let run = check?.result?;
+        let points = run.duration_s() / dt * horizon;
+        let point_bytes = (7.0 * 8.0 + 24.0 + run.run_id().len() as f64) * 2.0;
+        within_budget(
+            "--model",
+            format!("(step {dt} s, horizon {horizon})"),
+            points * point_bytes,
+            &format!("forecasts for run {}", run.run_id()),
+            format!(
+                "{:.0} forecast points",
+                crate::cmd_ranges::MEMORY_BUDGET as f64 / point_bytes
+            ),
+        )?;
+        let r = traces::derive::resample(&run, dt, &traces::RunRules::default())
             .with_context(|| format!("resampling {}", run.run_id()))?;
         let c = r.channels();
+        let (mut id, mut t, mut step, mut lead) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let (mut vp, mut va, mut ep, mut ea) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         for f in lstmed::rolling_forecast(&model, &r)? {
             for (k, s) in f.steps.iter().enumerate() {
                 let i = f.start + hist + k;
@@ -324,12 +331,9 @@ fn predict(a: &PredictArgs) -> anyhow::Result<()> {
                 ea.push(c.err_mps[i]);
             }
         }
-    }
-    let rmse = metrics::rmse(&vp, &va)?;
-    let n = vp.len();
-    dataset::write_table(
-        &a.out,
-        &[
+        n += vp.len();
+        sq += vp.iter().zip(&va).map(|(p, a)| (p - a) * (p - a)).sum::<f64>();
+        out.push(&[
             ("run_id", TableColumn::Text(id)),
             ("t_s", TableColumn::Float(t)),
             ("step", TableColumn::Int(step)),
@@ -338,8 +342,13 @@ fn predict(a: &PredictArgs) -> anyhow::Result<()> {
             ("v_mps", TableColumn::Float(va)),
             ("err_pred_mps", TableColumn::Float(ep)),
             ("err_mps", TableColumn::Float(ea)),
-        ],
-    )?;
+        ])?;
+    }
+    if n == 0 {
+        anyhow::bail!("{}: no forecast point (every run is shorter than the model's window)", a.data.display());
+    }
+    out.finish()?;
+    let rmse = (sq / n as f64).sqrt();
     println!(
         "{}: {n} forecast points, speed RMSE {rmse:.3} m/s",
         a.out.display()

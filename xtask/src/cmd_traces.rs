@@ -32,6 +32,9 @@ pub struct SynthArgs {
     /// Route file, for a template without the route channels.
     #[arg(long)]
     route: Option<PathBuf>,
+    /// Put before every run id (run ids must be unique across the files of a dataset).
+    #[arg(long, default_value = "")]
+    id_prefix: String,
 }
 
 /// Arguments of `traces check`.
@@ -281,7 +284,7 @@ fn synth(a: &SynthArgs) -> anyhow::Result<()> {
     while rows < a.rows {
         let t = &template[runs % template.len()];
         let run = traces::Run::new(
-            format!("{}-{runs:08}", t.run_id()),
+            format!("{}{}-{runs:08}", a.id_prefix, t.run_id()),
             t.driver_id(),
             t.channels().clone(),
             &RunRules::default(),
