@@ -244,8 +244,9 @@ impl<'a> Fitter<'a> {
                 None => runs
                     .iter()
                     .map(|r| {
-                        edm::advisory_from_run(r, self.basis)
-                            .with_context(|| format!("rebuilding the advisory of run {}", r.run_id()))
+                        edm::advisory_from_run(r, self.basis).with_context(|| {
+                            format!("rebuilding the advisory of run {}", r.run_id())
+                        })
                     })
                     .collect::<anyhow::Result<_>>()?,
             };

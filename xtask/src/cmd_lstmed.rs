@@ -332,7 +332,11 @@ fn predict(a: &PredictArgs) -> anyhow::Result<()> {
             }
         }
         n += vp.len();
-        sq += vp.iter().zip(&va).map(|(p, a)| (p - a) * (p - a)).sum::<f64>();
+        sq += vp
+            .iter()
+            .zip(&va)
+            .map(|(p, a)| (p - a) * (p - a))
+            .sum::<f64>();
         out.push(&[
             ("run_id", TableColumn::Text(id)),
             ("t_s", TableColumn::Float(t)),
@@ -345,7 +349,10 @@ fn predict(a: &PredictArgs) -> anyhow::Result<()> {
         ])?;
     }
     if n == 0 {
-        anyhow::bail!("{}: no forecast point (every run is shorter than the model's window)", a.data.display());
+        anyhow::bail!(
+            "{}: no forecast point (every run is shorter than the model's window)",
+            a.data.display()
+        );
     }
     out.finish()?;
     let rmse = (sq / n as f64).sqrt();

@@ -30,10 +30,14 @@ pub fn parse(s: &str) -> Result<Shard, String> {
     };
     let (k, n) = (num(k, "K")?, num(n, "N")?);
     if n == 0 || n > MAX_SHARDS {
-        return Err(format!("{s}: N is out of range: must be in [1, {MAX_SHARDS}]"));
+        return Err(format!(
+            "{s}: N is out of range: must be in [1, {MAX_SHARDS}]"
+        ));
     }
     if k == 0 || k > n {
-        return Err(format!("{s}: K is out of range: must be in [1, N] = [1, {n}]"));
+        return Err(format!(
+            "{s}: K is out of range: must be in [1, N] = [1, {n}]"
+        ));
     }
     Ok(Shard { k, n })
 }
@@ -48,9 +52,17 @@ impl Shard {
 
     /// The part file of `out` this shard writes: `name.part-K-of-N.ext` beside it.
     pub fn part_path(&self, out: &Path) -> PathBuf {
-        let stem = out.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+        let stem = out
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
         let name = match out.extension() {
-            Some(e) => format!("{stem}.part-{}-of-{}.{}", self.k, self.n, e.to_string_lossy()),
+            Some(e) => format!(
+                "{stem}.part-{}-of-{}.{}",
+                self.k,
+                self.n,
+                e.to_string_lossy()
+            ),
             None => format!("{stem}.part-{}-of-{}", self.k, self.n),
         };
         out.with_file_name(name)
@@ -75,7 +87,10 @@ pub fn dataset_files(inputs: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
                 .collect();
             inside.sort();
             if inside.is_empty() {
-                anyhow::bail!("{}: no .parquet, .pq or .csv file in this directory", p.display());
+                anyhow::bail!(
+                    "{}: no .parquet, .pq or .csv file in this directory",
+                    p.display()
+                );
             }
             files.extend(inside);
         } else {
@@ -99,14 +114,26 @@ pub fn parts_of(out: &Path) -> anyhow::Result<Vec<PathBuf>> {
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
         _ => PathBuf::from("."),
     };
-    let stem = out.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
-    let ext = out.extension().map(|e| format!(".{}", e.to_string_lossy())).unwrap_or_default();
+    let stem = out
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let ext = out
+        .extension()
+        .map(|e| format!(".{}", e.to_string_lossy()))
+        .unwrap_or_default();
     let prefix = format!("{stem}.part-");
     let mut found: Vec<(usize, usize, PathBuf)> = Vec::new();
     for e in std::fs::read_dir(&dir).map_err(|e| anyhow::anyhow!("{}: {e}", dir.display()))? {
         let path = e?.path();
-        let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-        let Some(rest) = name.strip_prefix(&prefix).and_then(|r| r.strip_suffix(&ext)) else {
+        let name = path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let Some(rest) = name
+            .strip_prefix(&prefix)
+            .and_then(|r| r.strip_suffix(&ext))
+        else {
             continue;
         };
         let Some((k, n)) = rest.split_once("-of-") else {
@@ -117,10 +144,17 @@ pub fn parts_of(out: &Path) -> anyhow::Result<Vec<PathBuf>> {
         }
     }
     let Some(&(n, _, _)) = found.first() else {
-        anyhow::bail!("no part of {} ({prefix}K-of-N{ext}) in {}", out.display(), dir.display());
+        anyhow::bail!(
+            "no part of {} ({prefix}K-of-N{ext}) in {}",
+            out.display(),
+            dir.display()
+        );
     };
     if let Some((m, _, p)) = found.iter().find(|(m, _, _)| *m != n) {
-        anyhow::bail!("{} is a part of {m} shards, another part is of {n}", p.display());
+        anyhow::bail!(
+            "{} is a part of {m} shards, another part is of {n}",
+            p.display()
+        );
     }
     found.sort_by_key(|(_, k, _)| *k);
     let ks: Vec<usize> = found.iter().map(|(_, k, _)| *k).collect();
@@ -150,7 +184,16 @@ mod tests {
     fn shard_ranges_are_checked() {
         assert_eq!(parse("3/8"), Ok(Shard { k: 3, n: 8 }));
         assert_eq!(parse("1/1"), Ok(Shard { k: 1, n: 1 }));
-        for bad in ["0/4", "5/4", "1/0", "3", "a/4", "-1/4", "1/2000000", "1.5/4"] {
+        for bad in [
+            "0/4",
+            "5/4",
+            "1/0",
+            "3",
+            "a/4",
+            "-1/4",
+            "1/2000000",
+            "1.5/4",
+        ] {
             assert!(parse(bad).is_err(), "{bad}");
         }
         assert!(parse("5/4").unwrap_err().contains("K is out of range"));
@@ -174,7 +217,10 @@ mod tests {
     #[test]
     fn part_names() {
         let s = Shard { k: 2, n: 4 };
-        assert_eq!(s.part_path(Path::new("out/fits.csv")), Path::new("out/fits.part-2-of-4.csv"));
+        assert_eq!(
+            s.part_path(Path::new("out/fits.csv")),
+            Path::new("out/fits.part-2-of-4.csv")
+        );
     }
 }
 

@@ -58,9 +58,9 @@ pub mod atomic;
 mod error;
 pub mod learning;
 mod route_file;
+mod stream_write;
 pub mod study;
 mod table;
-mod stream_write;
 mod trace_file;
 
 pub use advisory_file::{parse_advisory, read_advisory, write_advisory};

@@ -16,7 +16,7 @@ use crate::trace_file::{TraceFormat, runs_to_frame};
 /// The polars writer of a file being written in batches, made at the first batch (its schema).
 enum Inner {
     Csv(polars::io::csv::write::BatchedWriter<File>),
-    Parquet(polars::io::parquet::write::BatchedWriter<File>),
+    Parquet(Box<polars::io::parquet::write::BatchedWriter<File>>),
 }
 
 /// A CSV or Parquet file written a frame at a time, atomically.
@@ -68,12 +68,12 @@ impl FrameWriter {
                         .batched(&schema)
                         .map_err(self.polars())?,
                 ),
-                TraceFormat::Parquet => Inner::Parquet(
+                TraceFormat::Parquet => Inner::Parquet(Box::new(
                     ParquetWriter::new(file)
                         .with_compression(ParquetCompression::Zstd(None))
                         .batched(&schema)
                         .map_err(self.polars())?,
-                ),
+                )),
             };
             self.inner = Some(inner);
             self.schema = Some(schema);
@@ -92,12 +92,17 @@ impl FrameWriter {
     }
 
     /// Ends the file (a file with no batch gets `empty`'s columns) and renames it into place.
-    fn finish(mut self, empty: impl FnOnce() -> PolarsResult<DataFrame>) -> Result<(), DatasetError> {
+    fn finish(
+        mut self,
+        empty: impl FnOnce() -> PolarsResult<DataFrame>,
+    ) -> Result<(), DatasetError> {
         if self.inner.is_none() {
             let mut df = empty().map_err(self.polars())?;
             let file = self.file.take();
             let r = match (self.format, file) {
-                (TraceFormat::Csv, Some(f)) => CsvWriter::new(f).include_header(true).finish(&mut df),
+                (TraceFormat::Csv, Some(f)) => {
+                    CsvWriter::new(f).include_header(true).finish(&mut df)
+                }
                 (TraceFormat::Parquet, Some(f)) => ParquetWriter::new(f)
                     .with_compression(ParquetCompression::Zstd(None))
                     .finish(&mut df)

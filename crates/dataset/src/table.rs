@@ -115,7 +115,10 @@ pub fn merge_tables(parts: &[impl AsRef<Path>], out: impl AsRef<Path>) -> Result
             for p in parts {
                 let p = p.as_ref();
                 let text = std::fs::read(p).map_err(io(p))?;
-                let cut = text.iter().position(|&b| b == b'\n').map_or(text.len(), |i| i + 1);
+                let cut = text
+                    .iter()
+                    .position(|&b| b == b'\n')
+                    .map_or(text.len(), |i| i + 1);
                 let (head, rows) = text.split_at(cut);
                 match &header {
                     None => {
@@ -123,7 +126,10 @@ pub fn merge_tables(parts: &[impl AsRef<Path>], out: impl AsRef<Path>) -> Result
                         header = Some(head.to_vec());
                     }
                     Some(h) if h.as_slice() != head => {
-                        return Err(mismatch(p, "its header differs from the first part's".into()));
+                        return Err(mismatch(
+                            p,
+                            "its header differs from the first part's".into(),
+                        ));
                     }
                     Some(_) => {}
                 }
@@ -145,7 +151,10 @@ pub fn merge_tables(parts: &[impl AsRef<Path>], out: impl AsRef<Path>) -> Result
                     None => all = Some(df),
                     Some(a) => {
                         if a.schema() != df.schema() {
-                            return Err(mismatch(p, "its columns differ from the first part's".into()));
+                            return Err(mismatch(
+                                p,
+                                "its columns differ from the first part's".into(),
+                            ));
                         }
                         a.vstack_mut(&df).map_err(pe)?;
                     }

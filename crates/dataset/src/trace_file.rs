@@ -389,7 +389,11 @@ impl Source {
 
     /// The next batch of at most `batch_rows` rows (a Parquet batch never spans two row
     /// groups), or `None` at the end of the file.
-    fn next_batch(&mut self, path: &Path, batch_rows: usize) -> Result<Option<Table>, DatasetError> {
+    fn next_batch(
+        &mut self,
+        path: &Path,
+        batch_rows: usize,
+    ) -> Result<Option<Table>, DatasetError> {
         match self {
             Self::Csv {
                 reader,
@@ -1203,19 +1207,27 @@ fn assemble_run(
     let t = required(col::T)?;
     let v = required(col::V)?;
     let v_ref = required(col::V_REF)?;
-    let mut optional = |column: &'static str, present: bool| -> Result<Option<Vec<f64>>, DatasetError> {
-        match table.take(column) {
-            Some(c) if present => ctx.floats(c, column).map(Some),
-            _ => Ok(None),
-        }
-    };
+    let mut optional =
+        |column: &'static str, present: bool| -> Result<Option<Vec<f64>>, DatasetError> {
+            match table.take(column) {
+                Some(c) if present => ctx.floats(c, column).map(Some),
+                _ => Ok(None),
+            }
+        };
     let x = optional(col::X, layout.x)?;
     let a = optional(col::A, layout.a)?;
     let v_limit = optional(col::V_LIMIT, layout.v_limit)?;
     let err = optional(col::ERR, layout.err)?;
     let (d_tl, phase) = if layout.light {
-        let d = ctx.floats_opt(table.take(col::D_TL).ok_or_else(|| missing(col::D_TL))?, col::D_TL)?;
-        let p = ctx.phases(table.take(col::TL_PHASE).ok_or_else(|| missing(col::TL_PHASE))?)?;
+        let d = ctx.floats_opt(
+            table.take(col::D_TL).ok_or_else(|| missing(col::D_TL))?,
+            col::D_TL,
+        )?;
+        let p = ctx.phases(
+            table
+                .take(col::TL_PHASE)
+                .ok_or_else(|| missing(col::TL_PHASE))?,
+        )?;
         (Some(d), Some(p))
     } else {
         (None, None)
@@ -1260,7 +1272,11 @@ fn assemble_run(
             d_tl.unwrap_or(dd),
             if phase.is_some() { phases } else { ph },
         ),
-        None => (v_limit.unwrap_or_default(), d_tl.unwrap_or_default(), phases),
+        None => (
+            v_limit.unwrap_or_default(),
+            d_tl.unwrap_or_default(),
+            phases,
+        ),
     };
     let channels = Channels {
         t_s: t,

@@ -5,6 +5,7 @@ mod hardening;
 mod learning;
 mod learning_tail;
 mod parquet_types;
+mod stream;
 mod study_driver;
 mod study_edm;
 mod study_generate;

@@ -16,10 +16,7 @@ use traces::{Channels, Phase, Run, RunRules};
 fn opts() -> ReadOptions<'static> {
     ReadOptions {
         route: None,
-        rules: RunRules {
-            min_duration_s: 0.0,
-            ..RunRules::default()
-        },
+        rules: RunRules::DEFAULT.without_min_duration(),
     }
 }
 
@@ -38,7 +35,8 @@ fn run(id: &str, driver: &str, n: usize, seed: f64) -> Run {
         c.v_limit_mps.push(13.4112);
         if i < n / 2 {
             c.d_tl_m.push(Some(500.0 - t * 10.0));
-            c.tl_phase.push(if i % 7 < 4 { Phase::Green } else { Phase::Red });
+            c.tl_phase
+                .push(if i % 7 < 4 { Phase::Green } else { Phase::Red });
         } else {
             c.d_tl_m.push(None);
             c.tl_phase.push(Phase::None);
@@ -206,7 +204,10 @@ fn merged_parts_are_the_uncut_table() {
                 "x",
                 TableColumn::Float((lo..hi).map(|i| i as f64 / 3.0).collect()),
             ),
-            ("n", TableColumn::Int((lo..hi).map(|i| i as i64 * 7).collect())),
+            (
+                "n",
+                TableColumn::Int((lo..hi).map(|i| i as i64 * 7).collect()),
+            ),
         ]
     };
     for ext in ["csv", "parquet"] {
@@ -224,7 +225,11 @@ fn merged_parts_are_the_uncut_table() {
             .collect();
         let merged = dir.path().join(format!("merged.{ext}"));
         merge_tables(&parts, &merged).unwrap();
-        assert_eq!(std::fs::read(&whole).unwrap(), std::fs::read(&merged).unwrap(), "{ext}");
+        assert_eq!(
+            std::fs::read(&whole).unwrap(),
+            std::fs::read(&merged).unwrap(),
+            "{ext}"
+        );
         let other = dir.path().join(format!("other.{ext}"));
         write_table(&other, &rows(0, 2)[..2]).unwrap();
         let e = merge_tables(&[parts[0].clone(), other], &merged).unwrap_err();

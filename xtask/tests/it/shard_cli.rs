@@ -2,7 +2,7 @@
 //! `traces check --report`, `calibrate` and `energy` are byte for byte the unsharded outputs;
 //! a bad `--shard` and a missing part are refused.
 
-mod common;
+use crate::common;
 
 use std::path::{Path, PathBuf};
 
@@ -23,14 +23,25 @@ fn ok(cmd: &mut std::process::Command) -> String {
 fn dataset(dir: &Path) -> PathBuf {
     let data = dir.join("data");
     std::fs::create_dir_all(&data).unwrap();
-    for (i, (rows, ext)) in [(1, "parquet"), (1500, "csv"), (700, "parquet"), (2500, "parquet")]
-        .into_iter()
-        .enumerate()
+    for (i, (rows, ext)) in [
+        (1, "parquet"),
+        (1500, "csv"),
+        (700, "parquet"),
+        (2500, "parquet"),
+    ]
+    .into_iter()
+    .enumerate()
     {
         ok(xtask()
             .args(["traces", "synth", "--from"])
             .arg(fixture("traces-small.parquet"))
-            .args(["--rows", &rows.to_string(), "--id-prefix", &format!("f{i}-"), "--out"])
+            .args([
+                "--rows",
+                &rows.to_string(),
+                "--id-prefix",
+                &format!("f{i}-"),
+                "--out",
+            ])
             .arg(data.join(format!("part{i}.{ext}"))));
     }
     data
@@ -59,7 +70,10 @@ fn merged_shards_are_the_unsharded_outputs() {
     for n in [1, 3, 5] {
         same_merged(dir.path(), &format!("check{n}.csv"), n, |out, shard| {
             let mut c = xtask();
-            c.args(["traces", "check"]).arg(&data).arg("--report").arg(out);
+            c.args(["traces", "check"])
+                .arg(&data)
+                .arg("--report")
+                .arg(out);
             if let Some(s) = shard {
                 c.args(["--shard", s]);
             }
@@ -88,7 +102,12 @@ fn merged_shards_are_the_unsharded_outputs() {
         let mut c = xtask();
         c.args(["energy", "--data"])
             .arg(&data)
-            .args(["--vehicle", "2022-renault-zoe-ze50-r135", "--backend", "road-load"])
+            .args([
+                "--vehicle",
+                "2022-renault-zoe-ze50-r135",
+                "--backend",
+                "road-load",
+            ])
             .arg("--out")
             .arg(out);
         if let Some(s) = shard {
