@@ -119,14 +119,18 @@ pub fn run(cmd: StudyCmd) -> anyhow::Result<()> {
         }
         StudyCmd::Stats(a) => {
             let route = a.route.as_ref().map(dataset::read_route).transpose()?;
-            let runs = dataset::read_runs(
-                &a.file,
-                &ReadOptions {
-                    route: route.as_ref(),
-                    ..ReadOptions::default()
-                },
-            )?;
-            print!("{}", dataset::study::stats::realism(&runs));
+            let opts = ReadOptions {
+                route: route.as_ref(),
+                ..ReadOptions::default()
+            };
+            // Run by run: each run is reduced to its figures and cruise accelerations as read.
+            let mut stats = dataset::study::stats::RealismBuilder::new(
+                &dataset::study::stats::CruiseRules::default(),
+            );
+            for check in dataset::RunStream::open(&a.file, &opts)? {
+                stats.push(&check?.result?);
+            }
+            print!("{}", stats.finish());
             Ok(())
         }
     }

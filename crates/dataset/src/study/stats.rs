@@ -219,14 +219,48 @@ pub fn realism_with(runs: &[Run], rules: &CruiseRules) -> RealismStats {
 }
 
 /// Per-run intermediate: figures plus the raw sums needed for pooling.
+#[derive(Debug)]
 struct RunPart {
     fig: RunRealism,
     accel: Vec<f64>,
     changes: usize,
 }
 
+/// Realism figures gathered run by run (a trace file read as it goes): each run is reduced to
+/// its figures and its cruise accelerations when pushed, so memory is those, not the runs.
+/// [`RealismBuilder::finish`] gives exactly what [`realism_with`] gives on the same runs.
+#[derive(Debug)]
+pub struct RealismBuilder {
+    rules: CruiseRules,
+    parts: Vec<RunPart>,
+}
+
+impl RealismBuilder {
+    /// An empty cohort with these cruise rules.
+    pub fn new(rules: &CruiseRules) -> Self {
+        Self {
+            rules: *rules,
+            parts: Vec::new(),
+        }
+    }
+
+    /// Adds a run.
+    pub fn push(&mut self, run: &Run) {
+        self.parts.push(one_run(run, self.rules.raw()));
+    }
+
+    /// The figures of the runs pushed, in push order.
+    pub fn finish(self) -> RealismStats {
+        pooled(self.parts, self.rules)
+    }
+}
+
 fn compute(runs: &[Run], rules: CruiseRules) -> RealismStats {
     let parts: Vec<RunPart> = runs.iter().map(|r| one_run(r, rules.raw())).collect();
+    pooled(parts, rules)
+}
+
+fn pooled(parts: Vec<RunPart>, rules: CruiseRules) -> RealismStats {
     let all_accel: Vec<f64> = parts.iter().flat_map(|p| p.accel.iter().copied()).collect();
     let cruise_s: f64 = parts.iter().map(|p| p.fig.cruise_s).sum();
     let changes: usize = parts.iter().map(|p| p.changes).sum();

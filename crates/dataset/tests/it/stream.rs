@@ -236,3 +236,20 @@ fn merged_parts_are_the_uncut_table() {
         assert!(e.to_string().contains("differ"), "{e}");
     }
 }
+
+/// `study stats` run by run: the builder fed from a stream gives the figures of the runs
+/// read whole.
+#[test]
+fn realism_built_run_by_run_is_realism_of_the_runs() {
+    use dataset::study::stats::{CruiseRules, RealismBuilder, realism};
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("t.parquet");
+    write_grouped(&p, &runs_of(&[700, 90, 650, 800]), 128);
+    let mut b = RealismBuilder::new(&CruiseRules::default());
+    for c in RunStream::with_batch_rows(&p, &opts(), 100).unwrap() {
+        b.push(&c.unwrap().result.unwrap());
+    }
+    let whole = realism(&read_runs(&p, &opts()).unwrap());
+    assert_eq!(whole.runs.len(), 4);
+    assert_eq!(b.finish(), whole);
+}
