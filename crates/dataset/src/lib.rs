@@ -58,6 +58,7 @@ pub mod atomic;
 mod error;
 pub mod learning;
 mod route_file;
+mod stream_write;
 pub mod study;
 mod table;
 mod trace_file;
@@ -65,5 +66,8 @@ mod trace_file;
 pub use advisory_file::{parse_advisory, read_advisory, write_advisory};
 pub use error::DatasetError;
 pub use route_file::{parse_route, read_route, write_route};
-pub use table::{TableColumn, write_table};
-pub use trace_file::{ReadOptions, RunCheck, TraceFormat, check_runs, read_runs, write_runs};
+pub use stream_write::{TableWriter, TraceWriter};
+pub use table::{TableColumn, merge_tables, write_table};
+pub use trace_file::{
+    BATCH_ROWS, ReadOptions, RunCheck, RunStream, TraceFormat, check_runs, read_runs, write_runs,
+};
