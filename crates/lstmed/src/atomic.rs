@@ -159,6 +159,17 @@ fn move_entries(from: &Path, to: &Path, names: &[std::ffi::OsString]) -> Result<
 /// [`recover`] (run first by every save, and by a load that finds `dir` absent) renames the new
 /// one in. Not for concurrent writers of the same `dir`.
 pub(crate) fn write_dir(dir: &Path, files: &[(&str, &[u8])]) -> Result<()> {
+    write_dir_owning(dir, files, &[])
+}
+
+/// [`write_dir`], where the entries named in `owned` belong to the writer too: one of them in
+/// the old directory but not among `files` is dropped rather than carried over (a model saved
+/// without a probabilistic head over one with a head loses the old head's file).
+pub(crate) fn write_dir_owning(
+    dir: &Path,
+    files: &[(&str, &[u8])],
+    owned: &[&str],
+) -> Result<()> {
     let existing = match fs::metadata(dir) {
         Ok(m) if m.is_dir() => Some(m),
         Ok(_) => {
@@ -215,7 +226,8 @@ pub(crate) fn write_dir(dir: &Path, files: &[(&str, &[u8])]) -> Result<()> {
             let mut foreign = Vec::new();
             for entry in fs::read_dir(&dir).map_err(|e| io_err(&dir, e))? {
                 let n = entry.map_err(|e| io_err(&dir, e))?.file_name();
-                if !files.iter().any(|(f, _)| n == std::ffi::OsStr::new(f)) {
+                let ours = files.iter().map(|(f, _)| *f).chain(owned.iter().copied());
+                if !ours.into_iter().any(|f| n == std::ffi::OsStr::new(f)) {
                     foreign.push(n);
                 }
             }

@@ -6,5 +6,5 @@
 //! (model file, checkpoint, safetensors encoding, atomic directory writes, training log).
 
 pub use crate::checkpoint::{CHECKPOINT_JSON, CHECKPOINT_TENSORS};
-pub use crate::model_file::{CONFIG_FILE, FORMAT_VERSION, LOG_FILE, WEIGHTS_FILE};
+pub use crate::model_file::{CONFIG_FILE, FORMAT_VERSION, LOG_FILE, PROB_FILE, WEIGHTS_FILE};
 pub use crate::train_log::log_csv;

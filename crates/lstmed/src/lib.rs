@@ -119,6 +119,7 @@
 
 #![warn(missing_docs)]
 
+mod adapt;
 mod atomic;
 mod checkpoint;
 mod config;
@@ -135,11 +136,13 @@ mod ops;
 mod optim;
 pub mod params;
 mod plain;
+mod prob;
 mod safetensors_io;
 mod sweep;
 mod train;
 mod train_log;
 
+pub use adapt::{AdaptConfig, AdaptConfigRaw, Adapted, adapt, scaled_mse, split_run};
 pub use config::{LrSchedule, LstmedConfig, LstmedConfigRaw, TeacherForcing};
 pub use dad::{DAD_MAX_STEPS, DadConfig, DadConfigRaw, DadRun, dad_windows};
 pub use error::{LstmedError, Result};
@@ -148,6 +151,9 @@ pub use forecast::{
     rollout_many,
 };
 pub use model::Lstmed;
+pub use prob::{
+    Dist, Features, HeadKind, ProbConfig, ProbConfigRaw, ProbHead, Radii, features, set_features,
+};
 pub use sweep::{SweepObserver, SweepOptions, SweepResult, grid, sweep};
 pub use train::{
     EpochStats, Observer, StopReason, TrainOptions, Trained, fine_tune, resume, train,

@@ -40,6 +40,8 @@ pub struct Lstmed {
     scaler: MinMaxScaler,
     weights: Weights,
     plain: PlainNet,
+    /// The probabilistic head, when the model has one (`crate::prob`).
+    prob: Option<crate::prob::ProbHead>,
 }
 
 impl Lstmed {
@@ -94,7 +96,63 @@ impl Lstmed {
             scaler,
             weights,
             plain,
+            prob: None,
         })
+    }
+
+    /// The model with a probabilistic head attached (checked against the architecture); the
+    /// network's weights and point forecasts are untouched.
+    pub fn with_prob_head(mut self, head: crate::prob::ProbHead) -> Result<Self> {
+        crate::prob::check_head(&head, self.arch.n_d(), self.cfg.horizon())?;
+        self.prob = Some(head);
+        Ok(self)
+    }
+
+    /// The probabilistic head, if any.
+    pub fn prob_head(&self) -> Option<&crate::prob::ProbHead> {
+        self.prob.as_ref()
+    }
+
+    /// The model without its probabilistic head.
+    pub fn without_prob_head(mut self) -> Self {
+        self.prob = None;
+        self
+    }
+
+    /// Top decoder hidden states `[n, horizon, n_d]` and point forecasts `[n, horizon, 2]` of
+    /// `n` scaled windows, by the plain path (the features of the probabilistic heads).
+    pub(crate) fn hidden_and_point(
+        &self,
+        x: &[f32],
+        known: &[f32],
+        n: usize,
+    ) -> Result<(Vec<f32>, Vec<f32>)> {
+        self.check_batch(x, known, n)?;
+        let (xl, kl, h) = (
+            self.cfg.history() * N_INPUTS,
+            self.known_len(),
+            self.cfg.horizon(),
+        );
+        let (yl, zl) = (h * N_OUTPUTS, h * self.plain.n_d());
+        let full_kl = h * N_KNOWN;
+        let mut out = vec![0.0; n * yl];
+        let mut z = vec![0.0; n * zl];
+        for (i, (o, zi)) in out
+            .chunks_exact_mut(yl)
+            .zip(z.chunks_exact_mut(zl))
+            .enumerate()
+        {
+            let xi = &x[i * xl..(i + 1) * xl];
+            let ki = if kl > 0 {
+                &known[i * full_kl..(i + 1) * full_kl]
+            } else {
+                &[][..]
+            };
+            let last = &xi[xl - N_INPUTS..];
+            self.plain
+                .forecast_into(xi, ki, [last[F_V], last[F_ERR]], o, Some(zi));
+        }
+        Ok((z, out))
     }
 
     /// The configuration.

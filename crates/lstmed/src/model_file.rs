@@ -13,7 +13,7 @@ use traces::learn::{
     AccelInput, F_DTL, INPUT_NAMES, MinMaxScaler, N_INPUTS, OUTPUT_FEATURES, WindowSpec,
 };
 
-use crate::atomic::{read, recover, write_dir};
+use crate::atomic::{read, recover, write_dir_owning};
 use crate::config::{LstmedConfig, LstmedConfigRaw};
 use crate::data::Fnv;
 use crate::model::Lstmed;
@@ -30,6 +30,8 @@ pub const FORMAT_VERSION: u32 = 1;
 pub const WEIGHTS_FILE: &str = "model.safetensors";
 /// Configuration file name.
 pub const CONFIG_FILE: &str = "config.json";
+/// The probabilistic head and its conformal radii (JSON), present only when the model has one.
+pub const PROB_FILE: &str = "prob_head.json";
 /// Training log file name.
 pub const LOG_FILE: &str = "train_log.csv";
 
@@ -334,14 +336,25 @@ impl Lstmed {
             source,
         })?;
         let csv = log_csv(log);
-        write_dir(
-            dir,
-            &[
-                (WEIGHTS_FILE, &bytes),
-                (CONFIG_FILE, &json),
-                (LOG_FILE, csv.as_bytes()),
-            ],
-        )
+        let prob = match self.prob_head() {
+            Some(head) => {
+                let path = dir.join(PROB_FILE);
+                Some(
+                    serde_json::to_vec_pretty(head)
+                        .map_err(|source| LstmedError::Json { path, source })?,
+                )
+            }
+            None => None,
+        };
+        let mut files: Vec<(&str, &[u8])> = vec![
+            (WEIGHTS_FILE, &bytes),
+            (CONFIG_FILE, &json),
+            (LOG_FILE, csv.as_bytes()),
+        ];
+        if let Some(p) = &prob {
+            files.push((PROB_FILE, p));
+        }
+        write_dir_owning(dir, &files, &[PROB_FILE])
     }
 
     /// Loads a model directory written by [`Lstmed::save`]. Every inconsistency is a typed
@@ -415,6 +428,20 @@ impl Lstmed {
                 found: digest,
             });
         }
-        Self::new(cfg, window, scaler, weights)
+        let model = Self::new(cfg, window, scaler, weights)?;
+        let p_path = dir.join(PROB_FILE);
+        if std::fs::symlink_metadata(&p_path).is_err() {
+            return Ok(model);
+        }
+        let text = read(&p_path)?;
+        let head: crate::prob::ProbHead =
+            serde_json::from_slice(&text).map_err(|source| LstmedError::Json {
+                path: p_path.clone(),
+                source,
+            })?;
+        model.with_prob_head(head).map_err(|e| match e {
+            LstmedError::Data(reason) => bad(&p_path, "prob_head", reason),
+            e => e,
+        })
     }
 }

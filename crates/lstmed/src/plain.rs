@@ -167,7 +167,28 @@ impl PlainNet {
     /// Forecast of one window in scaled units: `x` `[history, 6]`, `known` `[horizon, k]`
     /// (empty when the decoder takes none), `first` the last observed (speed, error); writes
     /// `[horizon, 2]` into `out`.
+    #[inline]
     pub(crate) fn forecast(&self, x: &[f32], known: &[f32], first: [f32; 2], out: &mut [f32]) {
+        self.forecast_into(x, known, first, out, None);
+    }
+
+    /// Top decoder layer's hidden state width.
+    pub(crate) fn n_d(&self) -> usize {
+        self.n_d
+    }
+
+    /// [`PlainNet::forecast`], also writing the top decoder layer's hidden state of every
+    /// horizon step into `hidden` (`[horizon, n_d]`) when given: the features of the
+    /// probabilistic heads (`crate::prob`).
+    #[inline(always)]
+    pub(crate) fn forecast_into(
+        &self,
+        x: &[f32],
+        known: &[f32],
+        first: [f32; 2],
+        out: &mut [f32],
+        mut hidden: Option<&mut [f32]>,
+    ) {
         let mut enc: Vec<State> = self.enc.iter().map(State::new).collect();
         for xt in x.chunks_exact(x.len() / self.history.max(1)) {
             for l in 0..self.enc.len() {
@@ -223,6 +244,9 @@ impl PlainNet {
                 st.step(layer);
             }
             let top = dec.last().map_or(&[][..], |s| &s.h_new[..]);
+            if let Some(hd) = hidden.as_deref_mut() {
+                hd[k * self.n_d..(k + 1) * self.n_d].copy_from_slice(top);
+            }
             let yk = &mut out[k * no..(k + 1) * no];
             for (o, y) in yk.iter_mut().enumerate() {
                 let w = &self.head_w[o * self.n_d..(o + 1) * self.n_d];
