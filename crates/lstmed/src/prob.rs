@@ -30,7 +30,7 @@ const LOG_SCALE_RANGE: (f64, f64) = (-16.0, 4.0);
 const IQR_UNIT: f64 = 1.348_979_500_392_163_5;
 
 /// Which distribution a head predicts.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum HeadKind {
     /// Mean (the point forecast) and log-scale; Gaussian NLL.

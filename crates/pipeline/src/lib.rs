@@ -9,7 +9,9 @@
 //! | 3 calibration | [`calibration::run`] | [`Calibration`]: the EDM fitted to every run |
 //! | 4 training | [`training::run`] | [`Training`]: the LSTM encoder-decoder |
 //! | 5 evaluation | [`eval::test_cases`], [`eval::evaluate`] | [`eval::Evaluation`]: protocols 2 and 3 (protocol 1 is a view of them) |
-//! | 6 energy | [`energy::run`] | [`energy::Energy`]: every run's energy, its advisory's, the models' |
+//! | 6 uncertainty | [`uncertainty::run`] | [`uncertainty::Uncertainty`]: probabilistic forecasts, conformal intervals, on held-out participants |
+//! | 7 adaptation | [`uncertainty::adaptation`] | [`uncertainty::AdaptationResults`]: the population model adapted to one driver |
+//! | 8 energy | [`energy::run`] | [`energy::Energy`]: every run's energy, its advisory's, the models' |
 //! | results | [`Results`] | the versioned schema of `results.json` |
 //! | report, figures | [`report::render`], [`figures::render`] | markdown, PNG and SVG in memory |
 //! | check | [`check::against_expected`] | every field against an expected file |
@@ -81,6 +83,7 @@ pub mod progress;
 pub mod report;
 pub mod results;
 pub mod training;
+pub mod uncertainty;
 
 use std::time::Instant;
 
@@ -151,11 +154,30 @@ fn run_on(
     let evaluation = timed(progress, t, Stage::Evaluation, cases.len() as u64, |p| {
         eval::evaluate(&data.route, model, &learning, &cases, p)
     })?;
+    let uncertainty = match plan.uncertainty() {
+        None => None,
+        Some(u) => Some(timed(progress, t, Stage::Uncertainty, u.epochs as u64, |p| {
+            uncertainty::run(plan, u, &data, &calibration, p)
+        })?),
+    };
+    let adaptation = match &uncertainty {
+        None => None,
+        Some(u) => {
+            let n = u.learning.split.test.len() as u64 / 2;
+            Some(timed(progress, t, Stage::Adaptation, n, |p| {
+                uncertainty::adaptation(&data, u, p)
+            })?)
+        }
+    };
     let energy = timed(progress, t, Stage::Energy, 0, |_| {
         energy::run(plan.vehicle(), &data, &calibration, &cases, &evaluation)
     })?;
     let figures = timed(progress, t, Stage::Figures, 0, |_| {
-        figures::render(&data, &calibration, &cases, &evaluation, &energy)
+        let mut f = figures::render(&data, &calibration, &cases, &evaluation, &energy)?;
+        if let Some(series) = uncertainty.as_ref().and_then(|u| u.figure.as_ref()) {
+            f.push(uncertainty::figure(series)?);
+        }
+        Ok(f)
     })?;
     timings.total = started.elapsed().as_secs_f64();
     let d = &learning.data;
@@ -179,6 +201,8 @@ fn run_on(
         protocol2: evaluation.protocol2,
         protocol3: evaluation.protocol3,
         energy: energy.results,
+        uncertainty: uncertainty.map(|u| u.results),
+        adaptation,
         timings_s: Some(timings),
     };
     let report = report::render(&results)?;

@@ -68,6 +68,23 @@ pub struct PlanRaw {
     /// training only; left out of `results.json` then, so that older files still compare).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub closed_loop_training: Option<DadPlan>,
+    /// Probabilistic forecasts and adaptation to one driver on held-out participants (`None`:
+    /// the stages are skipped; `full` and `quick` run them).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub uncertainty: Option<UncertaintyPlan>,
+}
+
+/// The uncertainty and adaptation stages: a participant split of their own, and the epochs of
+/// the population model trained on its training participants (`docs/reproduce.md`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct UncertaintyPlan {
+    /// Test participants, all of whose runs are held out (1–1000).
+    pub test_participants: usize,
+    /// Calibration participants, whose runs calibrate the intervals (1–1000).
+    pub val_participants: usize,
+    /// Epochs of the population model (1–100 000).
+    pub epochs: usize,
 }
 
 /// Rounds of "data as demonstrator" after the first training: each round lets the model drive
@@ -116,6 +133,11 @@ impl PlanRaw {
             accel: AccelInput::Recorded,
             vehicle: default_vehicle(),
             closed_loop_training: None,
+            uncertainty: Some(UncertaintyPlan {
+                test_participants: 8,
+                val_participants: 6,
+                epochs: 15,
+            }),
         }
     }
 
@@ -137,6 +159,11 @@ impl PlanRaw {
             accel: AccelInput::Recorded,
             vehicle: default_vehicle(),
             closed_loop_training: None,
+            uncertainty: Some(UncertaintyPlan {
+                test_participants: 3,
+                val_participants: 2,
+                epochs: 8,
+            }),
         }
     }
 
@@ -234,6 +261,30 @@ impl PlanRaw {
                 Some((d.rounds, cut, fine))
             }
         };
+        if let Some(u) = self.uncertainty {
+            for (field, v, max) in [
+                ("uncertainty.test_participants", u.test_participants, 1000),
+                ("uncertainty.val_participants", u.val_participants, 1000),
+                ("uncertainty.epochs", u.epochs, 100_000),
+            ] {
+                if !(1..=max).contains(&v) {
+                    return Err(bad(field, v.to_string(), &format!("must be 1–{max}")));
+                }
+            }
+            if let DataSource::VirtualStudy { participants } = self.source
+                && participants < u.test_participants + u.val_participants + 1
+            {
+                return Err(bad(
+                    "uncertainty.test_participants",
+                    u.test_participants.to_string(),
+                    &format!(
+                        "{participants} participants cannot hold {} test, {} calibration and a \
+                         training participant",
+                        u.test_participants, u.val_participants
+                    ),
+                ));
+            }
+        }
         let vehicle = energy::RoadLoadModel::preset(&self.vehicle)
             .map_err(|e| bad("vehicle", format!("{:?}", self.vehicle), &e.to_string()))?;
         Ok(Plan {
@@ -310,6 +361,11 @@ impl Plan {
     /// Closed-loop training: rounds, how the drives are cut, and the fine-tuning configuration.
     pub fn dad(&self) -> Option<&(usize, lstmed::DadConfig, LstmedConfig)> {
         self.dad.as_ref()
+    }
+
+    /// The uncertainty and adaptation stages' settings (`None`: skipped).
+    pub fn uncertainty(&self) -> Option<&UncertaintyPlan> {
+        self.raw.uncertainty.as_ref()
     }
 
     /// The energy stage's vehicle.

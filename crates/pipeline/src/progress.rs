@@ -17,6 +17,10 @@ pub enum Stage {
     Training,
     /// The protocols on the test runs.
     Evaluation,
+    /// Probabilistic forecasts and their intervals on held-out participants.
+    Uncertainty,
+    /// The population model adapted to each held-out participant.
+    Adaptation,
     /// The energy of every run, its advisory and the models' drives.
     Energy,
     /// The report's figures.
@@ -25,12 +29,14 @@ pub enum Stage {
 
 impl Stage {
     /// Every stage, in order.
-    pub const ALL: [Stage; 7] = [
+    pub const ALL: [Stage; 9] = [
         Stage::Data,
         Stage::Learning,
         Stage::Calibration,
         Stage::Training,
         Stage::Evaluation,
+        Stage::Uncertainty,
+        Stage::Adaptation,
         Stage::Energy,
         Stage::Figures,
     ];
@@ -43,6 +49,8 @@ impl Stage {
             Stage::Calibration => "calibration",
             Stage::Training => "training",
             Stage::Evaluation => "evaluation",
+            Stage::Uncertainty => "uncertainty",
+            Stage::Adaptation => "adaptation",
             Stage::Energy => "energy",
             Stage::Figures => "figures",
         }

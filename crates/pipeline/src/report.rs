@@ -105,11 +105,19 @@ pub fn render(r: &Results) -> Result<String> {
     protocol1_section(&mut s, &p1);
     protocol2_section(&mut s, r);
     protocol3_section(&mut s, r);
+    crate::uncertainty::report_section(&mut s, r.uncertainty.as_ref(), r.adaptation.as_ref());
     energy_section(&mut s, r);
     calibration_section(&mut s, r);
     training_section(&mut s, r);
     let _ = writeln!(s, "## Figures\n");
     for (f, what) in FIGURES {
+        let _ = writeln!(
+            s,
+            "- [{f}](figures/{f}.png) ([svg](figures/{f}.svg)): {what}"
+        );
+    }
+    if r.uncertainty.is_some() {
+        let (f, what) = (crate::uncertainty::FIGURE, crate::uncertainty::FIGURE_WHAT);
         let _ = writeln!(
             s,
             "- [{f}](figures/{f}.png) ([svg](figures/{f}.svg)): {what}"

@@ -15,7 +15,7 @@ use crate::training::TrainingSummary;
 use crate::{PipelineError, Result};
 
 /// Version of the schema below; bump it on any change of shape or meaning.
-pub const SCHEMA_VERSION: u32 = 3;
+pub const SCHEMA_VERSION: u32 = 4;
 
 /// Every number of one reproduction.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -37,6 +37,12 @@ pub struct Results {
     pub protocol3: Protocol3,
     /// Energy: every run, its advisory driven exactly, the models' drives.
     pub energy: EnergyResults,
+    /// Probabilistic forecasts on held-out participants (`None`: the plan skipped the stage).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub uncertainty: Option<crate::uncertainty::UncertaintyResults>,
+    /// Adaptation to one driver (`None`: skipped).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub adaptation: Option<crate::uncertainty::AdaptationResults>,
     /// Wall time of each stage, s (left out of the expected files: machines differ).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub timings_s: Option<Timings>,

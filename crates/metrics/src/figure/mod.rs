@@ -5,6 +5,7 @@
 //! twice, once per backend. Text uses the vendored DejaVu Sans ([`FONT_FAMILY`]), registered
 //! with plotters on first use, so figures render identically on a machine with no fonts.
 
+mod bands;
 mod curves;
 mod histograms;
 mod horizon;
@@ -19,6 +20,7 @@ use std::sync::OnceLock;
 
 use crate::MetricsError;
 
+pub use bands::{Band, band_figure};
 pub use curves::{Curve, curves_figure, strip_figure};
 pub use histograms::{histogram_comparison, parameter_distributions};
 pub use horizon::horizon_rmse_figure;

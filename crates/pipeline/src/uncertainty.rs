@@ -1,0 +1,971 @@
+//! Stages 6 and 7, uncertainty and adaptation, on held-out participants: a population LSTM
+//! trained on the training participants of a seeded participant split, its probabilistic
+//! heads, split-conformal intervals calibrated on the validation participants' runs, the EDM
+//! and constant-speed baselines with intervals from their own residuals on the same runs, and
+//! the population model adapted to each test participant from one run and scored on the other.
+//!
+//! Uncertainty: every model's 5-s forecasts of the calibration and test participants' windows;
+//! each step's conformal radius from the calibration runs, at 50 % and 90 % marginally
+//! (coverage per step) and at 90 % jointly (CF-RNN's Bonferroni: all five steps at once);
+//! coverage and width per step and CRPS per step on the test runs. The LSTM's heads give a
+//! centre and a scale per step (`lstmed::Dist`), the scores are `|y − centre| / scale`; the
+//! baselines' scores are `|y − ŷ|`. The CRPS of every model is that of its distribution
+//! recalibrated on the calibration runs: the LSTM's spread around its centre multiplied per
+//! step by the factor that makes its central 50 % interval the conformal one, a baseline's a
+//! Gaussian around its forecast with the RMS of its calibration residuals per step.
+//!
+//! Adaptation: per test participant, the first run in data order adapts the population model
+//! (`lstmed::adapt`, the learning rate picked from [`ADAPT_LRS`] by the loss on the run's
+//! held-back end), the second run scores both models: 5-s speed RMSE and the closed-loop
+//! drive's speed RMSE against the recording.
+
+use std::collections::BTreeMap;
+use std::ops::ControlFlow;
+
+use dataset::learning::{LearningConfigRaw, LearningData, SplitSpec};
+use lstmed::{Dist, HeadKind, Lstmed, ProbConfigRaw, ProbHead, Radii};
+use metrics::{ConformalMode, ConformalRadii, PerStep};
+use serde::{Deserialize, Serialize};
+use traces::Run;
+use traces::learn::{N_INPUTS, N_KNOWN, N_OUTPUTS, WindowSet};
+
+use crate::calibration::Calibration;
+use crate::data::StudyData;
+use crate::eval::forecasts::{Origin, physical};
+use crate::eval::{Drive, TestCase};
+use crate::progress::{Progress, Stage};
+use crate::{ModelId, PipelineError, Plan, Result};
+
+/// Nominal coverages of the intervals.
+pub const LEVELS: [f64; 2] = [0.5, 0.9];
+/// Coverage targets per step: 50 % intervals within 47–53 %, 90 % within 88–92 %.
+pub const COVERAGE_TARGETS: [(f64, f64); 2] = [(0.47, 0.53), (0.88, 0.92)];
+/// CRPS target: the LSTM's horizon mean at most this share of the EDM's.
+pub const CRPS_TARGET: f64 = 0.7;
+/// Adaptation target: mean speed-RMSE reduction at least 10 %, no participant worse by 5 %.
+pub const ADAPT_TARGET: (f64, f64) = (0.10, 0.05);
+/// Learning rates tried per participant; the held-back end of the first run picks one.
+pub const ADAPT_LRS: [f64; 3] = [1e-4, 3e-4, 1e-3];
+/// `Φ⁻¹(0.75)`: the half-width of a unit Gaussian's central 50 % interval.
+const Z75: f64 = 0.674_489_750_196_081_7;
+
+/// Which runs the stage used.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ParticipantSplit {
+    /// Test runs (all runs of the test participants).
+    pub test_runs: Vec<String>,
+    /// Calibration runs (all runs of the validation participants).
+    pub calibration_runs: Vec<String>,
+    /// Training runs.
+    pub train_runs: usize,
+    /// Calibration windows.
+    pub calibration_windows: usize,
+    /// Test windows.
+    pub test_windows: usize,
+    /// Epochs the population model ran.
+    pub epochs: usize,
+}
+
+/// One interval level of one model and channel on the test runs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct IntervalRow {
+    /// Nominal coverage (0.5, 0.9).
+    pub level: f64,
+    /// `marginal` (per step) or `joint` (all steps at once).
+    pub mode: ConformalMode,
+    /// Coverage per step.
+    pub coverage: Vec<f64>,
+    /// Mean width per step, m/s.
+    pub width: Vec<f64>,
+    /// Share of windows covered at every step.
+    pub joint_coverage: f64,
+    /// Conformal radius per step (m/s for a baseline, units of the scale for the LSTM).
+    pub radii: Vec<f64>,
+}
+
+/// One model's probabilistic scores for one channel.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ChannelScores {
+    /// Intervals: 50 % and 90 % marginal, 90 % joint.
+    pub intervals: Vec<IntervalRow>,
+    /// CRPS per step, m/s.
+    pub crps: Vec<f64>,
+    /// CRPS averaged over the horizon, m/s.
+    pub crps_mean: f64,
+    /// Point-forecast RMSE per step, m/s.
+    pub rmse: Vec<f64>,
+}
+
+/// A model's scores for speed and tracking error.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ModelScores {
+    /// Speed.
+    pub v: ChannelScores,
+    /// Tracking error.
+    pub err: ChannelScores,
+}
+
+/// A target and whether it was met.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Target {
+    /// What.
+    pub name: String,
+    /// The measured value, as shown.
+    pub value: String,
+    /// Met?
+    pub met: bool,
+}
+
+/// What the uncertainty stage measured.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct UncertaintyResults {
+    /// The split.
+    pub split: ParticipantSplit,
+    /// The head the LSTM rows use (`lstmed::ProbConfigRaw::default`).
+    pub default_head: HeadKind,
+    /// The LSTM by head.
+    pub lstm: BTreeMap<HeadKind, ModelScores>,
+    /// The baselines.
+    pub baselines: BTreeMap<ModelId, ModelScores>,
+    /// The issue's targets, for the default head.
+    pub targets: Vec<Target>,
+}
+
+/// One test participant.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AdaptationRow {
+    /// The participant.
+    pub driver: String,
+    /// Run that adapted the model.
+    pub adapt_run: String,
+    /// Run it was scored on.
+    pub eval_run: String,
+    /// Learning rate picked on the held-back end of the adaptation run.
+    pub lr: f64,
+    /// Whether the guard kept the population model.
+    pub kept_population: bool,
+    /// 5-s speed RMSE on the other run, population model, m/s.
+    pub population_rmse: f64,
+    /// The same, adapted model, m/s.
+    pub adapted_rmse: f64,
+    /// Closed-loop drive's speed RMSE against the recording, population, m/s.
+    pub population_drive_rmse: f64,
+    /// The same, adapted, m/s.
+    pub adapted_drive_rmse: f64,
+}
+
+/// What the adaptation stage measured.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AdaptationResults {
+    /// Per test participant with two runs.
+    pub participants: Vec<AdaptationRow>,
+    /// Mean relative change of the 5-s speed RMSE (negative: better).
+    pub mean_change: f64,
+    /// Worst participant's relative change.
+    pub worst_change: f64,
+    /// The issue's target.
+    pub targets: Vec<Target>,
+}
+
+/// The stage's output beyond its results: the population model and what the figures need.
+#[derive(Debug, Clone)]
+pub struct Uncertainty {
+    /// The numbers.
+    pub results: UncertaintyResults,
+    /// The population model with its default head and radii.
+    pub model: Lstmed,
+    /// The participant split's learning data.
+    pub learning: LearningData,
+    /// One test run's speed forecasts at the last step: `(t, actual, centre, lo50, hi50,
+    /// lo90, hi90)`.
+    pub figure: Option<BandSeries>,
+}
+
+/// The series of the band figure.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BandSeries {
+    /// The run.
+    pub run_id: String,
+    /// Lead time of the step shown, s.
+    pub lead_s: f64,
+    /// Times the forecasts are for, s.
+    pub t: Vec<f64>,
+    /// What happened.
+    pub actual: Vec<f64>,
+    /// Centre.
+    pub center: Vec<f64>,
+    /// 50 % band.
+    pub band50: (Vec<f64>, Vec<f64>),
+    /// 90 % band.
+    pub band90: (Vec<f64>, Vec<f64>),
+}
+
+/// The participant split's learning configuration: the plan's with the split replaced.
+fn learning_config(plan: &Plan, u: &crate::plan::UncertaintyPlan) -> Result<dataset::learning::LearningConfig> {
+    let l = plan.learning();
+    let (w, dt) = (l.windows(), l.dt_s());
+    Ok(LearningConfigRaw {
+        dt_s: dt,
+        history_s: w.history as f64 * dt,
+        horizon_s: w.horizon as f64 * dt,
+        split: SplitSpec::Participant {
+            n_test: u.test_participants,
+            n_val: u.val_participants,
+        },
+        accel: w.accel,
+        ..LearningConfigRaw::default()
+    }
+    .check()?)
+}
+
+/// Forecasts of one group of runs (the calibration or the test runs), per run in split order,
+/// flattened `[window, step]` per channel.
+#[derive(Debug, Clone, Default)]
+struct Group {
+    /// Actual speed and error.
+    actual: [Vec<f64>; 2],
+    /// Baseline point forecasts by model.
+    baselines: BTreeMap<ModelId, [Vec<f64>; 2]>,
+    /// The LSTM's windows (indices into the group's window set), in the same order.
+    windows: Vec<usize>,
+    /// Per run: id and number of windows.
+    runs: Vec<(String, usize)>,
+}
+
+/// Per run of `idx` (indices into `ld.runs`) in order, its windows in `set` and the
+/// baselines' forecasts from the same origins.
+fn group(
+    data: &StudyData,
+    ld: &LearningData,
+    set: &WindowSet,
+    idx: &[usize],
+    edm: Option<edm::EdmParams>,
+) -> Result<Group> {
+    let spec = set.spec;
+    let (h, p) = (spec.history, spec.horizon);
+    let mut g = Group::default();
+    for (k, &ri) in idx.iter().enumerate() {
+        let run_1hz = &ld.runs[ri];
+        let id = run_1hz.run_id();
+        let sr = data.run(id).ok_or_else(|| PipelineError::Missing {
+            stage: Stage::Uncertainty,
+            run_id: id.to_owned(),
+            what: "recorded run",
+        })?;
+        let windows: Vec<usize> = (0..set.len()).filter(|&w| set.origin[w].run == k).collect();
+        let c = run_1hz.channels();
+        let origins: Vec<Origin> = windows
+            .iter()
+            .map(|&w| {
+                let i = set.origin[w].start + h - 1;
+                Origin {
+                    index: i,
+                    t_s: c.t_s[i],
+                }
+            })
+            .collect();
+        let case = TestCase {
+            id,
+            run: &sr.run,
+            run_1hz,
+            advisory: &sr.advisory,
+            edm: BTreeMap::new(),
+            windows: windows.clone(),
+            accel: spec.accel,
+        };
+        for model in [ModelId::EdmPopulation, ModelId::ConstantSpeed] {
+            let params = if model.is_edm() { edm } else { None };
+            let Some(pred) = model.predictor(params) else {
+                continue;
+            };
+            let f = physical(model, pred.as_ref(), &data.route, &case, &origins, p)?;
+            let e = g.baselines.entry(model).or_default();
+            e[0].extend_from_slice(&f.v.pred);
+            e[1].extend_from_slice(&f.err.pred);
+            if model == ModelId::ConstantSpeed {
+                g.actual[0].extend_from_slice(&f.v.actual);
+                g.actual[1].extend_from_slice(&f.err.actual);
+            }
+        }
+        g.runs.push((id.to_owned(), windows.len()));
+        g.windows.extend(windows);
+    }
+    Ok(g)
+}
+
+/// Scaled inputs of `windows` of `set`.
+fn inputs(set: &WindowSet, windows: &[usize]) -> (Vec<f32>, Vec<f32>) {
+    let mut x = Vec::with_capacity(windows.len() * set.spec.history * N_INPUTS);
+    let mut k = Vec::with_capacity(windows.len() * set.spec.horizon * N_KNOWN);
+    for &w in windows {
+        x.extend_from_slice(set.x_of(w));
+        k.extend_from_slice(set.known_of(w));
+    }
+    (x, k)
+}
+
+/// The LSTM's distributions of `windows` of `set`.
+fn lstm_dist(model: &Lstmed, head: &ProbHead, set: &WindowSet, windows: &[usize]) -> Result<Dist> {
+    let (x, k) = inputs(set, windows);
+    let known: &[f32] = if model.config().decoder_known() {
+        &k
+    } else {
+        &[]
+    };
+    let f = lstmed::features(model, &x, known, windows.len())?;
+    Ok(head.dist(model, &f)?)
+}
+
+/// Channel `o` of a `[n, horizon, 2]` array.
+fn channel(a: &[f64], o: usize) -> Vec<f64> {
+    a.iter().skip(o).step_by(N_OUTPUTS).copied().collect()
+}
+
+/// Conformal radii of the three interval rows: 50 % and 90 % marginal, 90 % joint.
+fn calibrate_rows(scores: &[f64], horizon: usize) -> Result<Vec<ConformalRadii>> {
+    Ok(vec![
+        ConformalRadii::calibrate(scores, horizon, 1.0 - LEVELS[0], ConformalMode::Marginal)?,
+        ConformalRadii::calibrate(scores, horizon, 1.0 - LEVELS[1], ConformalMode::Marginal)?,
+        ConformalRadii::calibrate(scores, horizon, 1.0 - LEVELS[1], ConformalMode::Joint)?,
+    ])
+}
+
+/// Scores one channel on the test runs: intervals from `radii` (scaled by `scale` when given),
+/// CRPS from `crps`, RMSE of `point`.
+fn channel_scores(
+    radii: &[ConformalRadii],
+    point: &[f64],
+    center: &[f64],
+    scale: Option<&[f64]>,
+    actual: &[f64],
+    crps: PerStep<metrics::probabilistic::MeanScore>,
+    horizon: usize,
+) -> Result<ChannelScores> {
+    let mut intervals = Vec::new();
+    for r in radii {
+        let iv = match scale {
+            Some(s) => r.intervals_scaled(center, s)?,
+            None => r.intervals(center)?,
+        };
+        let sc = iv.scores(actual)?;
+        intervals.push(IntervalRow {
+            level: 1.0 - r.alpha,
+            mode: r.mode,
+            coverage: sc.steps.iter().map(|s| s.coverage).collect(),
+            width: sc.steps.iter().map(|s| s.mean_width).collect(),
+            joint_coverage: iv.joint_coverage(actual)?,
+            radii: r.radii.clone(),
+        });
+    }
+    let crps_steps: Vec<f64> = crps.steps.iter().map(|s| s.mean).collect();
+    Ok(ChannelScores {
+        intervals,
+        crps_mean: crps_steps.iter().sum::<f64>() / crps_steps.len() as f64,
+        crps: crps_steps,
+        rmse: metrics::rmse_per_step(point, actual, horizon)?,
+    })
+}
+
+/// Per-step factor `r50 / Φ⁻¹(0.75)` of a 50 % radius in units of the scale.
+fn recalibration(r50: &ConformalRadii) -> Vec<f64> {
+    r50.radii.iter().map(|r| (r / Z75).max(1e-6)).collect()
+}
+
+/// The LSTM's scores of one head and channel.
+fn lstm_channel(
+    cal: &Dist,
+    test: &Dist,
+    cal_actual: &[f64],
+    test_actual: &[f64],
+    o: usize,
+) -> Result<(ChannelScores, Vec<ConformalRadii>)> {
+    let h = test.horizon;
+    let (cc, cs) = (channel(&cal.center, o), channel(&cal.scale, o));
+    let scores = metrics::probabilistic::scaled_scores(&cc, &cs, cal_actual)?;
+    let radii = calibrate_rows(&scores, h)?;
+    let (tc, ts, tp) = (
+        channel(&test.center, o),
+        channel(&test.scale, o),
+        channel(&test.point, o),
+    );
+    let factor = recalibration(&radii[0]);
+    let crps = if test.quantiles.is_empty() {
+        let sigma: Vec<f64> = ts
+            .iter()
+            .enumerate()
+            .map(|(i, s)| s * factor[i % h])
+            .collect();
+        metrics::probabilistic::crps_gaussian_per_step(&tc, &sigma, test_actual, h)?
+    } else {
+        let k = test.levels.len();
+        let mut q = Vec::with_capacity(tc.len() * k);
+        for (i, c) in tc.iter().enumerate() {
+            let (w, step) = (i / h, i % h);
+            let base = ((w * h + step) * N_OUTPUTS + o) * k;
+            for j in 0..k {
+                q.push(c + factor[step] * (test.quantiles[base + j] - c));
+            }
+        }
+        let levels = metrics::QuantileLevels::new(&test.levels)?;
+        metrics::probabilistic::crps_quantiles_per_step(&levels, &q, test_actual, h)?
+    };
+    Ok((
+        channel_scores(&radii, &tp, &tc, Some(&ts), test_actual, crps, h)?,
+        radii,
+    ))
+}
+
+/// A baseline's scores of one channel.
+fn baseline_channel(
+    cal_pred: &[f64],
+    cal_actual: &[f64],
+    pred: &[f64],
+    actual: &[f64],
+    h: usize,
+) -> Result<ChannelScores> {
+    let scores = metrics::probabilistic::abs_scores(cal_pred, cal_actual)?;
+    let radii = calibrate_rows(&scores, h)?;
+    let mut ms = vec![0.0f64; h];
+    for (i, s) in scores.iter().enumerate() {
+        ms[i % h] += s * s;
+    }
+    let n = (scores.len() / h) as f64;
+    let rms: Vec<f64> = ms.iter().map(|m| (m / n).sqrt().max(1e-6)).collect();
+    let sigma: Vec<f64> = (0..pred.len()).map(|i| rms[i % h]).collect();
+    let crps = metrics::probabilistic::crps_gaussian_per_step(pred, &sigma, actual, h)?;
+    channel_scores(&radii, pred, pred, None, actual, crps, h)
+}
+
+/// Runs the uncertainty stage (one progress unit per epoch of the population model).
+pub fn run(
+    plan: &Plan,
+    u: &crate::plan::UncertaintyPlan,
+    data: &StudyData,
+    calibration: &Calibration,
+    progress: &mut impl Progress,
+) -> Result<Uncertainty> {
+    let runs: Vec<Run> = data.bare_runs().cloned().collect();
+    let ld = LearningData::prepare(&runs, &learning_config(plan, u)?, plan.seed())?;
+    let empty = |what: &str| PipelineError::Empty {
+        stage: Stage::Uncertainty,
+        what: what.to_owned(),
+    };
+    if ld.test.is_empty() || ld.val.is_empty() {
+        return Err(empty("no test or calibration window in the participant split"));
+    }
+    let cfg = lstmed::LstmedConfigRaw {
+        epochs: u.epochs,
+        ..plan.lstm().raw().clone()
+    }
+    .check()?;
+    let mut observer = |s: &lstmed::EpochStats| {
+        progress.advance(Stage::Uncertainty, 1, &format!("train {:.5}", s.train_loss));
+        ControlFlow::Continue(())
+    };
+    let trained = lstmed::train(
+        &cfg,
+        &ld.scaler,
+        &ld.train,
+        &lstmed::TrainOptions::default(),
+        &mut observer,
+    )?;
+    let model = trained.model;
+    let h = cfg.horizon();
+    let ids = |idx: &[usize]| -> Vec<&str> { idx.iter().map(|&i| ld.runs[i].run_id()).collect() };
+    let train_ids = ids(&ld.split.train);
+    let edm = calibration
+        .speed_limit
+        .median_params(&train_ids, plan.base_params())?;
+    let cal = group(data, &ld, &ld.val, &ld.split.val, edm)?;
+    let test = group(data, &ld, &ld.test, &ld.split.test, edm)?;
+
+    let defaults = ProbConfigRaw::default();
+    let feats = lstmed::set_features(&model, &ld.train, defaults.max_windows, plan.seed())?;
+    let mut lstm = BTreeMap::new();
+    let mut default_model = None;
+    let mut figure = None;
+    for kind in HeadKind::ALL {
+        let pc = ProbConfigRaw {
+            kind,
+            seed: plan.seed(),
+            ..defaults.clone()
+        }
+        .check()?;
+        let mut head = ProbHead::fit(&pc, &feats)?;
+        let cal_d = lstm_dist(&model, &head, &ld.val, &cal.windows)?;
+        let test_d = lstm_dist(&model, &head, &ld.test, &test.windows)?;
+        let (v, rv) = lstm_channel(&cal_d, &test_d, &cal.actual[0], &test.actual[0], 0)?;
+        let (err, re) = lstm_channel(&cal_d, &test_d, &cal.actual[1], &test.actual[1], 1)?;
+        if kind == defaults.kind {
+            for (i, level) in LEVELS.iter().enumerate() {
+                head.radii.push(Radii {
+                    coverage: *level,
+                    v: rv[i].radii.iter().map(|&r| r as f32).collect(),
+                    err: re[i].radii.iter().map(|&r| r as f32).collect(),
+                });
+            }
+            figure = Some(band_series(&test, &test_d, &rv, h, cfg.sample_step_s())?);
+            default_model = Some(model.clone().with_prob_head(head)?);
+        }
+        lstm.insert(kind, ModelScores { v, err });
+    }
+    let mut baselines = BTreeMap::new();
+    for (&id, cp) in &cal.baselines {
+        let tp = test
+            .baselines
+            .get(&id)
+            .ok_or_else(|| empty("a baseline forecast the calibration runs only"))?;
+        let v = baseline_channel(&cp[0], &cal.actual[0], &tp[0], &test.actual[0], h)?;
+        let err = baseline_channel(&cp[1], &cal.actual[1], &tp[1], &test.actual[1], h)?;
+        baselines.insert(id, ModelScores { v, err });
+    }
+    let targets = uncertainty_targets(&lstm[&defaults.kind], baselines.get(&ModelId::EdmPopulation));
+    let results = UncertaintyResults {
+        split: ParticipantSplit {
+            test_runs: ids(&ld.split.test).into_iter().map(str::to_owned).collect(),
+            calibration_runs: ids(&ld.split.val).into_iter().map(str::to_owned).collect(),
+            train_runs: ld.split.train.len(),
+            calibration_windows: cal.windows.len(),
+            test_windows: test.windows.len(),
+            epochs: trained.log.len(),
+        },
+        default_head: defaults.kind,
+        lstm,
+        baselines,
+        targets,
+    };
+    Ok(Uncertainty {
+        results,
+        model: default_model.ok_or_else(|| empty("no default head"))?,
+        learning: ld,
+        figure,
+    })
+}
+
+/// The first test run's forecasts at the last step with their bands.
+fn band_series(
+    test: &Group,
+    d: &Dist,
+    radii: &[ConformalRadii],
+    h: usize,
+    dt: f64,
+) -> Result<BandSeries> {
+    let (id, n) = test.runs.first().cloned().unwrap_or_default();
+    let k = h - 1;
+    let mut s = BandSeries {
+        run_id: id,
+        lead_s: h as f64 * dt,
+        t: Vec::new(),
+        actual: Vec::new(),
+        center: Vec::new(),
+        band50: (Vec::new(), Vec::new()),
+        band90: (Vec::new(), Vec::new()),
+    };
+    for w in 0..n {
+        let i = (w * h + k) * N_OUTPUTS;
+        let (c, sc) = (d.center[i], d.scale[i]);
+        s.t.push((w + h) as f64 * dt);
+        s.actual.push(test.actual[0][w * h + k]);
+        s.center.push(c);
+        let (r50, r90) = (radii[0].radii[k] * sc, radii[1].radii[k] * sc);
+        s.band50.0.push(c - r50);
+        s.band50.1.push(c + r50);
+        s.band90.0.push(c - r90);
+        s.band90.1.push(c + r90);
+    }
+    Ok(s)
+}
+
+/// Coverage and CRPS targets of the default head.
+fn uncertainty_targets(lstm: &ModelScores, edm: Option<&ModelScores>) -> Vec<Target> {
+    let mut t = Vec::new();
+    for (name, ch) in [("speed", &lstm.v), ("tracking error", &lstm.err)] {
+        for (row, (lo, hi)) in ch.intervals.iter().take(2).zip(COVERAGE_TARGETS) {
+            let (min, max) = row
+                .coverage
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &c| {
+                    (a.min(c), b.max(c))
+                });
+            t.push(Target {
+                name: format!(
+                    "{name}: {:.0} % intervals cover {:.0}–{:.0} % at every step",
+                    100.0 * row.level,
+                    100.0 * lo,
+                    100.0 * hi
+                ),
+                value: format!("{:.1}–{:.1} %", 100.0 * min, 100.0 * max),
+                met: min >= lo && max <= hi,
+            });
+        }
+    }
+    if let Some(e) = edm {
+        for (name, l, b) in [
+            ("speed", &lstm.v, &e.v),
+            ("tracking error", &lstm.err, &e.err),
+        ] {
+            let ratio = l.crps_mean / b.crps_mean;
+            t.push(Target {
+                name: format!(
+                    "{name}: CRPS ≤ {CRPS_TARGET}× the population EDM's, horizon mean"
+                ),
+                value: format!("{ratio:.2}×"),
+                met: ratio <= CRPS_TARGET,
+            });
+        }
+    }
+    t
+}
+
+/// Runs the adaptation stage on the uncertainty stage's population model (one progress unit
+/// per test participant).
+pub fn adaptation(
+    data: &StudyData,
+    u: &Uncertainty,
+    progress: &mut impl Progress,
+) -> Result<AdaptationResults> {
+    let ld = &u.learning;
+    let set = &ld.test;
+    let model = &u.model;
+    // Test runs by driver, in data order.
+    let mut by_driver: BTreeMap<&str, Vec<(usize, usize)>> = BTreeMap::new();
+    for (k, &ri) in ld.split.test.iter().enumerate() {
+        by_driver
+            .entry(ld.runs[ri].driver_id())
+            .or_default()
+            .push((ri, k));
+    }
+    let mut rows = Vec::new();
+    for (driver, mut runs) in by_driver {
+        runs.sort_unstable();
+        let [(ra, ka), (re, ke), ..] = runs[..] else {
+            continue;
+        };
+        let of = |k: usize| -> Vec<usize> {
+            (0..set.len()).filter(|&w| set.origin[w].run == k).collect()
+        };
+        let first = set.select(&of(ka));
+        let mut best: Option<(f64, lstmed::Adapted)> = None;
+        for lr in ADAPT_LRS {
+            let cfg = lstmed::AdaptConfigRaw {
+                lr,
+                ..lstmed::AdaptConfigRaw::default()
+            }
+            .check()?;
+            let a = lstmed::adapt(model, &cfg, &first)?;
+            if best.as_ref().is_none_or(|(_, b)| a.adapted_loss < b.adapted_loss) {
+                best = Some((lr, a));
+            }
+        }
+        let Some((lr, adapted)) = best else {
+            continue;
+        };
+        let other = set.select(&of(ke));
+        let rmse = |m: &Lstmed| -> Result<f64> {
+            let known: &[f32] = if m.config().decoder_known() {
+                &other.known
+            } else {
+                &[]
+            };
+            let mut y = m.predict_scaled_batch_plain(&other.x, known, other.len())?;
+            m.scaler().unscale_outputs(&mut y);
+            let mut actual = other.y.clone();
+            m.scaler().unscale_outputs(&mut actual);
+            let p: Vec<f64> = y.iter().step_by(2).map(|&v| f64::from(v)).collect();
+            let a: Vec<f64> = actual.iter().step_by(2).map(|&v| f64::from(v)).collect();
+            Ok(metrics::rmse(&p, &a)?)
+        };
+        let eval_1hz = &ld.runs[re];
+        let sr = data
+            .run(eval_1hz.run_id())
+            .ok_or_else(|| PipelineError::Missing {
+                stage: Stage::Adaptation,
+                run_id: eval_1hz.run_id().to_owned(),
+                what: "recorded run",
+            })?;
+        let drive = |m: &Lstmed| -> Result<f64> {
+            let max = crate::eval::protocol3::MAX_DURATION_FACTOR * sr.run.duration_s();
+            let r = lstmed::rollout(
+                m,
+                &data.route,
+                &sr.advisory,
+                lstmed::SeedHistory::Recorded(eval_1hz),
+                eval_1hz.dt_s(),
+                max,
+            )?;
+            let d = Drive::align(&r, eval_1hz, sr.run.duration_s());
+            Ok(metrics::rmse(&d.v, &d.v_rec)?)
+        };
+        rows.push(AdaptationRow {
+            driver: driver.to_owned(),
+            adapt_run: ld.runs[ra].run_id().to_owned(),
+            eval_run: eval_1hz.run_id().to_owned(),
+            lr,
+            kept_population: adapted.kept_population,
+            population_rmse: rmse(model)?,
+            adapted_rmse: rmse(&adapted.model)?,
+            population_drive_rmse: drive(model)?,
+            adapted_drive_rmse: drive(&adapted.model)?,
+        });
+        progress.advance(Stage::Adaptation, 1, driver);
+    }
+    if rows.is_empty() {
+        return Err(PipelineError::Empty {
+            stage: Stage::Adaptation,
+            what: "no test participant with two runs".to_owned(),
+        });
+    }
+    let changes: Vec<f64> = rows
+        .iter()
+        .map(|r| r.adapted_rmse / r.population_rmse - 1.0)
+        .collect();
+    let mean_change = changes.iter().sum::<f64>() / changes.len() as f64;
+    let worst_change = changes.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let targets = vec![
+        Target {
+            name: format!(
+                "5-s speed RMSE on the other run ≥ {:.0} % lower, mean over participants",
+                100.0 * ADAPT_TARGET.0
+            ),
+            value: format!("{:+.1} %", 100.0 * mean_change),
+            met: mean_change <= -ADAPT_TARGET.0,
+        },
+        Target {
+            name: format!(
+                "no participant worse by more than {:.0} %",
+                100.0 * ADAPT_TARGET.1
+            ),
+            value: format!("worst {:+.1} %", 100.0 * worst_change),
+            met: worst_change <= ADAPT_TARGET.1,
+        },
+    ];
+    Ok(AdaptationResults {
+        participants: rows,
+        mean_change,
+        worst_change,
+        targets,
+    })
+}
+
+/// File stem of the band figure.
+pub const FIGURE: &str = "forecast_bands";
+/// What the band figure shows (the report's list of figures).
+pub const FIGURE_WHAT: &str =
+    "one held-out participant's run: 5-s speed forecasts with their 50 % and 90 % conformal bands";
+
+/// The band figure of the stage's first test run.
+pub fn figure(series: &BandSeries) -> Result<crate::figures::NamedFigure> {
+    let bands = [
+        metrics::figure::Band {
+            name: "90 % interval",
+            lo: &series.band90.0,
+            hi: &series.band90.1,
+        },
+        metrics::figure::Band {
+            name: "50 % interval",
+            lo: &series.band50.0,
+            hi: &series.band50.1,
+        },
+    ];
+    let figure = metrics::figure::band_figure(
+        &format!(
+            "Run {}: speed {:.0} s ahead with conformal intervals",
+            series.run_id, series.lead_s
+        ),
+        "time (s)",
+        "speed (m/s)",
+        &series.t,
+        &series.actual,
+        &series.center,
+        &bands,
+        metrics::FigureSize::DEFAULT,
+    )?;
+    Ok(crate::figures::NamedFigure {
+        name: FIGURE,
+        figure,
+    })
+}
+
+fn pct(v: f64) -> String {
+    format!("{:.1}", 100.0 * v)
+}
+
+fn num(v: f64) -> String {
+    metrics::fmt_num(v, 3)
+}
+
+fn table(header: &[String], rows: Vec<Vec<String>>) -> String {
+    let mut t = metrics::MarkdownTable::new(header.iter().map(String::as_str));
+    for row in rows {
+        // Rows are built here with the header's width.
+        let _ = t.push_row(row);
+    }
+    t.render()
+}
+
+fn targets_list(s: &mut String, targets: &[Target]) {
+    use std::fmt::Write as _;
+    for t in targets {
+        let _ = writeln!(
+            s,
+            "- {}: {} — {}",
+            t.name,
+            t.value,
+            if t.met { "met" } else { "**not met**" }
+        );
+    }
+    s.push('\n');
+}
+
+/// The report's section on probabilistic forecasts and adaptation.
+pub fn report_section(
+    s: &mut String,
+    u: Option<&UncertaintyResults>,
+    a: Option<&AdaptationResults>,
+) {
+    use std::fmt::Write as _;
+    let Some(u) = u else {
+        return;
+    };
+    let sp = &u.split;
+    let _ = writeln!(s, "## Probabilistic forecasts on held-out participants\n");
+    let _ = writeln!(
+        s,
+        "A population LSTM trained for {} epochs on {} runs of the training participants of a \
+         participant split; intervals calibrated (split conformal, per step) on {} windows of \
+         the calibration participants' runs ({}), scored on {} windows of the test \
+         participants' runs ({}). LSTM head: {}; the baselines' intervals come from their own \
+         residuals on the same calibration windows.\n",
+        sp.epochs,
+        sp.train_runs,
+        sp.calibration_windows,
+        sp.calibration_runs.join(", "),
+        sp.test_windows,
+        sp.test_runs.join(", "),
+        u.default_head.name()
+    );
+    let steps = u
+        .lstm
+        .values()
+        .next()
+        .map_or(0, |m| m.v.crps.len());
+    let mut models: Vec<(String, &ModelScores)> = u
+        .lstm
+        .iter()
+        .map(|(k, m)| (format!("LSTM ({})", k.name()), m))
+        .collect();
+    models.extend(u.baselines.iter().map(|(id, m)| (id.to_string(), m)));
+    let step_cols = |what: &str| -> Vec<String> {
+        let mut h = vec!["model".to_owned(), what.to_owned()];
+        h.extend((1..=steps).map(|k| format!("{k} s")));
+        h
+    };
+    let _ = writeln!(
+        s,
+        "Coverage per step, % (targets: 50 % intervals 47–53, 90 % intervals 88–92; the joint \
+         row is the share of windows covered at all {steps} steps, CF-RNN's guarantee):\n"
+    );
+    let mut rows = Vec::new();
+    for (name, m) in &models {
+        for (ch, c) in [("speed", &m.v), ("error", &m.err)] {
+            for row in &c.intervals {
+                let label = match row.mode {
+                    ConformalMode::Marginal => format!("{ch} {:.0} %", 100.0 * row.level),
+                    ConformalMode::Joint => format!(
+                        "{ch} {:.0} % joint (all steps {})",
+                        100.0 * row.level,
+                        pct(row.joint_coverage)
+                    ),
+                };
+                let mut r = vec![name.clone(), label];
+                r.extend(row.coverage.iter().map(|&c| pct(c)));
+                rows.push(r);
+            }
+        }
+    }
+    s.push_str(&table(&step_cols("interval"), rows));
+    let _ = writeln!(s, "\nMean interval width per step, m/s:\n");
+    let mut rows = Vec::new();
+    for (name, m) in &models {
+        for (ch, c) in [("speed", &m.v), ("error", &m.err)] {
+            for row in &c.intervals {
+                let label = match row.mode {
+                    ConformalMode::Marginal => format!("{ch} {:.0} %", 100.0 * row.level),
+                    ConformalMode::Joint => format!("{ch} {:.0} % joint", 100.0 * row.level),
+                };
+                let mut r = vec![name.clone(), label];
+                r.extend(row.width.iter().map(|&w| num(w)));
+                rows.push(r);
+            }
+        }
+    }
+    s.push_str(&table(&step_cols("interval"), rows));
+    let _ = writeln!(
+        s,
+        "\nCRPS per step, m/s (each model's distribution recalibrated on the calibration runs; \
+         lower is better):\n"
+    );
+    let mut h = step_cols("channel");
+    h.push("mean".to_owned());
+    let mut rows = Vec::new();
+    for (name, m) in &models {
+        for (ch, c) in [("speed", &m.v), ("error", &m.err)] {
+            let mut r = vec![name.clone(), ch.to_owned()];
+            r.extend(c.crps.iter().map(|&v| num(v)));
+            r.push(num(c.crps_mean));
+            rows.push(r);
+        }
+    }
+    s.push_str(&table(&h, rows));
+    let _ = writeln!(s, "\nTargets (default head):\n");
+    targets_list(s, &u.targets);
+    let Some(a) = a else {
+        return;
+    };
+    let _ = writeln!(s, "## Adaptation to one driver\n");
+    let _ = writeln!(
+        s,
+        "The population model fine-tuned on each test participant's first run (learning rate \
+         from {ADAPT_LRS:?} picked on the run's held-back end; the population model kept when \
+         none beats it there), scored on the participant's other run: 5-s speed RMSE \
+         (protocol 2) and the closed-loop drive's speed RMSE (protocol 3), m/s.\n"
+    );
+    let header: Vec<String> = [
+        "participant",
+        "adapted on",
+        "scored on",
+        "lr",
+        "5-s RMSE population",
+        "5-s RMSE adapted",
+        "change %",
+        "drive RMSE population",
+        "drive RMSE adapted",
+    ]
+    .iter()
+    .map(|h| (*h).to_owned())
+    .collect();
+    let rows = a
+        .participants
+        .iter()
+        .map(|r| {
+            vec![
+                r.driver.clone(),
+                r.adapt_run.clone(),
+                r.eval_run.clone(),
+                if r.kept_population {
+                    "kept population".to_owned()
+                } else {
+                    format!("{:e}", r.lr)
+                },
+                num(r.population_rmse),
+                num(r.adapted_rmse),
+                format!("{:+.1}", 100.0 * (r.adapted_rmse / r.population_rmse - 1.0)),
+                num(r.population_drive_rmse),
+                num(r.adapted_drive_rmse),
+            ]
+        })
+        .collect();
+    s.push_str(&table(&header, rows));
+    let _ = writeln!(s, "\nTargets:\n");
+    targets_list(s, &a.targets);
+}
