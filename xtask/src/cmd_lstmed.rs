@@ -25,6 +25,35 @@ pub enum LstmedCmd {
     Rollout(RolloutArgs),
     /// Train a grid of sizes and history lengths and report validation RMSE.
     Sweep(SweepArgs),
+    /// Fine-tune a model on one driver's run and save the adapted model (docs/lstmed.md,
+    /// "Adaptation to one driver").
+    Adapt(AdaptArgs),
+}
+
+/// Arguments of `lstmed adapt`.
+#[derive(Debug, Args)]
+pub struct AdaptArgs {
+    /// Model directory of the population model.
+    #[arg(long)]
+    model: PathBuf,
+    /// Trace file holding exactly one run of the driver.
+    #[arg(long)]
+    data: PathBuf,
+    /// Route file, when the trace leaves route channels out.
+    #[arg(long)]
+    route: Option<PathBuf>,
+    /// Model directory to write (replaced whole or not at all).
+    #[arg(long)]
+    out: PathBuf,
+    /// Fine-tuning epochs at most, 1–1000.
+    #[arg(long, default_value_t = lstmed::AdaptConfigRaw::default().epochs, value_parser = count::<1, 1000>)]
+    epochs: usize,
+    /// Constant learning rate, in (0, 0.1].
+    #[arg(long, default_value_t = lstmed::AdaptConfigRaw::default().lr, value_parser = crate::cmd_ranges::adapt_lr)]
+    lr: f64,
+    /// Share of the run's windows, at its end, held back for early stopping, in [0.05, 0.5].
+    #[arg(long, default_value_t = lstmed::AdaptConfigRaw::default().holdout, value_parser = crate::cmd_ranges::holdout)]
+    holdout: f64,
 }
 
 /// Data arguments shared by `train` and `sweep`.
@@ -66,6 +95,14 @@ pub struct TrainArgs {
     /// in [0, 1].
     #[arg(long, default_value_t = 0.0, value_parser = crate::cmd_ranges::unit_interval)]
     input_noise: f64,
+    /// Also fit a probabilistic head, `gaussian` or `quantile` (docs/lstmed.md), and calibrate
+    /// its 50 % and 90 % intervals on the validation runs (at least 9 windows).
+    #[arg(long, value_parser = parse_head)]
+    probabilistic: Option<lstmed::HeadKind>,
+}
+
+fn parse_head(s: &str) -> Result<lstmed::HeadKind, String> {
+    s.parse().map_err(|e: lstmed::LstmedError| e.to_string())
 }
 
 /// Arguments of `lstmed predict`.
@@ -196,7 +233,102 @@ pub fn run(cmd: LstmedCmd) -> anyhow::Result<()> {
             Ok(())
         }
         LstmedCmd::Sweep(a) => sweep(&a),
+        LstmedCmd::Adapt(a) => adapt(&a),
     }
+}
+
+fn adapt(a: &AdaptArgs) -> anyhow::Result<()> {
+    let cfg = lstmed::AdaptConfigRaw {
+        epochs: a.epochs,
+        lr: a.lr,
+        holdout: a.holdout,
+        ..lstmed::AdaptConfigRaw::default()
+    }
+    .check()?;
+    let model = Lstmed::load(&a.model)?;
+    let (_, runs) = load(&a.data, a.route.as_ref())?;
+    let [run] = &runs[..] else {
+        anyhow::bail!(
+            "{}: {} runs; adapt takes exactly one run of one driver",
+            a.data.display(),
+            runs.len()
+        );
+    };
+    let dt = model.config().sample_step_s();
+    let r = traces::derive::resample(run, dt, &traces::RunRules::default())
+        .with_context(|| format!("resampling {}", run.run_id()))?;
+    let mut set = traces::learn::WindowSet::build(&[&r], *model.spec())?;
+    model.scaler().scale_set(&mut set);
+    let adapted = lstmed::adapt(&model, &cfg, &set)
+        .with_context(|| format!("{}: run {}", a.data.display(), run.run_id()))?;
+    adapted.model.save(&a.out, &adapted.log)?;
+    println!(
+        "{}: {} (run {}, {} training and {} held-back windows); held-back loss population \
+         {:.5}, adapted {:.5}",
+        a.out.display(),
+        if adapted.kept_population {
+            "fine-tuning did not beat the population model, which is saved unchanged"
+        } else {
+            "adapted model saved"
+        },
+        run.run_id(),
+        adapted.windows.0,
+        adapted.windows.1,
+        adapted.population_loss,
+        adapted.adapted_loss
+    );
+    Ok(())
+}
+
+/// Fits the probabilistic head `kind` on the training windows and calibrates its 50 % and
+/// 90 % intervals per step on the validation windows.
+fn with_head(
+    model: Lstmed,
+    kind: lstmed::HeadKind,
+    learn: &LearningData,
+    seed: u64,
+) -> anyhow::Result<Lstmed> {
+    let pc = lstmed::ProbConfigRaw {
+        kind,
+        seed,
+        ..lstmed::ProbConfigRaw::default()
+    }
+    .check()?;
+    let train = lstmed::set_features(&model, &learn.train, pc.raw().max_windows, seed)?;
+    let mut head = lstmed::ProbHead::fit(&pc, &train)?;
+    let val = lstmed::set_features(&model, &learn.val, usize::MAX, seed)?;
+    if val.n == 0 {
+        anyhow::bail!("--probabilistic needs validation windows to calibrate on (--n-val ≥ 1)");
+    }
+    let d = head.dist(&model, &val)?;
+    let mut actual = val.y.iter().map(|&v| v as f32).collect::<Vec<_>>();
+    model.scaler().unscale_outputs(&mut actual);
+    let h = val.horizon;
+    let ch = |a: &[f64], o: usize| a.iter().skip(o).step_by(2).copied().collect::<Vec<f64>>();
+    let act: Vec<f64> = actual.iter().map(|&v| f64::from(v)).collect();
+    for level in [0.5, 0.9] {
+        let mut per = Vec::new();
+        for o in 0..2 {
+            let scores = metrics::probabilistic::scaled_scores(
+                &ch(&d.center, o),
+                &ch(&d.scale, o),
+                &ch(&act, o),
+            )?;
+            let r = metrics::ConformalRadii::calibrate(
+                &scores,
+                h,
+                1.0 - level,
+                metrics::ConformalMode::Marginal,
+            )?;
+            per.push(r.radii.iter().map(|&v| v as f32).collect::<Vec<f32>>());
+        }
+        head.radii.push(lstmed::Radii {
+            coverage: level,
+            v: per[0].clone(),
+            err: per[1].clone(),
+        });
+    }
+    Ok(model.with_prob_head(head)?)
 }
 
 fn train(a: &TrainArgs) -> anyhow::Result<()> {
@@ -219,6 +351,10 @@ fn train(a: &TrainArgs) -> anyhow::Result<()> {
             checkpoint_dir: Some(a.out.join("checkpoint")),
         },
     )?;
+    let mut trained = trained;
+    if let Some(kind) = a.probabilistic {
+        trained.model = with_head(trained.model, kind, &learn, a.data.seed)?;
+    }
     trained.save(&a.out)?;
     for e in &trained.log {
         println!(
@@ -307,12 +443,29 @@ fn predict(a: &PredictArgs) -> anyhow::Result<()> {
     )?;
     let (mut id, mut t, mut step, mut lead) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let (mut vp, mut va, mut ep, mut ea) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    // With a calibrated head: [speed, error] × [50 %, 90 %] × [lo, hi] columns.
+    let levels: Vec<f64> = model
+        .prob_head()
+        .map(|h| h.radii.iter().map(|r| r.coverage).collect())
+        .unwrap_or_default();
+    let mut bands: Vec<Vec<f64>> = vec![Vec::new(); 4 * levels.len()];
     for run in &runs {
         let r = traces::derive::resample(run, dt, &traces::RunRules::default())
             .with_context(|| format!("resampling {}", run.run_id()))?;
         let c = r.channels();
-        for f in lstmed::rolling_forecast(&model, &r)? {
+        let iv = if levels.is_empty() {
+            Vec::new()
+        } else {
+            lstmed::rolling_intervals(&model, &r)?
+        };
+        for (fi, f) in lstmed::rolling_forecast(&model, &r)?.iter().enumerate() {
             for (k, s) in f.steps.iter().enumerate() {
+                if let Some(w) = iv.get(fi) {
+                    for (j, lh) in w[k].iter().enumerate() {
+                        bands[2 * j].push(lh[0]);
+                        bands[2 * j + 1].push(lh[1]);
+                    }
+                }
                 let i = f.start + hist + k;
                 id.push(r.run_id().to_owned());
                 t.push(f.t_s);
@@ -327,19 +480,28 @@ fn predict(a: &PredictArgs) -> anyhow::Result<()> {
     }
     let rmse = metrics::rmse(&vp, &va)?;
     let n = vp.len();
-    dataset::write_table(
-        &a.out,
-        &[
-            ("run_id", TableColumn::Text(id)),
-            ("t_s", TableColumn::Float(t)),
-            ("step", TableColumn::Int(step)),
-            ("lead_s", TableColumn::Float(lead)),
-            ("v_pred_mps", TableColumn::Float(vp)),
-            ("v_mps", TableColumn::Float(va)),
-            ("err_pred_mps", TableColumn::Float(ep)),
-            ("err_mps", TableColumn::Float(ea)),
-        ],
-    )?;
+    let mut names = Vec::new();
+    for ch in ["v", "err"] {
+        for l in &levels {
+            for end in ["lo", "hi"] {
+                names.push(format!("{ch}_{end}{:.0}_mps", 100.0 * l));
+            }
+        }
+    }
+    let mut cols: Vec<(&str, TableColumn)> = vec![
+        ("run_id", TableColumn::Text(id)),
+        ("t_s", TableColumn::Float(t)),
+        ("step", TableColumn::Int(step)),
+        ("lead_s", TableColumn::Float(lead)),
+        ("v_pred_mps", TableColumn::Float(vp)),
+        ("v_mps", TableColumn::Float(va)),
+        ("err_pred_mps", TableColumn::Float(ep)),
+        ("err_mps", TableColumn::Float(ea)),
+    ];
+    for (name, b) in names.iter().zip(bands) {
+        cols.push((name.as_str(), TableColumn::Float(b)));
+    }
+    dataset::write_table(&a.out, &cols)?;
     println!(
         "{}: {n} forecast points, speed RMSE {rmse:.3} m/s",
         a.out.display()

@@ -91,6 +91,16 @@ pub fn unit_interval(s: &str) -> Result<f64, String> {
     real_in(s, 0.0, false, 1.0)
 }
 
+/// A fine-tuning rate of `lstmed adapt` in (0, 0.1].
+pub fn adapt_lr(s: &str) -> Result<f64, String> {
+    real_in(s, 0.0, true, 0.1)
+}
+
+/// The held-back share of `lstmed adapt` in [0.05, 0.5].
+pub fn holdout(s: &str) -> Result<f64, String> {
+    real_in(s, 0.05, false, 0.5)
+}
+
 /// Shortest simulation step of `edm advisory` / `edm simulate`, s.
 pub const MIN_DT_S: f64 = 1e-3;
 /// Longest simulation step, s (the EDM's own bound).

@@ -152,7 +152,8 @@ pub use forecast::{
 };
 pub use model::Lstmed;
 pub use prob::{
-    Dist, Features, HeadKind, ProbConfig, ProbConfigRaw, ProbHead, Radii, features, set_features,
+    Dist, Features, HeadKind, ProbConfig, ProbConfigRaw, ProbHead, Radii, StepIntervals, features,
+    rolling_intervals, set_features,
 };
 pub use sweep::{SweepObserver, SweepOptions, SweepResult, grid, sweep};
 pub use train::{

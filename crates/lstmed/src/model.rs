@@ -286,7 +286,7 @@ impl Lstmed {
     }
 
     /// Scales raw windows: `x` `[n, history, 6]` and `known` `[n, horizon, 2]` in SI units.
-    fn scale_inputs(&self, x: &[f32], known: &[f32]) -> (Vec<f32>, Vec<f32>) {
+    pub(crate) fn scale_inputs(&self, x: &[f32], known: &[f32]) -> (Vec<f32>, Vec<f32>) {
         let xs = x
             .chunks_exact(N_INPUTS)
             .flat_map(|r| (0..N_INPUTS).map(move |k| self.scaler.scale(k, f64::from(r[k])) as f32))

@@ -70,7 +70,8 @@ impl std::str::FromStr for HeadKind {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ProbConfigRaw {
-    /// Which head (default Gaussian, `docs/lstmed.md` has why).
+    /// Which head (default quantile: the lower CRPS and the closer coverage in the quick
+    /// reproduction, `docs/lstmed.md`, "Probabilistic forecasts").
     pub kind: HeadKind,
     /// Quantile levels of the quantile head, strictly increasing in (0, 1), 0.5 among them;
     /// ignored by the Gaussian head.
@@ -88,7 +89,7 @@ pub struct ProbConfigRaw {
 impl Default for ProbConfigRaw {
     fn default() -> Self {
         Self {
-            kind: HeadKind::Gaussian,
+            kind: HeadKind::Quantile,
             levels: vec![0.05, 0.1, 0.25, 0.5, 0.75, 0.9, 0.95],
             iterations: 150,
             lr: 0.02,
@@ -571,4 +572,65 @@ pub(crate) fn check_head(head: &ProbHead, n_d: usize, horizon: usize) -> Result<
         }
     }
     Ok(())
+}
+
+/// One forecast's calibrated intervals: per horizon step, `[lo, hi]` of speed then of tracking
+/// error for each of the head's radii in order (`Radii::coverage`), m/s.
+pub type StepIntervals = Vec<Vec<[f64; 2]>>;
+
+/// Calibrated intervals of the forecasts [`crate::rolling_forecast`] makes along `run` (same
+/// windows, same order): one [`StepIntervals`] per forecast. Refuses a model without a head or
+/// with an uncalibrated one.
+pub fn rolling_intervals(model: &Lstmed, run: &traces::Run) -> Result<Vec<StepIntervals>> {
+    let head = model
+        .prob_head()
+        .ok_or_else(|| LstmedError::Data("the model has no probabilistic head".into()))?;
+    if head.radii.is_empty() {
+        return Err(LstmedError::Data(
+            "the probabilistic head is not calibrated (no radii)".into(),
+        ));
+    }
+    let spec = model.spec();
+    let (h, p) = (spec.history, spec.horizon);
+    let f = spec.features(run);
+    if f.len() < h + p {
+        return Ok(Vec::new());
+    }
+    let n = f.len() - (h + p) + 1;
+    let mut x = Vec::with_capacity(n * h * traces::learn::N_INPUTS);
+    let mut known = Vec::with_capacity(n * p * traces::learn::N_KNOWN);
+    for s in 0..n {
+        x.extend(f[s..s + h].iter().flat_map(|r| r.iter().map(|&v| v as f32)));
+        known.extend(f[s + h..s + h + p].iter().flat_map(|r| {
+            traces::learn::KNOWN_FEATURES
+                .iter()
+                .map(|&k| r[k] as f32)
+        }));
+    }
+    let (xs, ks) = model.scale_inputs(&x, &known);
+    let ks: &[f32] = if model.config().decoder_known() {
+        &ks
+    } else {
+        &[]
+    };
+    let feats = features(model, &xs, ks, n)?;
+    let d = head.dist(model, &feats)?;
+    Ok((0..n)
+        .map(|w| {
+            (0..p)
+                .map(|k| {
+                    let mut out = Vec::with_capacity(2 * head.radii.len());
+                    for o in 0..N_OUTPUTS {
+                        let i = (w * p + k) * N_OUTPUTS + o;
+                        for r in &head.radii {
+                            let radius = f64::from(if o == 0 { r.v[k] } else { r.err[k] });
+                            let half = radius * d.scale[i];
+                            out.push([d.center[i] - half, d.center[i] + half]);
+                        }
+                    }
+                    out
+                })
+                .collect()
+        })
+        .collect())
 }

@@ -49,6 +49,7 @@
 //!     population: 10,
 //!     generations: 1,
 //!     epochs: 1,
+//!     uncertainty: None,
 //!     ..PlanRaw::quick()
 //! }
 //! .check()?;
@@ -93,7 +94,7 @@ pub use dataset::learning::SplitSpec;
 pub use error::{PipelineError, Result};
 pub use learning::Learning;
 pub use model_id::ModelId;
-pub use plan::{DataSource, Plan, PlanRaw};
+pub use plan::{DataSource, Plan, PlanRaw, UncertaintyPlan};
 pub use progress::{Progress, Recorder, Silent, Stage};
 pub use results::{DataSummary, Results, SCHEMA_VERSION, Timings};
 pub use training::Training;

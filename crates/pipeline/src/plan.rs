@@ -162,7 +162,7 @@ impl PlanRaw {
             uncertainty: Some(UncertaintyPlan {
                 test_participants: 3,
                 val_participants: 2,
-                epochs: 8,
+                epochs: 5,
             }),
         }
     }

@@ -18,6 +18,11 @@ fn tiny() -> PlanRaw {
         population: 10,
         generations: 1,
         epochs: 1,
+        uncertainty: Some(pipeline::UncertaintyPlan {
+            test_participants: 1,
+            val_participants: 1,
+            epochs: 1,
+        }),
         ..PlanRaw::quick()
     }
 }
@@ -119,7 +124,8 @@ fn stages_hand_forward_what_the_next_needs() {
     }
     // Closed loop: the LSTM and every EDM variant.
     assert_eq!(r.protocol3.pooled.len(), 1 + ModelId::EDM.len());
-    assert_eq!(o.figures.len(), pipeline::report::FIGURES.len());
+    // The report's fixed figures and the uncertainty stage's band figure.
+    assert_eq!(o.figures.len(), pipeline::report::FIGURES.len() + 1);
     for (f, (name, _)) in o.figures.iter().zip(pipeline::report::FIGURES) {
         assert_eq!(f.name, name);
         assert!(f.figure.png.starts_with(b"\x89PNG"), "{name}");
