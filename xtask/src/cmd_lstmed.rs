@@ -378,6 +378,14 @@ fn train(a: &TrainArgs) -> anyhow::Result<()> {
             }
         }
     }
+    if pred.is_empty() {
+        println!(
+            "{}: model saved; best epoch {:?}; no test run",
+            a.out.display(),
+            trained.best_epoch
+        );
+        return Ok(());
+    }
     println!(
         "{}: model saved; best epoch {:?}; test speed RMSE over 5-s forecasts {:.3} m/s on {} runs",
         a.out.display(),

@@ -126,7 +126,10 @@ pub fn scaled_mse(model: &Lstmed, set: &WindowSet) -> Result<f64> {
 pub fn split_run(set: &WindowSet, holdout: f64) -> Result<(WindowSet, WindowSet)> {
     let mut order: Vec<usize> = (0..set.len()).collect();
     order.sort_by_key(|&i| (set.origin[i].run, set.origin[i].start));
-    if order.windows(2).any(|w| set.origin[w[0]].run != set.origin[w[1]].run) {
+    if order
+        .windows(2)
+        .any(|w| set.origin[w[0]].run != set.origin[w[1]].run)
+    {
         return Err(LstmedError::Data(
             "adapt: the windows come from more than one run".into(),
         ));

@@ -165,11 +165,7 @@ pub(crate) fn write_dir(dir: &Path, files: &[(&str, &[u8])]) -> Result<()> {
 /// [`write_dir`], where the entries named in `owned` belong to the writer too: one of them in
 /// the old directory but not among `files` is dropped rather than carried over (a model saved
 /// without a probabilistic head over one with a head loses the old head's file).
-pub(crate) fn write_dir_owning(
-    dir: &Path,
-    files: &[(&str, &[u8])],
-    owned: &[&str],
-) -> Result<()> {
+pub(crate) fn write_dir_owning(dir: &Path, files: &[(&str, &[u8])], owned: &[&str]) -> Result<()> {
     let existing = match fs::metadata(dir) {
         Ok(m) if m.is_dir() => Some(m),
         Ok(_) => {

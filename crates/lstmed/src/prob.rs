@@ -460,12 +460,11 @@ impl ProbHead {
                                 *qg = mu + val(g) * range[o];
                             }
                             q.sort_by(f64::total_cmp);
-                            let at = |tau: f64| {
-                                interp(&self.levels, &q, tau)
-                            };
+                            let at = |tau: f64| interp(&self.levels, &q, tau);
                             d.center.push(at(0.5));
                             let iqr = at(0.75) - at(0.25);
-                            d.scale.push((iqr / IQR_UNIT).max(1e-6 * range[o].max(1e-12)));
+                            d.scale
+                                .push((iqr / IQR_UNIT).max(1e-6 * range[o].max(1e-12)));
                             d.quantiles.extend_from_slice(&q);
                         }
                     }
@@ -601,11 +600,11 @@ pub fn rolling_intervals(model: &Lstmed, run: &traces::Run) -> Result<Vec<StepIn
     let mut known = Vec::with_capacity(n * p * traces::learn::N_KNOWN);
     for s in 0..n {
         x.extend(f[s..s + h].iter().flat_map(|r| r.iter().map(|&v| v as f32)));
-        known.extend(f[s + h..s + h + p].iter().flat_map(|r| {
-            traces::learn::KNOWN_FEATURES
+        known.extend(
+            f[s + h..s + h + p]
                 .iter()
-                .map(|&k| r[k] as f32)
-        }));
+                .flat_map(|r| traces::learn::KNOWN_FEATURES.iter().map(|&k| r[k] as f32)),
+        );
     }
     let (xs, ks) = model.scale_inputs(&x, &known);
     let ks: &[f32] = if model.config().decoder_known() {

@@ -6,8 +6,8 @@ mod common;
 
 use common::{random_model, scaled_set, synthetic_run, synthetic_runs, tiny_raw};
 use lstmed::{
-    AdaptConfigRaw, Features, HeadKind, Lstmed, LstmedError, ProbConfigRaw, ProbHead, Radii,
-    adapt, features, set_features, split_run,
+    AdaptConfigRaw, Features, HeadKind, Lstmed, LstmedError, ProbConfigRaw, ProbHead, Radii, adapt,
+    features, set_features, split_run,
 };
 use rand::Rng;
 use rand_distr::{Distribution, Normal};
@@ -54,7 +54,13 @@ fn pinball_loss_by_hand() {
     // below 0.3 → 0.5·0.25. Level 0.9 with q_v = 0.2 + 0.5 = 0.7 above 0.5 → 0.1·0.2;
     // q_e = 0.3 = y → 0.
     let f = one(1.0, [0.2, 0.3], [0.5, 0.3]);
-    let h = head(HeadKind::Quantile, &[0.5], 1, 1, vec![0.0, 0.0, 0.125, -0.25]);
+    let h = head(
+        HeadKind::Quantile,
+        &[0.5],
+        1,
+        1,
+        vec![0.0, 0.0, 0.125, -0.25],
+    );
     assert!((h.loss(&f) - (0.0875 + 0.125) / 2.0).abs() < 1e-12);
     let h = head(
         HeadKind::Quantile,
@@ -269,7 +275,13 @@ fn bad_settings_are_refused() {
         }
         .check();
         assert!(
-            matches!(r, Err(LstmedError::Config { field: "prob.levels", .. })),
+            matches!(
+                r,
+                Err(LstmedError::Config {
+                    field: "prob.levels",
+                    ..
+                })
+            ),
             "{levels:?}"
         );
     }

@@ -157,9 +157,13 @@ fn run_on(
     })?;
     let uncertainty = match plan.uncertainty() {
         None => None,
-        Some(u) => Some(timed(progress, t, Stage::Uncertainty, u.epochs as u64, |p| {
-            uncertainty::run(plan, u, &data, &calibration, p)
-        })?),
+        Some(u) => Some(timed(
+            progress,
+            t,
+            Stage::Uncertainty,
+            u.epochs as u64,
+            |p| uncertainty::run(plan, u, &data, &calibration, p),
+        )?),
     };
     let adaptation = match &uncertainty {
         None => None,

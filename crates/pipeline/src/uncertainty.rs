@@ -201,7 +201,10 @@ pub struct BandSeries {
 }
 
 /// The participant split's learning configuration: the plan's with the split replaced.
-fn learning_config(plan: &Plan, u: &crate::plan::UncertaintyPlan) -> Result<dataset::learning::LearningConfig> {
+fn learning_config(
+    plan: &Plan,
+    u: &crate::plan::UncertaintyPlan,
+) -> Result<dataset::learning::LearningConfig> {
     let l = plan.learning();
     let (w, dt) = (l.windows(), l.dt_s());
     Ok(LearningConfigRaw {
@@ -451,7 +454,9 @@ pub fn run(
         what: what.to_owned(),
     };
     if ld.test.is_empty() || ld.val.is_empty() {
-        return Err(empty("no test or calibration window in the participant split"));
+        return Err(empty(
+            "no test or calibration window in the participant split",
+        ));
     }
     let cfg = lstmed::LstmedConfigRaw {
         epochs: u.epochs,
@@ -519,7 +524,10 @@ pub fn run(
         let err = baseline_channel(&cp[1], &cal.actual[1], &tp[1], &test.actual[1], h)?;
         baselines.insert(id, ModelScores { v, err });
     }
-    let targets = uncertainty_targets(&lstm[&defaults.kind], baselines.get(&ModelId::EdmPopulation));
+    let targets = uncertainty_targets(
+        &lstm[&defaults.kind],
+        baselines.get(&ModelId::EdmPopulation),
+    );
     let results = UncertaintyResults {
         split: ParticipantSplit {
             test_runs: ids(&ld.split.test).into_iter().map(str::to_owned).collect(),
@@ -606,9 +614,7 @@ fn uncertainty_targets(lstm: &ModelScores, edm: Option<&ModelScores>) -> Vec<Tar
         ] {
             let ratio = l.crps_mean / b.crps_mean;
             t.push(Target {
-                name: format!(
-                    "{name}: CRPS ≤ {CRPS_TARGET}× the population EDM's, horizon mean"
-                ),
+                name: format!("{name}: CRPS ≤ {CRPS_TARGET}× the population EDM's, horizon mean"),
                 value: format!("{ratio:.2}×"),
                 met: ratio <= CRPS_TARGET,
             });
@@ -653,7 +659,10 @@ pub fn adaptation(
             }
             .check()?;
             let a = lstmed::adapt(model, &cfg, &first)?;
-            if best.as_ref().is_none_or(|(_, b)| a.adapted_loss < b.adapted_loss) {
+            if best
+                .as_ref()
+                .is_none_or(|(_, b)| a.adapted_loss < b.adapted_loss)
+            {
                 best = Some((lr, a));
             }
         }
@@ -772,8 +781,7 @@ pub fn figure(series: &BandSeries) -> Result<crate::figures::NamedFigure> {
             "Run {}: speed {:.0} s ahead with conformal intervals",
             series.run_id, series.lead_s
         ),
-        "time (s)",
-        "speed (m/s)",
+        ["time (s)", "speed (m/s)"],
         &series.t,
         &series.actual,
         &series.center,
@@ -844,11 +852,7 @@ pub fn report_section(
         sp.test_runs.join(", "),
         u.default_head.name()
     );
-    let steps = u
-        .lstm
-        .values()
-        .next()
-        .map_or(0, |m| m.v.crps.len());
+    let steps = u.lstm.values().next().map_or(0, |m| m.v.crps.len());
     let mut models: Vec<(String, &ModelScores)> = u
         .lstm
         .iter()

@@ -40,7 +40,10 @@ impl Draw for BandFigure<'_> {
         let fc = Stroke::new(colour(0), 2, Dash::Long);
         let mut entries = vec![Entry::new("recorded", data), Entry::new("forecast", fc)];
         for (i, b) in self.bands.iter().enumerate() {
-            entries.push(Entry::new(b.name, Stroke::new(colour(1 + i), 8, Dash::Solid)));
+            entries.push(Entry::new(
+                b.name,
+                Stroke::new(colour(1 + i), 8, Dash::Solid),
+            ));
         }
         let w = area.dim_in_pixel().0;
         let legend_w = side_legend_width(area, &entries).min(w / 3);
@@ -62,7 +65,8 @@ impl Draw for BandFigure<'_> {
             .build_cartesian_2d(x, y)?;
         mesh(&mut c, self.x_desc, self.y_desc)?;
         for (i, b) in self.bands.iter().enumerate() {
-            let mut pts: Vec<(f64, f64)> = self.t.iter().copied().zip(b.hi.iter().copied()).collect();
+            let mut pts: Vec<(f64, f64)> =
+                self.t.iter().copied().zip(b.hi.iter().copied()).collect();
             pts.extend(self.t.iter().copied().zip(b.lo.iter().copied()).rev());
             c.draw_series(std::iter::once(Polygon::new(
                 pts,
@@ -76,12 +80,12 @@ impl Draw for BandFigure<'_> {
     }
 }
 
-/// A forecast `center(t)` with shaded `bands` and the outcome `actual(t)`, all at times `t`;
-/// every series non-empty, finite and as long as `t`, every band's `lo ≤ hi`.
+/// A forecast `center(t)` with shaded `bands` and the outcome `actual(t)`, all at times `t`,
+/// with axis descriptions `[x, y]`; every series non-empty, finite and as long as `t`, every
+/// band's `lo ≤ hi`.
 pub fn band_figure(
     title: &str,
-    x_desc: &str,
-    y_desc: &str,
+    [x_desc, y_desc]: [&str; 2],
     t: &[f64],
     actual: &[f64],
     center: &[f64],

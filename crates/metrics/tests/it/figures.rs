@@ -444,3 +444,49 @@ fn sizes_are_validated() {
     ));
     assert!(FigureSize::new(1200, 5000).is_err());
 }
+
+#[test]
+fn band_figure_renders_and_refuses_crossed_bands() {
+    use metrics::figure::{Band, band_figure};
+    let t: Vec<f64> = (0..60).map(f64::from).collect();
+    let actual: Vec<f64> = t.iter().map(|x| 10.0 + (x / 8.0).sin()).collect();
+    let center: Vec<f64> = t.iter().map(|x| 10.0 + (x / 9.0).sin()).collect();
+    let lo90: Vec<f64> = center.iter().map(|c| c - 1.5).collect();
+    let hi90: Vec<f64> = center.iter().map(|c| c + 1.5).collect();
+    let lo50: Vec<f64> = center.iter().map(|c| c - 0.5).collect();
+    let hi50: Vec<f64> = center.iter().map(|c| c + 0.5).collect();
+    let bands = [
+        Band {
+            name: "90 %",
+            lo: &lo90,
+            hi: &hi90,
+        },
+        Band {
+            name: "50 %",
+            lo: &lo50,
+            hi: &hi50,
+        },
+    ];
+    let size = FigureSize::DEFAULT;
+    let title = "Bands";
+    let f = band_figure(title, ["t", "v"], &t, &actual, &center, &bands, size).unwrap();
+    assert_figure(&f, title, size);
+    let again = band_figure(title, ["t", "v"], &t, &actual, &center, &bands, size).unwrap();
+    assert_eq!(f.png, again.png);
+    // Crossed ends, and a band shorter than the times.
+    let crossed = [Band {
+        name: "bad",
+        lo: &hi50,
+        hi: &lo50,
+    }];
+    assert!(matches!(
+        band_figure(title, ["t", "v"], &t, &actual, &center, &crossed, size),
+        Err(MetricsError::Invalid { field: "band", .. })
+    ));
+    let short = [Band {
+        name: "short",
+        lo: &lo50[..10],
+        hi: &hi50[..10],
+    }];
+    assert!(band_figure(title, ["t", "v"], &t, &actual, &center, &short, size).is_err());
+}

@@ -1,0 +1,124 @@
+//! `lstmed train --probabilistic`, `lstmed predict` with interval columns, and `lstmed adapt`'s
+//! refusals (not one run, too short a run), which leave no output behind.
+
+mod common;
+
+use common::{fixture, xtask};
+
+#[test]
+fn probabilistic_train_predict_and_adapt_refusals() {
+    let dir = tempfile::tempdir().unwrap();
+    let model = dir.path().join("m");
+    let out = xtask()
+        .args(["lstmed", "train", "--data"])
+        .arg(fixture("traces-small.csv"))
+        .args(["--n-test", "0", "--n-val", "1", "--epochs", "1"])
+        .args(["--probabilistic", "quantile", "--out"])
+        .arg(&model)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let m = lstmed::Lstmed::load(&model).unwrap();
+    let head = m.prob_head().expect("a head");
+    assert_eq!(head.kind, lstmed::HeadKind::Quantile);
+    let coverages: Vec<f64> = head.radii.iter().map(|r| r.coverage).collect();
+    assert_eq!(coverages, [0.5, 0.9]);
+
+    // Predict: eight interval columns, each forecast inside its 90 % interval's centre order.
+    let table = dir.path().join("p.csv");
+    let out = xtask()
+        .args(["lstmed", "predict", "--model"])
+        .arg(&model)
+        .arg("--data")
+        .arg(fixture("traces-small.csv"))
+        .arg("--out")
+        .arg(&table)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&table).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    for c in [
+        "v_lo50_mps",
+        "v_hi50_mps",
+        "v_lo90_mps",
+        "v_hi90_mps",
+        "err_lo50_mps",
+        "err_hi90_mps",
+    ] {
+        assert!(header.contains(&c), "{c} in {header:?}");
+    }
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    for line in text.lines().skip(1) {
+        let f: Vec<f64> = line
+            .split(',')
+            .skip(1)
+            .map(|v| v.parse().unwrap_or(f64::NAN))
+            .collect();
+        let g = |name: &str| f[col(name) - 1];
+        assert!(g("v_lo90_mps") <= g("v_lo50_mps") && g("v_lo50_mps") <= g("v_hi50_mps"));
+        assert!(g("v_hi50_mps") <= g("v_hi90_mps"));
+    }
+
+    // Adapt: two runs in the file are refused, naming it; nothing is written.
+    let adapted = dir.path().join("a");
+    let out = xtask()
+        .args(["lstmed", "adapt", "--model"])
+        .arg(&model)
+        .arg("--data")
+        .arg(fixture("traces-small.csv"))
+        .arg("--out")
+        .arg(&adapted)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("traces-small.csv") && err.contains("2 runs"),
+        "{err}"
+    );
+    assert!(!adapted.exists());
+
+    // One run of 61 s: 27 windows, none ending before the held-back end; refused, nothing
+    // written, the population model untouched.
+    let runs = dataset::read_runs(fixture("traces-small.csv"), &Default::default()).unwrap();
+    let one = dir.path().join("one.csv");
+    dataset::write_runs(&one, &runs[..1]).unwrap();
+    let before = std::fs::read(model.join(lstmed::io::PROB_FILE)).unwrap();
+    let out = xtask()
+        .args(["lstmed", "adapt", "--model"])
+        .arg(&model)
+        .arg("--data")
+        .arg(&one)
+        .arg("--out")
+        .arg(&adapted)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("ends before the held-back part"), "{err}");
+    assert!(!adapted.exists());
+    assert_eq!(
+        std::fs::read(model.join(lstmed::io::PROB_FILE)).unwrap(),
+        before
+    );
+
+    // Out-of-range flags are refused before any file is read.
+    let out = xtask()
+        .args([
+            "lstmed", "adapt", "--model", "x", "--data", "y", "--out", "z",
+        ])
+        .args(["--lr", "0.5"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("(0, 0.1]"));
+}
