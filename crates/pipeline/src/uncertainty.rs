@@ -509,7 +509,14 @@ pub fn run(
                     err: re[i].radii.iter().map(|&r| r as f32).collect(),
                 });
             }
-            figure = Some(band_series(&test, &test_d, &rv, h, cfg.sample_step_s())?);
+            // Times of the predicted samples of the first test run's forecasts.
+            let first = &ld.runs[ld.split.test[0]];
+            let n0 = test.runs.first().map_or(0, |r| r.1);
+            let t: Vec<f64> = test.windows[..n0]
+                .iter()
+                .map(|&w| first.channels().t_s[ld.test.origin[w].start + cfg.history() + h - 1])
+                .collect();
+            figure = Some(band_series(&test, &test_d, &rv, h, cfg.sample_step_s(), t)?);
             default_model = Some(model.clone().with_prob_head(head)?);
         }
         lstm.insert(kind, ModelScores { v, err });
@@ -557,13 +564,14 @@ fn band_series(
     radii: &[ConformalRadii],
     h: usize,
     dt: f64,
+    t: Vec<f64>,
 ) -> Result<BandSeries> {
     let (id, n) = test.runs.first().cloned().unwrap_or_default();
     let k = h - 1;
     let mut s = BandSeries {
         run_id: id,
         lead_s: h as f64 * dt,
-        t: Vec::new(),
+        t,
         actual: Vec::new(),
         center: Vec::new(),
         band50: (Vec::new(), Vec::new()),
@@ -572,7 +580,6 @@ fn band_series(
     for w in 0..n {
         let i = (w * h + k) * N_OUTPUTS;
         let (c, sc) = (d.center[i], d.scale[i]);
-        s.t.push((w + h) as f64 * dt);
         s.actual.push(test.actual[0][w * h + k]);
         s.center.push(c);
         let (r50, r90) = (radii[0].radii[k] * sc, radii[1].radii[k] * sc);
