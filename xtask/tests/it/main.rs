@@ -7,4 +7,5 @@ mod common;
 mod cli;
 mod cli_ranges;
 mod energy_cli;
+mod lstmed_prob;
 mod tidy;

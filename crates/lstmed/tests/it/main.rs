@@ -12,4 +12,5 @@ mod forecast;
 mod model;
 mod model_file;
 mod ops_grad;
+mod prob;
 mod train;

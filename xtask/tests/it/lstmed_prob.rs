@@ -1,7 +1,7 @@
 //! `lstmed train --probabilistic`, `lstmed predict` with interval columns, and `lstmed adapt`'s
 //! refusals (not one run, too short a run), which leave no output behind.
 
-mod common;
+use crate::common;
 
 use common::{fixture, xtask};
 

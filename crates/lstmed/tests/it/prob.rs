@@ -2,7 +2,7 @@
 //! on synthetic residuals of known spread, files) and the adaptation to one driver (split,
 //! guard, bad input).
 
-mod common;
+use crate::common;
 
 use common::{random_model, scaled_set, synthetic_run, synthetic_runs, tiny_raw};
 use lstmed::{
