@@ -9,10 +9,23 @@ use common::{fixture, xtask};
 fn probabilistic_train_predict_and_adapt_refusals() {
     let dir = tempfile::tempdir().unwrap();
     let model = dir.path().join("m");
+    // Three runs (the fixture's two and a copy of the first under another id): one each for
+    // training, validation (the calibration) and test.
+    let mut runs = dataset::read_runs(fixture("traces-small.csv"), &Default::default()).unwrap();
+    let copy = traces::Run::new(
+        "demo-r3",
+        "demo",
+        runs[0].channels().clone(),
+        &traces::RunRules::DEFAULT.without_min_duration(),
+    )
+    .unwrap();
+    runs.push(copy);
+    let three = dir.path().join("three.csv");
+    dataset::write_runs(&three, &runs).unwrap();
     let out = xtask()
         .args(["lstmed", "train", "--data"])
-        .arg(fixture("traces-small.csv"))
-        .args(["--n-test", "0", "--n-val", "1", "--epochs", "1"])
+        .arg(&three)
+        .args(["--n-test", "1", "--n-val", "1", "--epochs", "1"])
         .args(["--probabilistic", "quantile", "--out"])
         .arg(&model)
         .output()
@@ -34,7 +47,7 @@ fn probabilistic_train_predict_and_adapt_refusals() {
         .args(["lstmed", "predict", "--model"])
         .arg(&model)
         .arg("--data")
-        .arg(fixture("traces-small.csv"))
+        .arg(&three)
         .arg("--out")
         .arg(&table)
         .output()
@@ -89,7 +102,6 @@ fn probabilistic_train_predict_and_adapt_refusals() {
 
     // One run of 61 s: 27 windows, none ending before the held-back end; refused, nothing
     // written, the population model untouched.
-    let runs = dataset::read_runs(fixture("traces-small.csv"), &Default::default()).unwrap();
     let one = dir.path().join("one.csv");
     dataset::write_runs(&one, &runs[..1]).unwrap();
     let before = std::fs::read(model.join(lstmed::io::PROB_FILE)).unwrap();
