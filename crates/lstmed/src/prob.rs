@@ -149,7 +149,7 @@ fn check_levels(levels: &[f64]) -> Result<()> {
     if levels.windows(2).any(|w| w[0] >= w[1]) {
         return Err(bad(format!("{levels:?} not strictly increasing")));
     }
-    if !levels.iter().any(|&l| l == 0.5) {
+    if !levels.contains(&0.5) {
         return Err(bad(format!("{levels:?} lacks 0.5")));
     }
     Ok(())

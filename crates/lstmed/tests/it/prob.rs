@@ -317,7 +317,7 @@ fn bad_settings_are_refused() {
 
 #[test]
 fn the_run_split_shares_no_sample_and_refuses_two_runs() {
-    let runs = vec![synthetic_run(0, 80, 0.3, 0.0, 1)];
+    let runs = [synthetic_run(0, 80, 0.3, 0.0, 1)];
     let (set, _) = scaled_set(&runs);
     // 80 samples, span 13: 68 windows; cut at round(0.75·68) = 51.
     assert_eq!(set.len(), 68);
@@ -346,7 +346,7 @@ fn adaptation_never_does_worse_on_the_held_back_part() {
         &mut |_: &lstmed::EpochStats| std::ops::ControlFlow::Continue(()),
     )
     .unwrap();
-    let driver = vec![synthetic_run(9, 120, 0.8, 1.5, 7)];
+    let driver = [synthetic_run(9, 120, 0.8, 1.5, 7)];
     let refs: Vec<&traces::Run> = driver.iter().collect();
     let mut one = traces::learn::WindowSet::build(&refs, common::spec()).unwrap();
     trained.model.scaler().scale_set(&mut one);
