@@ -7,5 +7,6 @@ mod common;
 mod cli;
 mod cli_ranges;
 mod energy_cli;
+mod lstmed_prob;
 mod shard_cli;
 mod tidy;
