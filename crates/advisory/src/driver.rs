@@ -5,12 +5,13 @@ use traces::{Advisory, Route, Run};
 /// A driver model as advisory design sees it: given a route and the advisory shown, the drive
 /// it predicts.
 ///
-/// This is the interface the EDM (`edm`, closed loop from rest) and the learned model
-/// (`lstmed`'s rollout) are to implement, so that an optimiser can design an advisory for how
-/// people actually follow one rather than for perfect following ([`crate::eco`]). This crate
-/// implements it for neither: it depends on `traces` and `energy` only, and the pipeline will
-/// provide the implementations. An implementation should be deterministic (the same route and
-/// advisory give the same run) and start at rest at `x = 0`, as the plans here do.
+/// The interface through which [`crate::human_aware`] designs an advisory for how people
+/// actually follow one rather than for perfect following ([`crate::eco`]). This crate depends
+/// on `traces` and `energy` only and implements it for [`crate::PerfectFollower`]; the
+/// pipeline implements it for the calibrated EDM, the learned model (closed loop from rest)
+/// and the virtual study's stochastic driver (`pipeline::advise`). An implementation must be
+/// deterministic (the same route and advisory give the same run; a stochastic model carries
+/// its seed) and start at rest at `x = 0`, as the plans here do.
 pub trait DriverModel {
     /// What can go wrong driving (the model crate's own error type).
     type Error: std::error::Error;

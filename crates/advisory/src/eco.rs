@@ -226,6 +226,7 @@ impl<'a> Dp<'a> {
             self.p.label_gap_s(),
         );
         let standby = self.veh.standby_w;
+        let margin = self.p.green_margin_s();
         self.cur.count.fill(0);
         self.cur.count[0] = 1;
         self.cur.cost[0] = 0.0;
@@ -282,7 +283,7 @@ impl<'a> Dp<'a> {
                             e1 += standby * dwell;
                         } else if let Some(sig) = &signal {
                             if j1 > 0 {
-                                if sig.phase_at(t1) != Phase::Green {
+                                if !green_with_margin(sig, t1, margin) {
                                     continue;
                                 }
                             } else {
@@ -347,6 +348,26 @@ impl<'a> Dp<'a> {
     fn plan(&self, s: Solution, lambda: f64) -> Result<Plan, AdvisoryError> {
         evaluate(self.route, &self.st, &self.veh, &self.p, s.v, Some(lambda))
     }
+}
+
+/// Step at which a margin window is sampled, s (no light has a phase this short).
+const MARGIN_STEP_S: f64 = 0.5;
+
+/// Whether `sig` is green at `t` and throughout `[t − margin, t + margin]` (sampled every
+/// [`MARGIN_STEP_S`] and at both ends).
+#[inline]
+fn green_with_margin(sig: &traces::Signal, t: f64, margin: f64) -> bool {
+    if sig.phase_at(t) != Phase::Green {
+        return false;
+    }
+    if margin <= 0.0 {
+        return true;
+    }
+    let steps = (2.0 * margin / MARGIN_STEP_S).ceil() as usize;
+    (0..=steps).all(|i| {
+        let s = (t - margin + i as f64 * (2.0 * margin / steps as f64)).max(0.0);
+        sig.phase_at(s) == Phase::Green
+    })
 }
 
 /// Offers a label to state `j1` of the next layer: it replaces a label within `gap` seconds

@@ -52,6 +52,28 @@ pub enum AdvisoryError {
         /// Largest product allowed.
         max: usize,
     },
+    /// The human-aware design or a prediction was given no driver model.
+    #[error("no driver models: the human-aware design needs at least one")]
+    NoDrivers,
+    /// A driver model failed to drive an advisory.
+    #[error("driver model {index} failed: {message}")]
+    Driver {
+        /// Index of the model in the slice given.
+        index: usize,
+        /// Its error, as text (the model crate's own type).
+        message: String,
+    },
+    /// No point of the design grid meets the budget with every drive finished and no red
+    /// crossing.
+    #[error(
+        "no human-aware design meets the travel-time budget {budget_s} s without a red crossing: the fastest predicted time was {fastest_s} s"
+    )]
+    NoDesign {
+        /// The budget asked for, s.
+        budget_s: f64,
+        /// Fastest predicted time statistic met in the search, s.
+        fastest_s: f64,
+    },
     /// An advisory, route or run refused by `traces`.
     #[error(transparent)]
     Trace(#[from] TraceError),

@@ -8,8 +8,13 @@
 //!   green windows as constraints; cost the vehicle's road-load store energy plus a price λ on
 //!   time, λ found by bisection so that the plan meets a travel-time budget. [`eco_at_price`]
 //!   solves for a given λ.
-//! - [`DriverModel`]: the interface the EDM and the learned model will implement, for design
-//!   around how people actually follow an advisory.
+//! - [`DriverModel`]: the interface a driver model offers (the pipeline implements it for the
+//!   calibrated EDM, the learned model and the virtual study's stochastic driver);
+//!   [`PerfectFollower`] implements it here by driving an advisory exactly.
+//! - [`human_aware`]: the human-aware design, generic over [`DriverModel`]: the eco DP's time
+//!   price, comfort bounds and green-window margin chosen so that the drives a set of driver
+//!   models predict are cheapest (mean or a quantile) within a travel-time budget and without
+//!   a red crossing ([`human`]).
 //!
 //! Both makers return a [`Plan`]: a position-basis [`traces::Advisory`] with a knot at every
 //! stage, and what perfect following predicts (time, store energy, the lights' crossings).
@@ -57,14 +62,18 @@
 mod driver;
 mod eco;
 mod error;
+pub mod human;
 mod limit;
 mod params;
+mod perfect;
 mod plan;
 mod stages;
 
 pub use driver::DriverModel;
 pub use eco::{MAX_GRID_LABELS, eco, eco_at_price};
 pub use error::AdvisoryError;
+pub use human::{Design, DesignRaw, HumanAware, Prediction, human_aware, predict};
 pub use limit::limit;
 pub use params::{AdvisoryParams, AdvisoryParamsRaw, MAX_LABELS};
+pub use perfect::{LIGHT_WINDOW_M, PerfectFollower, follow};
 pub use plan::{Crossing, Plan};

@@ -30,6 +30,10 @@ pub struct AdvisoryParamsRaw {
     pub labels: usize,
     /// Arrival times closer than this share one label slot (the cheaper one stays), s.
     pub label_gap_s: f64,
+    /// Margin on a light's green window, s: the eco DP crosses a line moving only when the
+    /// light is green from this long before the planned arrival to this long after it (room
+    /// for a driver who is early or late; 0: green at the instant of arrival).
+    pub green_margin_s: f64,
 }
 
 impl Default for AdvisoryParamsRaw {
@@ -44,6 +48,7 @@ impl Default for AdvisoryParamsRaw {
             horizon_s: 7200.0,
             labels: 4,
             label_gap_s: 2.0,
+            green_margin_s: 0.0,
         }
     }
 }
@@ -68,6 +73,7 @@ impl AdvisoryParamsRaw {
             ("decel_mps2", self.decel_mps2, 0.05, 10.0),
             ("horizon_s", self.horizon_s, 1.0, 1e6),
             ("label_gap_s", self.label_gap_s, 0.0, 1e4),
+            ("green_margin_s", self.green_margin_s, 0.0, 30.0),
         ] {
             if !(v.is_finite() && v >= lo && v <= hi) {
                 return bad(field, v, range_reason(field));
@@ -108,6 +114,7 @@ fn range_reason(field: &str) -> &'static str {
         "accel_mps2" => "must be finite, in [0.05, 10] m/s²",
         "decel_mps2" => "must be finite, in [0.05, 10] m/s² (a magnitude)",
         "horizon_s" => "must be finite, in [1, 1e6] s",
+        "green_margin_s" => "must be finite, in [0, 30] s",
         _ => "must be finite, in [0, 1e4] s",
     }
 }
@@ -168,5 +175,9 @@ impl AdvisoryParams {
     /// Arrival-time gap between labels of one state, s.
     pub fn label_gap_s(&self) -> f64 {
         self.raw.label_gap_s
+    }
+    /// Margin on a light's green window, s.
+    pub fn green_margin_s(&self) -> f64 {
+        self.raw.green_margin_s
     }
 }

@@ -1,0 +1,429 @@
+//! The human-aware design: the eco DP's time price and shape terms chosen so that the drive
+//! *driver models* predict for the advisory is cheapest, rather than its perfect following.
+//!
+//! The advisory is an eco profile ([`crate::eco_at_price`]) with three design variables: the
+//! comfort acceleration and deceleration it plans with (a lagging driver overshoots a steep
+//! profile and burns energy catching up) and the margin on the lights' green windows (a driver
+//! who is late by a few seconds should still meet green), plus the time price λ. For every
+//! shape on the grid of [`DesignRaw`] the search finds, by bracketing and bisection, the
+//! smallest λ whose predicted human travel time meets the budget; each λ tried is scored by
+//! driving every model (in parallel over the current rayon pool) and scoring the drives with
+//! the vehicle's road-load energy and [`traces::sanity`]. A design is admissible when every
+//! model finishes, no model crosses a line on red, and the time statistic is within the budget;
+//! the admissible design with the lowest energy statistic wins (ties to the first). The
+//! statistic is the mean over the models or, for a robust advisory, a chosen quantile.
+//!
+//! Deterministic when the models are: the grid is walked in a fixed order and the drives are
+//! collected in the order of the models, whatever the thread count.
+
+use energy::RoadLoad;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use traces::sanity::{DriveRules, drive_violations};
+use traces::{Advisory, Route, Run};
+
+use crate::{AdvisoryError, AdvisoryParams, AdvisoryParamsRaw, DriverModel, Plan, eco_at_price};
+
+/// Most values per design variable.
+pub const MAX_CANDIDATES: usize = 16;
+/// Most bisection steps on λ per shape.
+pub const MAX_BISECTION: usize = 30;
+/// First time price tried when λ = 0 is too slow for the drivers, J/s.
+const LAMBDA_START: f64 = 500.0;
+/// Highest time price tried, J/s.
+const LAMBDA_MAX: f64 = 1e6;
+
+/// The design's search space and statistic, as written. Unchecked; `Default` gives the
+/// documented defaults (`docs/advisory.md`, "Human-aware design").
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DesignRaw {
+    /// Comfort accelerations the profile may plan with, m/s².
+    pub accel_mps2: Vec<f64>,
+    /// Comfort decelerations the profile may plan with, m/s² (magnitudes).
+    pub decel_mps2: Vec<f64>,
+    /// Margins on the lights' green windows, s.
+    pub green_margin_s: Vec<f64>,
+    /// The statistic over the driver models of energy and of travel time: `None` the mean,
+    /// `Some(q)` the `q`-quantile (e.g. 0.8: a design for the costlier drivers).
+    pub quantile: Option<f64>,
+    /// Bisection steps on λ per shape, after the bracket is found.
+    pub bisection_steps: usize,
+}
+
+impl Default for DesignRaw {
+    fn default() -> Self {
+        Self {
+            accel_mps2: vec![0.5, 0.8, 1.2],
+            decel_mps2: vec![0.8, 1.5],
+            green_margin_s: vec![0.0, 4.0],
+            quantile: None,
+            bisection_steps: 6,
+        }
+    }
+}
+
+impl DesignRaw {
+    /// Checks every field; the error names the first bad one.
+    pub fn check(&self) -> Result<Design, AdvisoryError> {
+        let bad = |field, value, reason| {
+            Err(AdvisoryError::Param {
+                field,
+                value,
+                reason,
+            })
+        };
+        for (field, list, lo, hi) in [
+            ("design.accel_mps2", &self.accel_mps2, 0.05, 10.0),
+            ("design.decel_mps2", &self.decel_mps2, 0.05, 10.0),
+            ("design.green_margin_s", &self.green_margin_s, 0.0, 30.0),
+        ] {
+            if list.is_empty() || list.len() > MAX_CANDIDATES {
+                return bad(
+                    field,
+                    list.len() as f64,
+                    "must list between 1 and 16 values",
+                );
+            }
+            for &v in list {
+                if !(v.is_finite() && v >= lo && v <= hi) {
+                    return bad(field, v, "a value outside the parameter's range");
+                }
+            }
+        }
+        if let Some(q) = self.quantile
+            && !(q.is_finite() && (0.0..=1.0).contains(&q))
+        {
+            return bad("design.quantile", q, "must lie in [0, 1]");
+        }
+        if self.bisection_steps > MAX_BISECTION {
+            return bad(
+                "design.bisection_steps",
+                self.bisection_steps as f64,
+                "must be at most 30",
+            );
+        }
+        Ok(Design { raw: self.clone() })
+    }
+}
+
+/// A checked [`DesignRaw`]: the only form [`human_aware`] accepts.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Design {
+    raw: DesignRaw,
+}
+
+impl Default for Design {
+    fn default() -> Self {
+        Self {
+            raw: DesignRaw::default(),
+        }
+    }
+}
+
+impl Design {
+    /// The fields as given.
+    pub fn raw(&self) -> &DesignRaw {
+        &self.raw
+    }
+
+    /// The statistic of `values` (the mean, or the design's quantile, linear between ranks).
+    pub fn statistic(&self, values: &[f64]) -> f64 {
+        statistic(values, self.raw.quantile)
+    }
+}
+
+/// The mean of `values`, or their `q`-quantile (linear between order statistics); 0 if empty.
+pub fn statistic(values: &[f64], quantile: Option<f64>) -> f64 {
+    if values.is_empty() {
+        return 0.0;
+    }
+    match quantile {
+        None => values.iter().sum::<f64>() / values.len() as f64,
+        Some(q) => {
+            let mut v = values.to_vec();
+            v.sort_by(f64::total_cmp);
+            let pos = q * (v.len() - 1) as f64;
+            let (i, w) = (pos.floor() as usize, pos - pos.floor());
+            let j = (i + 1).min(v.len() - 1);
+            v[i] + (v[j] - v[i]) * w
+        }
+    }
+}
+
+/// What one drive of an advisory cost and how it went.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct DriveScore {
+    /// Store energy of the whole drive, J.
+    pub energy_j: f64,
+    /// Time the drive reaches the end of the route (interpolated within the step), s; the
+    /// drive's last time if it does not.
+    pub time_s: f64,
+    /// Distance driven, m.
+    pub distance_m: f64,
+    /// Stop lines of lights crossed on red ([`traces::sanity`]).
+    pub red_crossings: usize,
+    /// Stops (coming to rest from moving) anywhere.
+    pub stops: usize,
+    /// Stops before a light's line ([`traces::sanity`]).
+    pub light_stops: usize,
+    /// Root mean square of the tracking error `v − v_ref` over the drive, m/s.
+    pub err_rms_mps: f64,
+    /// Whether the drive reached the end of the route.
+    pub finished: bool,
+}
+
+/// Speed at or below which a drive counts as at rest (as `traces::sanity`), m/s.
+const REST_MPS: f64 = 0.1;
+
+/// Scores one drive on `route` for `vehicle`.
+pub fn score(run: &Run, route: &Route, vehicle: &RoadLoad) -> DriveScore {
+    let c = run.channels();
+    let n = run.len();
+    let length = route.length_m();
+    let end = c.x_m.iter().position(|&x| x >= length);
+    let time_s = match end {
+        Some(0) | None => c.t_s[n - 1] - c.t_s[0],
+        Some(i) => {
+            let (x0, x1) = (c.x_m[i - 1], c.x_m[i]);
+            let w = if x1 > x0 {
+                (length - x0) / (x1 - x0)
+            } else {
+                1.0
+            };
+            c.t_s[i - 1] + w * (c.t_s[i] - c.t_s[i - 1]) - c.t_s[0]
+        }
+    };
+    let mut stops = 0;
+    for k in 1..n {
+        if c.v_mps[k] <= REST_MPS && c.v_mps[k - 1] > REST_MPS {
+            stops += 1;
+        }
+    }
+    let v = drive_violations(run, route, &DriveRules::default());
+    let err_rms_mps = (c.err_mps.iter().map(|e| e * e).sum::<f64>() / n as f64).sqrt();
+    DriveScore {
+        energy_j: vehicle.store_energy_j(run.dt_s(), &c.v_mps),
+        time_s,
+        distance_m: c.x_m[n - 1] - c.x_m[0],
+        red_crossings: v.red_crossings,
+        stops,
+        light_stops: v.light_stops,
+        err_rms_mps,
+        finished: end.is_some(),
+    }
+}
+
+/// Every model's drive of one advisory, scored, and the statistics over them.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Prediction {
+    /// One per model, in the order of the models.
+    pub drives: Vec<DriveScore>,
+    /// The statistic of the drives' energies, J.
+    pub energy_j: f64,
+    /// The statistic of the drives' travel times, s.
+    pub time_s: f64,
+    /// Red crossings over all drives.
+    pub red_crossings: usize,
+    /// Drives that did not reach the end.
+    pub unfinished: usize,
+}
+
+/// Drives `advisory` with every model (in parallel, collected in order) and scores the drives.
+/// An error names the first model (by index) that failed.
+pub fn predict<D>(
+    route: &Route,
+    vehicle: &RoadLoad,
+    advisory: &Advisory,
+    drivers: &[D],
+    quantile: Option<f64>,
+) -> Result<Prediction, AdvisoryError>
+where
+    D: DriverModel + Sync,
+{
+    if drivers.is_empty() {
+        return Err(AdvisoryError::NoDrivers);
+    }
+    let drives = drivers
+        .par_iter()
+        .enumerate()
+        .map(|(i, d)| {
+            d.drive(route, advisory)
+                .map(|run| score(&run, route, vehicle))
+                .map_err(|e| AdvisoryError::Driver {
+                    index: i,
+                    message: e.to_string(),
+                })
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    let e: Vec<f64> = drives.iter().map(|d| d.energy_j).collect();
+    let t: Vec<f64> = drives.iter().map(|d| d.time_s).collect();
+    Ok(Prediction {
+        energy_j: statistic(&e, quantile),
+        time_s: statistic(&t, quantile),
+        red_crossings: drives.iter().map(|d| d.red_crossings).sum(),
+        unfinished: drives.iter().filter(|d| !d.finished).count(),
+        drives,
+    })
+}
+
+/// One point of the design search.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Candidate {
+    /// Comfort acceleration planned with, m/s².
+    pub accel_mps2: f64,
+    /// Comfort deceleration planned with, m/s².
+    pub decel_mps2: f64,
+    /// Green-window margin planned with, s.
+    pub green_margin_s: f64,
+    /// Time price, J/s.
+    pub time_price_j_per_s: f64,
+    /// The plan's perfect-following time, s.
+    pub plan_time_s: f64,
+    /// Predicted energy statistic, J.
+    pub energy_j: f64,
+    /// Predicted time statistic, s.
+    pub time_s: f64,
+    /// Red crossings over all the models' drives.
+    pub red_crossings: usize,
+    /// Whether it is admissible (finished, no red, within the budget).
+    pub admissible: bool,
+}
+
+/// The human-aware design's outcome.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HumanAware {
+    /// The chosen profile (what perfect following of it predicts is in the plan).
+    pub plan: Plan,
+    /// The parameters it was planned with (shape terms set by the design).
+    pub params: AdvisoryParams,
+    /// The models' predicted drives of it.
+    pub prediction: Prediction,
+    /// Every point tried, in search order.
+    pub candidates: Vec<Candidate>,
+}
+
+/// The advisory whose predicted drives by `drivers` have the lowest energy statistic, with a
+/// time statistic at most `budget_s`, every drive finished and no red crossing (module
+/// documentation). `params` gives every DP setting but the shape terms the design sets.
+pub fn human_aware<D>(
+    route: &Route,
+    vehicle: &RoadLoad,
+    params: &AdvisoryParams,
+    drivers: &[D],
+    budget_s: f64,
+    design: &Design,
+) -> Result<HumanAware, AdvisoryError>
+where
+    D: DriverModel + Sync,
+{
+    if !(budget_s.is_finite() && budget_s > 0.0) {
+        return Err(AdvisoryError::Param {
+            field: "budget_s",
+            value: budget_s,
+            reason: "must be finite and > 0",
+        });
+    }
+    if drivers.is_empty() {
+        return Err(AdvisoryError::NoDrivers);
+    }
+    let d = design.raw();
+    let q = d.quantile;
+    let mut candidates = Vec::new();
+    let mut best: Option<(f64, Plan, AdvisoryParams, Prediction)> = None;
+    let mut fastest = f64::INFINITY;
+    for &a in &d.accel_mps2 {
+        for &b in &d.decel_mps2 {
+            for &m in &d.green_margin_s {
+                let p = AdvisoryParamsRaw {
+                    accel_mps2: a,
+                    decel_mps2: b,
+                    green_margin_s: m,
+                    ..*params.raw()
+                }
+                .check()?;
+                let mut try_at = |lambda: f64| -> Result<Option<f64>, AdvisoryError> {
+                    let plan = match eco_at_price(route, vehicle, &p, lambda) {
+                        Ok(plan) => plan,
+                        // A shape that cannot serve the route (a margin no green window
+                        // allows, say) is skipped, not fatal.
+                        Err(AdvisoryError::Infeasible { .. }) => return Ok(None),
+                        Err(e) => return Err(e),
+                    };
+                    let pred = predict(route, vehicle, &plan.advisory, drivers, q)?;
+                    fastest = fastest.min(pred.time_s);
+                    let admissible =
+                        pred.unfinished == 0 && pred.red_crossings == 0 && pred.time_s <= budget_s;
+                    candidates.push(Candidate {
+                        accel_mps2: a,
+                        decel_mps2: b,
+                        green_margin_s: m,
+                        time_price_j_per_s: lambda,
+                        plan_time_s: plan.time_s,
+                        energy_j: pred.energy_j,
+                        time_s: pred.time_s,
+                        red_crossings: pred.red_crossings,
+                        admissible,
+                    });
+                    let t = pred.time_s;
+                    if admissible && best.as_ref().is_none_or(|b| pred.energy_j < b.0) {
+                        best = Some((pred.energy_j, plan, p, pred));
+                    }
+                    Ok(Some(t))
+                };
+                search_lambda(&mut try_at, budget_s, d.bisection_steps)?;
+            }
+        }
+    }
+    let Some((_, plan, params, prediction)) = best else {
+        return Err(AdvisoryError::NoDesign {
+            budget_s,
+            fastest_s: fastest,
+        });
+    };
+    Ok(HumanAware {
+        plan,
+        params,
+        prediction,
+        candidates,
+    })
+}
+
+/// λ = 0, then ×4 from [`LAMBDA_START`] until the predicted time meets the budget, then
+/// `steps` bisections between the last too-slow and the first fast-enough price. `try_at`
+/// returns the predicted time at a price (`None`: no plan at that price).
+fn search_lambda(
+    try_at: &mut impl FnMut(f64) -> Result<Option<f64>, AdvisoryError>,
+    budget_s: f64,
+    steps: usize,
+) -> Result<(), AdvisoryError> {
+    let Some(t0) = try_at(0.0)? else {
+        return Ok(());
+    };
+    if t0 <= budget_s {
+        return Ok(());
+    }
+    let (mut lo, mut hi) = (0.0, LAMBDA_START);
+    loop {
+        let Some(t) = try_at(hi)? else {
+            return Ok(());
+        };
+        if t <= budget_s {
+            break;
+        }
+        if hi >= LAMBDA_MAX {
+            return Ok(());
+        }
+        lo = hi;
+        hi *= 4.0;
+    }
+    for _ in 0..steps {
+        let mid = 0.5 * (lo + hi);
+        match try_at(mid)? {
+            Some(t) if t <= budget_s => hi = mid,
+            Some(_) => lo = mid,
+            None => return Ok(()),
+        }
+    }
+    Ok(())
+}
