@@ -58,6 +58,9 @@ pub struct StudyData {
     pub source: String,
     /// Runs removed as outliers, with the reason.
     pub removed: Vec<String>,
+    /// The virtual study's participants and their habits (empty for recorded runs): the
+    /// advise stage's held-out drivers.
+    pub participants: Vec<dataset::study::Participant>,
 }
 
 impl StudyData {
@@ -76,7 +79,7 @@ impl StudyData {
                 })
             })
             .collect::<Result<Vec<_>>>()?;
-        Self::new(route, runs, source.into(), Vec::new())
+        Self::new(route, runs, source.into(), Vec::new(), Vec::new())
     }
 
     fn new(
@@ -84,6 +87,7 @@ impl StudyData {
         runs: Vec<StudyRun>,
         source: String,
         removed: Vec<String>,
+        participants: Vec<dataset::study::Participant>,
     ) -> Result<Self> {
         let mut seen = std::collections::BTreeSet::new();
         for r in &runs {
@@ -106,6 +110,7 @@ impl StudyData {
             runs,
             source,
             removed,
+            participants,
         })
     }
 
@@ -169,7 +174,7 @@ pub fn virtual_study(route: Route, config: &StudyConfig, seed: u64) -> Result<St
             })
         })
         .collect::<Result<Vec<_>>>()?;
-    StudyData::new(route, runs, source, removed)
+    StudyData::new(route, runs, source, removed, study.participants.clone())
 }
 
 /// Runs the data stage of `plan`.

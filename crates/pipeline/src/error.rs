@@ -69,6 +69,9 @@ pub enum PipelineError {
     /// Run and route types.
     #[error(transparent)]
     Trace(#[from] traces::TraceError),
+    /// Advisory design.
+    #[error(transparent)]
+    Advisory(#[from] advisory::AdvisoryError),
     /// The EDM.
     #[error(transparent)]
     Edm(#[from] edm::EdmError),

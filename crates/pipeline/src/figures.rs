@@ -274,3 +274,71 @@ pub fn render(
     );
     Ok(out)
 }
+
+/// The advise stage's figures, in `report::FIGURES` order: per vehicle (the electric one
+/// first) the profiles over position and the held-out participants' energy against time.
+pub fn advise(a: &crate::advise::Advise) -> Result<Vec<NamedFigure>> {
+    let size = FigureSize::DEFAULT;
+    let mut out = Vec::new();
+    let mut order: Vec<usize> = (0..a.results.vehicles.len()).collect();
+    // Electric first, whatever the plan's vehicle.
+    order.sort_by_key(|&i| a.results.vehicles[i].vehicle != crate::advise::ELECTRIC_VEHICLE);
+    for (i, (profiles, scatter)) in order.into_iter().zip([
+        ("advise_profiles_ev", "advise_scatter_ev"),
+        ("advise_profiles_ice", "advise_scatter_ice"),
+    ]) {
+        let v = &a.results.vehicles[i];
+        let curves: Vec<fig::Curve<'_>> = a.profiles[i]
+            .iter()
+            .map(|(name, adv)| fig::Curve::new(name, Xy::new(adv.knots(), adv.speeds())))
+            .collect();
+        out.push(NamedFigure {
+            name: profiles,
+            figure: fig::curves_figure(
+                &format!("Advisory profiles over position ({})", v.vehicle),
+                "position (m)",
+                "advised speed (m/s)",
+                &curves,
+                size,
+            )?,
+        });
+        let mut names: Vec<&str> = Vec::new();
+        for p in &v.points {
+            if !names.contains(&p.advisory.as_str()) {
+                names.push(&p.advisory);
+            }
+        }
+        // The paper advisories other than the budget's one would crowd the chart.
+        let keep = |n: &str| !n.starts_with("edm:") || n.ends_with(crate::advise::PAPER_ADVISORY);
+        let series: Vec<(String, Vec<f64>, Vec<f64>)> = names
+            .iter()
+            .filter(|n| keep(n))
+            .map(|n| {
+                let pts = v.points.iter().filter(|p| p.advisory == *n);
+                (
+                    (*n).to_owned(),
+                    pts.clone().map(|p| p.time_s).collect(),
+                    pts.map(|p| p.kwh_per_100km).collect(),
+                )
+            })
+            .collect();
+        let groups: Vec<fig::Curve<'_>> = series
+            .iter()
+            .map(|(n, x, y)| fig::Curve::new(n, Xy::new(x, y)))
+            .collect();
+        out.push(NamedFigure {
+            name: scatter,
+            figure: fig::scatter_figure(
+                &format!(
+                    "Held-out participants: energy against travel time ({})",
+                    v.vehicle
+                ),
+                "travel time (s)",
+                "energy (kWh/100 km)",
+                &groups,
+                size,
+            )?,
+        });
+    }
+    Ok(out)
+}

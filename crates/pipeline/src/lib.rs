@@ -10,6 +10,7 @@
 //! | 4 training | [`training::run`] | [`Training`]: the LSTM encoder-decoder |
 //! | 5 evaluation | [`eval::test_cases`], [`eval::evaluate`] | [`eval::Evaluation`]: protocols 2 and 3 (protocol 1 is a view of them) |
 //! | 6 energy | [`energy::run`] | [`energy::Energy`]: every run's energy, its advisory's, the models' |
+//! | 7 advise | [`advise::run`] | [`advise::Advise`]: the human-aware advisory, designed with the training participants' EDMs, evaluated on the held-out participants |
 //! | results | [`Results`] | the versioned schema of `results.json` |
 //! | report, figures | [`report::render`], [`figures::render`] | markdown, PNG and SVG in memory |
 //! | check | [`check::against_expected`] | every field against an expected file |
@@ -67,6 +68,7 @@
 
 #![warn(missing_docs)]
 
+pub mod advise;
 pub mod calibration;
 pub mod check;
 pub mod data;
@@ -154,8 +156,20 @@ fn run_on(
     let energy = timed(progress, t, Stage::Energy, 0, |_| {
         energy::run(plan.vehicle(), &data, &calibration, &cases, &evaluation)
     })?;
+    let advise = timed(progress, t, Stage::Advise, 0, |_| {
+        advise::run(
+            plan,
+            &data,
+            &learning,
+            &calibration,
+            model,
+            &advisory::Design::default(),
+        )
+    })?;
     let figures = timed(progress, t, Stage::Figures, 0, |_| {
-        figures::render(&data, &calibration, &cases, &evaluation, &energy)
+        let mut f = figures::render(&data, &calibration, &cases, &evaluation, &energy)?;
+        f.extend(figures::advise(&advise)?);
+        Ok(f)
     })?;
     timings.total = started.elapsed().as_secs_f64();
     let d = &learning.data;
@@ -179,6 +193,7 @@ fn run_on(
         protocol2: evaluation.protocol2,
         protocol3: evaluation.protocol3,
         energy: energy.results,
+        advise: Some(advise.results),
         timings_s: Some(timings),
     };
     let report = report::render(&results)?;

@@ -19,19 +19,22 @@ pub enum Stage {
     Evaluation,
     /// The energy of every run, its advisory and the models' drives.
     Energy,
+    /// The human-aware advisory designed and evaluated on held-out drivers.
+    Advise,
     /// The report's figures.
     Figures,
 }
 
 impl Stage {
     /// Every stage, in order.
-    pub const ALL: [Stage; 7] = [
+    pub const ALL: [Stage; 8] = [
         Stage::Data,
         Stage::Learning,
         Stage::Calibration,
         Stage::Training,
         Stage::Evaluation,
         Stage::Energy,
+        Stage::Advise,
         Stage::Figures,
     ];
 
@@ -44,6 +47,7 @@ impl Stage {
             Stage::Training => "training",
             Stage::Evaluation => "evaluation",
             Stage::Energy => "energy",
+            Stage::Advise => "advise",
             Stage::Figures => "figures",
         }
     }

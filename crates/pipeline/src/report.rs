@@ -13,7 +13,7 @@ use crate::results::Results;
 use crate::{ModelId, Result};
 
 /// The figures the report links, with what each shows (the files `figures::render` makes).
-pub const FIGURES: [(&str, &str); 9] = [
+pub const FIGURES: [(&str, &str); 13] = [
     (
         "fig3_run",
         "one run's speed and tracking error against the advisory (paper Fig. 3)",
@@ -43,6 +43,22 @@ pub const FIGURES: [(&str, &str); 9] = [
     (
         "energy_run",
         "one test run's energy over position: recorded, advisory, models",
+    ),
+    (
+        "advise_profiles_ev",
+        "advisory profiles over position, electric vehicle: limit, paper, eco, human-aware",
+    ),
+    (
+        "advise_scatter_ev",
+        "held-out participants' energy against travel time per advisory, electric vehicle",
+    ),
+    (
+        "advise_profiles_ice",
+        "advisory profiles over position, conventional vehicle",
+    ),
+    (
+        "advise_scatter_ice",
+        "held-out participants' energy against travel time per advisory, conventional vehicle",
     ),
 ];
 
@@ -106,6 +122,9 @@ pub fn render(r: &Results) -> Result<String> {
     protocol2_section(&mut s, r);
     protocol3_section(&mut s, r);
     energy_section(&mut s, r);
+    if let Some(a) = &r.advise {
+        advise_section(&mut s, a);
+    }
     calibration_section(&mut s, r);
     training_section(&mut s, r);
     let _ = writeln!(s, "## Figures\n");
@@ -424,6 +443,124 @@ fn protocol3_section(s: &mut String, r: &Results) {
                  `--input-noise` is the option to try (docs/lstmed.md)."
                     .to_owned()
             }
+        );
+    }
+}
+
+fn advise_section(s: &mut String, a: &crate::advise::AdviseResults) {
+    let _ = writeln!(s, "\n## Advisory design for human drivers\n");
+    let _ = writeln!(
+        s,
+        "Designers: the EDMs fitted to the {} runs of the training participants. Held out: {} \
+         ({} seeds each), each driving every advisory with their own stochastic driver. Per \
+         advisory: perfect following, the designers' prediction, and the held-out drives \
+         (mean energy and time, stops and red crossings, RMS tracking error, gap to perfect \
+         following). See docs/advisory.md.\n",
+        a.designers.len(),
+        a.held_out.join(", "),
+        a.seeds
+    );
+    for v in &a.vehicles {
+        let d = &v.design;
+        let _ = writeln!(
+            s,
+            "### {}\n\nEco budget (perfect-following time of `edm:{}`): {} s. Human-aware budget \
+             (designers' mean time): {} s; chosen: accel {} m/s², decel {} m/s², green margin \
+             {} s, λ = {} J/s ({} of {} design points admissible).\n",
+            v.vehicle,
+            crate::advise::PAPER_ADVISORY,
+            fmt_num(v.eco_budget_s, 1),
+            fmt_num(d.budget_s, 1),
+            fmt_num(d.accel_mps2, 2),
+            fmt_num(d.decel_mps2, 2),
+            fmt_num(d.green_margin_s, 1),
+            fmt_num(d.time_price_j_per_s, 0),
+            d.admissible,
+            d.candidates
+        );
+        let rows = v
+            .rows
+            .iter()
+            .map(|r| {
+                vec![
+                    r.advisory.clone(),
+                    fmt_num(r.perfect_kwh_per_100km, 2),
+                    fmt_num(r.perfect_time_s, 1),
+                    fmt_num(r.designers_kwh_per_100km, 2),
+                    fmt_num(r.designers_time_s, 1),
+                    fmt_num(r.held_out_kwh_per_100km, 2),
+                    fmt_num(r.held_out_time_s, 1),
+                    fmt_num(r.stops, 1),
+                    r.red_crossings.to_string(),
+                    fmt_num(r.err_rms_mps, 2),
+                    fmt_num(r.gap_pct, 1),
+                ]
+            })
+            .collect();
+        *s += &table(
+            &[
+                "advisory",
+                "perfect kWh/100 km",
+                "perfect s",
+                "designers kWh/100 km",
+                "designers s",
+                "held-out kWh/100 km",
+                "held-out s",
+                "stops",
+                "red",
+                "err RMS m/s",
+                "gap %",
+            ],
+            rows,
+        );
+        let ha = v.rows.iter().find(|r| r.advisory == "human-aware");
+        if let Some(h) = ha {
+            let beaten: Vec<&str> = v
+                .rows
+                .iter()
+                .filter(|r| {
+                    r.advisory != "human-aware"
+                        && r.held_out_time_s >= h.held_out_time_s
+                        && r.held_out_kwh_per_100km <= h.held_out_kwh_per_100km
+                })
+                .map(|r| r.advisory.as_str())
+                .collect();
+            let _ = writeln!(
+                s,
+                "\nHuman-aware recovers {} % of the held-out drivers' loss against perfect \
+                 following of the eco profile. Advisories at equal or longer held-out time with \
+                 no more energy than the human-aware one: {}.\n",
+                fmt_num(v.recovered_pct, 1),
+                if beaten.is_empty() {
+                    "none".to_owned()
+                } else {
+                    beaten.join(", ")
+                }
+            );
+        }
+    }
+    if !a.lstm.is_empty() {
+        let rows = a
+            .lstm
+            .iter()
+            .map(|l| {
+                vec![
+                    l.advisory.clone(),
+                    verdict(l.finished).to_owned(),
+                    fmt_num(l.distance_m, 0),
+                    fmt_num(l.time_s, 1),
+                    fmt_num(l.kwh_per_100km, 2),
+                    l.red_crossings.to_string(),
+                ]
+            })
+            .collect();
+        let _ = writeln!(
+            s,
+            "The learned model in closed loop from rest (the design does not use it):\n"
+        );
+        *s += &table(
+            &["advisory", "finished", "m", "s", "kWh/100 km", "red"],
+            rows,
         );
     }
 }

@@ -6,6 +6,7 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
+use crate::advise::AdviseResults;
 use crate::calibration::CalibrationResults;
 use crate::energy::EnergyResults;
 use crate::eval::{Protocol1, Protocol2, Protocol3, protocol1};
@@ -15,7 +16,7 @@ use crate::training::TrainingSummary;
 use crate::{PipelineError, Result};
 
 /// Version of the schema below; bump it on any change of shape or meaning.
-pub const SCHEMA_VERSION: u32 = 3;
+pub const SCHEMA_VERSION: u32 = 4;
 
 /// Every number of one reproduction.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -37,6 +38,10 @@ pub struct Results {
     pub protocol3: Protocol3,
     /// Energy: every run, its advisory driven exactly, the models' drives.
     pub energy: EnergyResults,
+    /// Advisory design: the human-aware advisory against the others on held-out drivers
+    /// (absent from results written without the advise stage).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub advise: Option<AdviseResults>,
     /// Wall time of each stage, s (left out of the expected files: machines differ).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub timings_s: Option<Timings>,

@@ -8,6 +8,7 @@
 mod curves;
 mod histograms;
 mod horizon;
+mod scatter;
 mod series;
 mod style;
 mod timeseries;
@@ -20,6 +21,7 @@ use std::sync::OnceLock;
 use crate::MetricsError;
 
 pub use curves::{Curve, curves_figure, strip_figure};
+pub use scatter::scatter_figure;
 pub use histograms::{histogram_comparison, parameter_distributions};
 pub use horizon::horizon_rmse_figure;
 pub use series::{Parameter, RunSeries, Sample, Trajectory, Xy, speed_limit_steps};

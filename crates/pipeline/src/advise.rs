@@ -1,0 +1,541 @@
+//! Stage 7, advise: the human-aware advisory designed with the training participants' models
+//! in the loop and evaluated on drivers the design never saw.
+//!
+//! **Driver models** ([`advisory::DriverModel`]): [`EdmDriver`] (a calibrated EDM in closed
+//! loop from rest), [`LstmDriver`] (the learned model's closed-loop rollout from a standstill)
+//! and [`StudyDriver`] (the virtual study's stochastic driver: a participant's habits, the
+//! run-level traits and the attention noise drawn from a seed).
+//!
+//! **Who designs, who drives.** The held-out participants are the drivers of the test runs.
+//! The designers are the EDMs fitted (against their advisory) to every run of the other
+//! participants. The evaluators are the held-out participants of the virtual study, each
+//! driving every advisory with their own stochastic driver and [`SEEDS`] seeds; with recorded
+//! data (no virtual participants) they are the EDMs fitted to the test runs.
+//!
+//! **Advisories**, for each of two vehicles (the plan's and the other of the Bolt EV and the
+//! conventional Fusion): the speed limit ([`advisory::limit`]), every paper advisory (the EDM
+//! calibrations' profiles, `edm:NAME`), the eco profile for perfect following at the perfect-
+//! following time of the [`PAPER_ADVISORY`], and the human-aware design at the designers'
+//! mean time under the paper advisory or under the eco profile, whichever is shorter (no
+//! slower, for the designers, than either).
+
+use std::collections::BTreeSet;
+
+use advisory::human::{DriveScore, score, statistic};
+use advisory::{AdvisoryParams, Design, DriverModel, PerfectFollower, human_aware, predict};
+use dataset::study::{DriveSetup, DriverTraits, Population};
+use edm::{EdmParams, SimOptions};
+use energy::{EnergyModel, RoadLoad, RoadLoadModel, per_100km};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use traces::{Advisory, Route, Run};
+
+use crate::calibration::Calibration;
+use crate::data::StudyData;
+use crate::learning::Learning;
+use crate::plan::Source;
+use crate::progress::Stage;
+use crate::{PipelineError, Plan, Result};
+
+/// The paper advisory the budgets are taken from (the middle calibration).
+pub const PAPER_ADVISORY: &str = "moderate";
+/// The conventional vehicle of the stage.
+pub const CONVENTIONAL_VEHICLE: &str = "2012-ford-fusion";
+/// The electric vehicle of the stage.
+pub const ELECTRIC_VEHICLE: &str = "2020-chevrolet-bolt-ev-thrml";
+/// Seeds per held-out participant and advisory.
+pub const SEEDS: u64 = 3;
+/// Step of the drives, s (the study's 10 Hz).
+const DT_S: f64 = 0.1;
+/// Longest drive, s.
+const MAX_DRIVE_S: f64 = 3600.0;
+
+/// A calibrated EDM in closed loop from rest at `x = 0`, at 10 Hz.
+#[derive(Debug, Clone)]
+pub struct EdmDriver {
+    /// Who (the run it was fitted to, or the calibration's name).
+    pub id: String,
+    /// The parameters.
+    pub params: EdmParams,
+}
+
+impl DriverModel for EdmDriver {
+    type Error = edm::EdmError;
+    fn drive(&self, route: &Route, advisory: &Advisory) -> std::result::Result<Run, Self::Error> {
+        let opts = SimOptions {
+            dt_s: DT_S,
+            max_duration_s: MAX_DRIVE_S,
+            run_id: format!("{}-advise", self.id),
+            driver_id: self.id.clone(),
+            ..SimOptions::default()
+        };
+        edm::simulate_run(route, advisory, &self.params, &opts)
+    }
+}
+
+/// The learned model's closed-loop rollout from a standstill at `x = 0`, at its own step.
+#[derive(Debug, Clone, Copy)]
+pub struct LstmDriver<'a> {
+    /// The trained model.
+    pub model: &'a lstmed::Lstmed,
+}
+
+impl DriverModel for LstmDriver<'_> {
+    type Error = lstmed::LstmedError;
+    fn drive(&self, route: &Route, advisory: &Advisory) -> std::result::Result<Run, Self::Error> {
+        let step = self.model.config().sample_step_s();
+        lstmed::rollout_counted(
+            self.model,
+            route,
+            advisory,
+            lstmed::SeedHistory::Standstill,
+            step,
+            MAX_DRIVE_S,
+        )
+        .map(|r| r.run)
+    }
+}
+
+/// The virtual study's stochastic driver: a participant's habits; the run's traits
+/// ([`Population::draw_run`]) and attention noise come from `seed`, so one seed is one drive.
+#[derive(Debug, Clone)]
+pub struct StudyDriver {
+    /// The participant's id.
+    pub driver_id: String,
+    /// Their habits.
+    pub traits: DriverTraits,
+    /// The population the run-level deviations are drawn from.
+    pub population: Population,
+    /// The drive's seed.
+    pub seed: u64,
+}
+
+impl DriverModel for StudyDriver {
+    type Error = dataset::DatasetError;
+    fn drive(&self, route: &Route, advisory: &Advisory) -> std::result::Result<Run, Self::Error> {
+        let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
+        let traits = self.population.draw_run(&self.traits, &mut rng);
+        let setup = DriveSetup {
+            route,
+            advisory,
+            dt_s: DT_S,
+            max_duration_s: MAX_DRIVE_S,
+        };
+        let id = format!("{}-s{}", self.driver_id, self.seed);
+        dataset::study::drive(&setup, &traits, &id, &self.driver_id, &mut rng)
+    }
+}
+
+/// One advisory for one vehicle: perfect following, the designers' prediction and the
+/// held-out drives.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AdviceRow {
+    /// `limit`, `edm:NAME`, `eco` or `human-aware`.
+    pub advisory: String,
+    /// Perfect following, kWh/100 km.
+    pub perfect_kwh_per_100km: f64,
+    /// Perfect following, s.
+    pub perfect_time_s: f64,
+    /// The designers' mean (EDMs of the training participants), kWh/100 km.
+    pub designers_kwh_per_100km: f64,
+    /// The designers' mean time, s.
+    pub designers_time_s: f64,
+    /// Held-out drives' mean, kWh/100 km.
+    pub held_out_kwh_per_100km: f64,
+    /// Held-out drives' mean time, s.
+    pub held_out_time_s: f64,
+    /// Held-out stops per drive (coming to rest anywhere).
+    pub stops: f64,
+    /// Held-out stops before a light's line per drive.
+    pub light_stops: f64,
+    /// Held-out red-light crossings, all drives together.
+    pub red_crossings: usize,
+    /// Held-out drives that did not reach the end.
+    pub unfinished: usize,
+    /// Held-out RMS tracking error `v − v_ref`, mean over drives, m/s.
+    pub err_rms_mps: f64,
+    /// Held-out energy above perfect following, % of perfect following.
+    pub gap_pct: f64,
+}
+
+/// One held-out participant's mean over the seeds, for the scatter.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HeldOutPoint {
+    /// The advisory.
+    pub advisory: String,
+    /// The participant (or the test run, for recorded data).
+    pub driver_id: String,
+    /// Mean energy, kWh/100 km.
+    pub kwh_per_100km: f64,
+    /// Mean travel time, s.
+    pub time_s: f64,
+}
+
+/// The design chosen for one vehicle.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DesignSummary {
+    /// Budget on the designers' mean time, s.
+    pub budget_s: f64,
+    /// Comfort acceleration chosen, m/s².
+    pub accel_mps2: f64,
+    /// Comfort deceleration chosen, m/s².
+    pub decel_mps2: f64,
+    /// Green-window margin chosen, s.
+    pub green_margin_s: f64,
+    /// Time price chosen, J/s.
+    pub time_price_j_per_s: f64,
+    /// Points of the design grid tried.
+    pub candidates: usize,
+    /// Of which admissible.
+    pub admissible: usize,
+}
+
+/// Every advisory for one vehicle.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct VehicleAdvice {
+    /// The road-load preset.
+    pub vehicle: String,
+    /// Budget of the eco profile (perfect-following time of the paper advisory), s.
+    pub eco_budget_s: f64,
+    /// The human-aware design.
+    pub design: DesignSummary,
+    /// One row per advisory: limit, the paper advisories, eco, human-aware.
+    pub rows: Vec<AdviceRow>,
+    /// Held-out energy the human-aware advisory recovers of the human loss under the eco
+    /// profile: `(E_h(eco) − E_h(ha)) / (E_h(eco) − E_perfect(eco))`, %.
+    pub recovered_pct: f64,
+    /// Per held-out participant and advisory.
+    pub points: Vec<HeldOutPoint>,
+}
+
+/// The learned model's closed loop from rest on the advisories of the plan's vehicle.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LstmCheck {
+    /// The advisory.
+    pub advisory: String,
+    /// Whether it reached the end of the route.
+    pub finished: bool,
+    /// Distance driven, m.
+    pub distance_m: f64,
+    /// Its time (to the end, or of the whole drive), s.
+    pub time_s: f64,
+    /// Its energy per distance, kWh/100 km.
+    pub kwh_per_100km: f64,
+    /// Red crossings.
+    pub red_crossings: usize,
+}
+
+/// The stage's results.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AdviseResults {
+    /// Held-out participants (or test runs, for recorded data).
+    pub held_out: Vec<String>,
+    /// Runs whose EDM fits design the advisory.
+    pub designers: Vec<String>,
+    /// Seeds per held-out participant.
+    pub seeds: u64,
+    /// By vehicle: the plan's first.
+    pub vehicles: Vec<VehicleAdvice>,
+    /// The learned model driving the plan's vehicle's advisories from rest.
+    pub lstm: Vec<LstmCheck>,
+}
+
+/// The stage's output: results and, for the figures, every vehicle's profiles.
+#[derive(Debug, Clone)]
+pub struct Advise {
+    /// Every number.
+    pub results: AdviseResults,
+    /// By vehicle (results order): limit, the paper advisory, eco, human-aware.
+    pub profiles: Vec<Vec<(String, Advisory)>>,
+}
+
+/// Held-out evaluators: virtual participants, or the test runs' EDMs.
+enum Evaluators {
+    Study(Vec<StudyDriver>),
+    Edm(Vec<EdmDriver>),
+}
+
+impl Evaluators {
+    fn ids(&self) -> Vec<String> {
+        match self {
+            Evaluators::Study(d) => d.iter().map(|d| d.driver_id.clone()).collect(),
+            Evaluators::Edm(d) => d.iter().map(|d| d.id.clone()).collect(),
+        }
+    }
+}
+
+fn empty(what: impl Into<String>) -> PipelineError {
+    PipelineError::Empty {
+        stage: Stage::Advise,
+        what: what.into(),
+    }
+}
+
+/// Seed of held-out participant `p`'s drive `s` (one stream per plan seed).
+fn drive_seed(plan_seed: u64, p: usize, s: u64) -> u64 {
+    plan_seed
+        .wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        .wrapping_add(0xAD15_0000 + ((p as u64) << 8) + s)
+}
+
+/// Runs the stage (module documentation).
+pub fn run(
+    plan: &Plan,
+    data: &StudyData,
+    learning: &Learning,
+    calibration: &Calibration,
+    lstm: &lstmed::Lstmed,
+    design: &Design,
+) -> Result<Advise> {
+    let route = &data.route;
+    let test: BTreeSet<&str> = learning.test_ids().into_iter().collect();
+    let held: BTreeSet<String> = data
+        .runs
+        .iter()
+        .filter(|r| test.contains(r.id()))
+        .map(|r| r.run.driver_id().to_owned())
+        .collect();
+    let designers: Vec<EdmDriver> = data
+        .runs
+        .iter()
+        .filter(|r| !held.contains(r.run.driver_id()))
+        .map(|r| {
+            let fit = calibration
+                .advisory
+                .of(r.id())
+                .ok_or_else(|| PipelineError::Missing {
+                    stage: Stage::Advise,
+                    run_id: r.id().to_owned(),
+                    what: "calibration to the advisory",
+                })?;
+            Ok(EdmDriver {
+                id: r.id().to_owned(),
+                params: fit.params,
+            })
+        })
+        .collect::<Result<_>>()?;
+    if designers.is_empty() {
+        return Err(empty("every participant is held out: no designer"));
+    }
+    let evaluators = match (plan.source(), data.participants.is_empty()) {
+        (Source::VirtualStudy(cfg), false) => {
+            let mut v = Vec::new();
+            for (p, part) in data.participants.iter().enumerate() {
+                if !held.contains(&part.driver_id) {
+                    continue;
+                }
+                for s in 0..SEEDS {
+                    v.push(StudyDriver {
+                        driver_id: part.driver_id.clone(),
+                        traits: part.traits,
+                        population: cfg.population().clone(),
+                        seed: drive_seed(plan.seed(), p, s),
+                    });
+                }
+            }
+            Evaluators::Study(v)
+        }
+        _ => Evaluators::Edm(
+            data.runs
+                .iter()
+                .filter(|r| test.contains(r.id()))
+                .filter_map(|r| {
+                    calibration.advisory.of(r.id()).map(|f| EdmDriver {
+                        id: r.id().to_owned(),
+                        params: f.params,
+                    })
+                })
+                .collect(),
+        ),
+    };
+    if evaluators.ids().is_empty() {
+        return Err(empty("no held-out driver"));
+    }
+
+    let params = AdvisoryParams::default();
+    let other = if plan.vehicle().vehicle() == CONVENTIONAL_VEHICLE {
+        ELECTRIC_VEHICLE
+    } else {
+        CONVENTIONAL_VEHICLE
+    };
+    let vehicles = [plan.vehicle().clone(), RoadLoadModel::preset(other)?];
+    let paper = crate::data::study_advisories(route)?;
+    let Some((_, paper_adv)) = paper.iter().find(|(n, _)| *n == PAPER_ADVISORY) else {
+        return Err(empty(format!("no paper advisory {PAPER_ADVISORY}")));
+    };
+    let perfect = PerfectFollower { dt_s: DT_S };
+    let limit_plan = advisory::limit(route, vehicles[0].params(), &params)?;
+    // Shared advisories: driven once, scored per vehicle.
+    let mut shared: Vec<(String, Advisory)> = vec![("limit".into(), limit_plan.advisory)];
+    shared.extend(paper.iter().map(|(n, a)| (format!("edm:{n}"), a.clone())));
+    let drive_all = |a: &Advisory| -> Result<(Run, Vec<Run>, Vec<Run>)> {
+        let p = perfect.drive(route, a)?;
+        let d = designers
+            .par_iter()
+            .map(|d| d.drive(route, a))
+            .collect::<std::result::Result<Vec<_>, _>>()?;
+        let h = match &evaluators {
+            Evaluators::Study(v) => v
+                .par_iter()
+                .map(|d| d.drive(route, a))
+                .collect::<std::result::Result<Vec<_>, _>>()?,
+            Evaluators::Edm(v) => v
+                .par_iter()
+                .map(|d| d.drive(route, a))
+                .collect::<std::result::Result<Vec<_>, _>>()?,
+        };
+        Ok((p, d, h))
+    };
+    let shared_runs = shared
+        .iter()
+        .map(|(_, a)| drive_all(a))
+        .collect::<Result<Vec<_>>>()?;
+    let ids = evaluators.ids();
+    let mut out = Vec::new();
+    let mut profiles = Vec::new();
+    for veh in &vehicles {
+        let rl = veh.params();
+        let paper_perfect = score(&perfect.drive(route, paper_adv)?, route, rl);
+        let eco = advisory::eco(route, rl, &params, paper_perfect.time_s)?;
+        let designers_paper = predict(route, rl, paper_adv, &designers, None)?;
+        let designers_eco = predict(route, rl, &eco.advisory, &designers, None)?;
+        let budget = designers_paper.time_s.min(designers_eco.time_s);
+        let ha = human_aware(route, rl, &params, &designers, budget, design)?;
+        let mut rows = Vec::new();
+        let mut points = Vec::new();
+        for ((name, _), runs) in shared.iter().zip(&shared_runs) {
+            rows.push(row(name, runs, route, rl, &ids, &mut points));
+        }
+        for (name, a) in [("eco", &eco.advisory), ("human-aware", &ha.plan.advisory)] {
+            let runs = drive_all(a)?;
+            rows.push(row(name, &runs, route, rl, &ids, &mut points));
+        }
+        let get = |n: &str| rows.iter().find(|r| r.advisory == n);
+        let recovered_pct = match (get("eco"), get("human-aware")) {
+            (Some(e), Some(h)) => {
+                let loss = e.held_out_kwh_per_100km - e.perfect_kwh_per_100km;
+                if loss.abs() > 0.0 {
+                    100.0 * (e.held_out_kwh_per_100km - h.held_out_kwh_per_100km) / loss
+                } else {
+                    0.0
+                }
+            }
+            _ => 0.0,
+        };
+        out.push(VehicleAdvice {
+            vehicle: veh.vehicle().to_owned(),
+            eco_budget_s: paper_perfect.time_s,
+            design: DesignSummary {
+                budget_s: budget,
+                accel_mps2: ha.params.accel_mps2(),
+                decel_mps2: ha.params.decel_mps2(),
+                green_margin_s: ha.params.green_margin_s(),
+                time_price_j_per_s: ha.plan.time_price_j_per_s.unwrap_or(0.0),
+                candidates: ha.candidates.len(),
+                admissible: ha.candidates.iter().filter(|c| c.admissible).count(),
+            },
+            rows,
+            recovered_pct,
+            points,
+        });
+        profiles.push(vec![
+            ("limit".to_owned(), shared[0].1.clone()),
+            (format!("edm:{PAPER_ADVISORY}"), paper_adv.clone()),
+            ("eco".to_owned(), eco.advisory),
+            ("human-aware".to_owned(), ha.plan.advisory),
+        ]);
+    }
+    // The learned model from rest on the plan's vehicle's paper, eco and human-aware profiles.
+    let lstm_driver = LstmDriver { model: lstm };
+    let rl0 = vehicles[0].params();
+    let mut lstm_checks = Vec::new();
+    for (name, a) in &profiles[0][1..] {
+        let run = lstm_driver.drive(route, a)?;
+        let s = score(&run, route, rl0);
+        lstm_checks.push(LstmCheck {
+            advisory: name.clone(),
+            finished: s.finished,
+            distance_m: s.distance_m,
+            time_s: s.time_s,
+            kwh_per_100km: per_100km(s.energy_j / energy::J_PER_KWH, s.distance_m),
+            red_crossings: s.red_crossings,
+        });
+    }
+    let mut held_out: Vec<String> = ids;
+    held_out.dedup();
+    Ok(Advise {
+        results: AdviseResults {
+            held_out,
+            designers: designers.iter().map(|d| d.id.clone()).collect(),
+            seeds: match evaluators {
+                Evaluators::Study(_) => SEEDS,
+                Evaluators::Edm(_) => 1,
+            },
+            vehicles: out,
+            lstm: lstm_checks,
+        },
+        profiles,
+    })
+}
+
+/// kWh/100 km of one drive.
+fn per_km(s: &DriveScore) -> f64 {
+    per_100km(s.energy_j / energy::J_PER_KWH, s.distance_m)
+}
+
+/// One advisory's row for one vehicle, and its held-out points (mean over each driver's seeds).
+fn row(
+    name: &str,
+    runs: &(Run, Vec<Run>, Vec<Run>),
+    route: &Route,
+    rl: &RoadLoad,
+    ids: &[String],
+    points: &mut Vec<HeldOutPoint>,
+) -> AdviceRow {
+    let (p, d, h) = runs;
+    let p = score(p, route, rl);
+    let d: Vec<DriveScore> = d.iter().map(|r| score(r, route, rl)).collect();
+    let h: Vec<DriveScore> = h.iter().map(|r| score(r, route, rl)).collect();
+    let mean = |v: &[DriveScore], f: &dyn Fn(&DriveScore) -> f64| {
+        statistic(&v.iter().map(f).collect::<Vec<_>>(), None)
+    };
+    let held_kwh = mean(&h, &per_km);
+    let perfect_kwh = per_km(&p);
+    let mut seen: Vec<&str> = ids.iter().map(String::as_str).collect();
+    seen.dedup();
+    for id in seen {
+        let mine: Vec<DriveScore> = ids
+            .iter()
+            .zip(&h)
+            .filter(|(i, _)| *i == id)
+            .map(|(_, s)| *s)
+            .collect();
+        points.push(HeldOutPoint {
+            advisory: name.to_owned(),
+            driver_id: id.to_owned(),
+            kwh_per_100km: mean(&mine, &per_km),
+            time_s: mean(&mine, &|s| s.time_s),
+        });
+    }
+    AdviceRow {
+        advisory: name.to_owned(),
+        perfect_kwh_per_100km: perfect_kwh,
+        perfect_time_s: p.time_s,
+        designers_kwh_per_100km: mean(&d, &per_km),
+        designers_time_s: mean(&d, &|s| s.time_s),
+        held_out_kwh_per_100km: held_kwh,
+        held_out_time_s: mean(&h, &|s| s.time_s),
+        stops: mean(&h, &|s| s.stops as f64),
+        light_stops: mean(&h, &|s| s.light_stops as f64),
+        red_crossings: h.iter().map(|s| s.red_crossings).sum(),
+        unfinished: h.iter().filter(|s| !s.finished).count(),
+        err_rms_mps: mean(&h, &|s| s.err_rms_mps),
+        gap_pct: if perfect_kwh > 0.0 {
+            100.0 * (held_kwh - perfect_kwh) / perfect_kwh
+        } else {
+            0.0
+        },
+    }
+}
