@@ -1,6 +1,7 @@
 //! `cargo xtask`: the project's command line. Every subcommand is a thin layer over the library
 //! crates; `anyhow` is used here and nowhere else.
 
+mod cmd_advise;
 mod cmd_calibrate;
 mod cmd_edm;
 mod cmd_energy;
@@ -45,6 +46,9 @@ enum Command {
     /// Merge the part files that commands run with `--shard K/N` wrote into one output, in K
     /// order (docs/scale.md).
     Merge(shard::MergeArgs),
+    /// An advisory profile for a route and a vehicle (limit, paper, eco, human-aware), or
+    /// `advise evaluate`: every advisory designed and driven by held-out participants.
+    Advise(cmd_advise::AdviseArgs),
     /// Reproduce the study end to end: data, calibration, training, the three protocols,
     /// report.md, results.json and figures.
     Reproduce(reproduce::ReproduceArgs),
@@ -84,6 +88,7 @@ fn main() -> std::process::ExitCode {
         Command::Lstmed(c) => cmd_lstmed::run(c).map(|()| std::process::ExitCode::SUCCESS),
         Command::Energy(a) => cmd_energy::run(&a),
         Command::Merge(a) => shard::merge(&a).map(|()| std::process::ExitCode::SUCCESS),
+        Command::Advise(a) => cmd_advise::run(&a).map(|()| std::process::ExitCode::SUCCESS),
         Command::Reproduce(a) => reproduce::run(&a),
     };
     match result {

@@ -28,8 +28,6 @@ use crate::{AdvisoryError, AdvisoryParams, AdvisoryParamsRaw, DriverModel, Plan,
 pub const MAX_CANDIDATES: usize = 16;
 /// Most bisection steps on λ per shape.
 pub const MAX_BISECTION: usize = 30;
-/// First time price tried when λ = 0 is too slow for the drivers, J/s.
-const LAMBDA_START: f64 = 500.0;
 /// Highest time price tried, J/s.
 const LAMBDA_MAX: f64 = 1e6;
 
@@ -49,16 +47,20 @@ pub struct DesignRaw {
     pub quantile: Option<f64>,
     /// Bisection steps on λ per shape, after the bracket is found.
     pub bisection_steps: usize,
+    /// First time price of the bracket search, J/s (the eco plan's λ at a similar budget is a
+    /// good start: the bracket is then found in a step or two).
+    pub time_price_start_j_per_s: f64,
 }
 
 impl Default for DesignRaw {
     fn default() -> Self {
         Self {
-            accel_mps2: vec![0.5, 0.8, 1.2],
-            decel_mps2: vec![0.8, 1.5],
+            accel_mps2: vec![0.8, 1.5],
+            decel_mps2: vec![1.0, 2.0],
             green_margin_s: vec![0.0, 4.0],
             quantile: None,
-            bisection_steps: 6,
+            bisection_steps: 3,
+            time_price_start_j_per_s: 2000.0,
         }
     }
 }
@@ -95,6 +97,14 @@ impl DesignRaw {
             && !(q.is_finite() && (0.0..=1.0).contains(&q))
         {
             return bad("design.quantile", q, "must lie in [0, 1]");
+        }
+        let l = self.time_price_start_j_per_s;
+        if !(l.is_finite() && l > 0.0 && l <= LAMBDA_MAX) {
+            return bad(
+                "design.time_price_start_j_per_s",
+                l,
+                "must lie in (0, 1e6] J/s",
+            );
         }
         if self.bisection_steps > MAX_BISECTION {
             return bad(
@@ -371,7 +381,12 @@ where
                     }
                     Ok(Some(t))
                 };
-                search_lambda(&mut try_at, budget_s, d.bisection_steps)?;
+                search_lambda(
+                    &mut try_at,
+                    budget_s,
+                    d.time_price_start_j_per_s,
+                    d.bisection_steps,
+                )?;
             }
         }
     }
@@ -389,12 +404,13 @@ where
     })
 }
 
-/// λ = 0, then ×4 from [`LAMBDA_START`] until the predicted time meets the budget, then
-/// `steps` bisections between the last too-slow and the first fast-enough price. `try_at`
-/// returns the predicted time at a price (`None`: no plan at that price).
+/// λ = 0; if too slow, a bracket from `start` (×4 up while too slow, ÷4 down while fast
+/// enough, down to 0), then `steps` bisections between the too-slow and the fast-enough price.
+/// `try_at` returns the predicted time at a price (`None`: no plan at that price).
 fn search_lambda(
     try_at: &mut impl FnMut(f64) -> Result<Option<f64>, AdvisoryError>,
     budget_s: f64,
+    start: f64,
     steps: usize,
 ) -> Result<(), AdvisoryError> {
     let Some(t0) = try_at(0.0)? else {
@@ -403,20 +419,37 @@ fn search_lambda(
     if t0 <= budget_s {
         return Ok(());
     }
-    let (mut lo, mut hi) = (0.0, LAMBDA_START);
-    loop {
-        let Some(t) = try_at(hi)? else {
-            return Ok(());
-        };
-        if t <= budget_s {
-            break;
+    let Some(t) = try_at(start)? else {
+        return Ok(());
+    };
+    let (mut lo, mut hi) = if t <= budget_s {
+        // Fast enough: down until too slow (λ = 0 is).
+        let mut hi = start;
+        loop {
+            let down = hi / 4.0;
+            if down < 1.0 {
+                break (0.0, hi);
+            }
+            match try_at(down)? {
+                Some(t) if t <= budget_s => hi = down,
+                Some(_) => break (down, hi),
+                None => return Ok(()),
+            }
         }
-        if hi >= LAMBDA_MAX {
-            return Ok(());
+    } else {
+        let mut lo = start;
+        loop {
+            let up = lo * 4.0;
+            if up > LAMBDA_MAX {
+                return Ok(());
+            }
+            match try_at(up)? {
+                Some(t) if t <= budget_s => break (lo, up),
+                Some(_) => lo = up,
+                None => return Ok(()),
+            }
         }
-        lo = hi;
-        hi *= 4.0;
-    }
+    };
     for _ in 0..steps {
         let mid = 0.5 * (lo + hi);
         match try_at(mid)? {

@@ -71,10 +71,7 @@ pub fn follow(route: &Route, advisory: &Advisory, dt_s: f64) -> Result<Run, Advi
         tl_phase: phase,
         err_mps: err,
     };
-    let rules = RunRules {
-        min_duration_s: 0.0,
-        ..RunRules::default()
-    };
+    let rules = RunRules::default().without_min_duration();
     Ok(Run::new("perfect", "perfect", ch, &rules)?)
 }
 

@@ -7,22 +7,25 @@
 //! run-level traits and the attention noise drawn from a seed).
 //!
 //! **Who designs, who drives.** The held-out participants are the drivers of the test runs.
-//! The designers are the EDMs fitted (against their advisory) to every run of the other
-//! participants. The evaluators are the held-out participants of the virtual study, each
+//! The designers are the EDMs fitted (against their advisory) to the first kept run of each
+//! other participant. The evaluators are the held-out participants of the virtual study, each
 //! driving every advisory with their own stochastic driver and [`SEEDS`] seeds; with recorded
 //! data (no virtual participants) they are the EDMs fitted to the test runs.
 //!
 //! **Advisories**, for each of two vehicles (the plan's and the other of the Bolt EV and the
 //! conventional Fusion): the speed limit ([`advisory::limit`]), every paper advisory (the EDM
 //! calibrations' profiles, `edm:NAME`), the eco profile for perfect following at the perfect-
-//! following time of the [`PAPER_ADVISORY`], and the human-aware design at the designers'
-//! mean time under the paper advisory or under the eco profile, whichever is shorter (no
-//! slower, for the designers, than either).
+//! following time of the [`PAPER_ADVISORY`], and two human-aware designs: `human-aware` at the
+//! designers' mean time under the eco profile (the eco profile's rival at equal human time)
+//! and `human-aware:paper` at their mean time under the paper advisory.
 
 use std::collections::BTreeSet;
 
 use advisory::human::{DriveScore, score, statistic};
-use advisory::{AdvisoryParams, Design, DriverModel, PerfectFollower, human_aware, predict};
+use advisory::{
+    AdvisoryParams, Design, DesignRaw, DriverModel, HumanAware, PerfectFollower, human_aware,
+    predict,
+};
 use dataset::study::{DriveSetup, DriverTraits, Population};
 use edm::{EdmParams, SimOptions};
 use energy::{EnergyModel, RoadLoad, RoadLoadModel, per_100km};
@@ -199,8 +202,12 @@ pub struct VehicleAdvice {
     pub vehicle: String,
     /// Budget of the eco profile (perfect-following time of the paper advisory), s.
     pub eco_budget_s: f64,
-    /// The human-aware design.
+    /// The human-aware design at the designers' mean time under the eco profile (row
+    /// `human-aware`).
     pub design: DesignSummary,
+    /// The human-aware design at the designers' mean time under the paper advisory (row
+    /// `human-aware:paper`).
+    pub design_paper: DesignSummary,
     /// One row per advisory: limit, the paper advisories, eco, human-aware.
     pub rows: Vec<AdviceRow>,
     /// Held-out energy the human-aware advisory recovers of the human loss under the eco
@@ -238,7 +245,8 @@ pub struct AdviseResults {
     pub seeds: u64,
     /// By vehicle: the plan's first.
     pub vehicles: Vec<VehicleAdvice>,
-    /// The learned model driving the plan's vehicle's advisories from rest.
+    /// The learned model driving the plan's vehicle's advisories from rest (empty when the
+    /// stage was run without it).
     pub lstm: Vec<LstmCheck>,
 }
 
@@ -286,7 +294,7 @@ pub fn run(
     data: &StudyData,
     learning: &Learning,
     calibration: &Calibration,
-    lstm: &lstmed::Lstmed,
+    lstm: Option<&lstmed::Lstmed>,
     design: &Design,
 ) -> Result<Advise> {
     let route = &data.route;
@@ -297,10 +305,14 @@ pub fn run(
         .filter(|r| test.contains(r.id()))
         .map(|r| r.run.driver_id().to_owned())
         .collect();
+    // One run per training participant (the first kept): every participant counts once, and
+    // the design's cost is halved.
+    let mut seen_drivers = BTreeSet::new();
     let designers: Vec<EdmDriver> = data
         .runs
         .iter()
         .filter(|r| !held.contains(r.run.driver_id()))
+        .filter(|r| seen_drivers.insert(r.run.driver_id().to_owned()))
         .map(|r| {
             let fit = calibration
                 .advisory
@@ -401,14 +413,38 @@ pub fn run(
         let eco = advisory::eco(route, rl, &params, paper_perfect.time_s)?;
         let designers_paper = predict(route, rl, paper_adv, &designers, None)?;
         let designers_eco = predict(route, rl, &eco.advisory, &designers, None)?;
-        let budget = designers_paper.time_s.min(designers_eco.time_s);
-        let ha = human_aware(route, rl, &params, &designers, budget, design)?;
+        // The bracket on λ starts at the eco plan's price: a step or two finds it.
+        let hinted = DesignRaw {
+            time_price_start_j_per_s: eco.time_price_j_per_s.unwrap_or(0.0).clamp(1.0, 1e6),
+            ..design.raw().clone()
+        }
+        .check()?;
+        let ha = human_aware(
+            route,
+            rl,
+            &params,
+            &designers,
+            designers_eco.time_s,
+            &hinted,
+        )?;
+        let ha_paper = human_aware(
+            route,
+            rl,
+            &params,
+            &designers,
+            designers_paper.time_s,
+            &hinted,
+        )?;
         let mut rows = Vec::new();
         let mut points = Vec::new();
         for ((name, _), runs) in shared.iter().zip(&shared_runs) {
             rows.push(row(name, runs, route, rl, &ids, &mut points));
         }
-        for (name, a) in [("eco", &eco.advisory), ("human-aware", &ha.plan.advisory)] {
+        for (name, a) in [
+            ("eco", &eco.advisory),
+            ("human-aware", &ha.plan.advisory),
+            ("human-aware:paper", &ha_paper.plan.advisory),
+        ] {
             let runs = drive_all(a)?;
             rows.push(row(name, &runs, route, rl, &ids, &mut points));
         }
@@ -427,15 +463,8 @@ pub fn run(
         out.push(VehicleAdvice {
             vehicle: veh.vehicle().to_owned(),
             eco_budget_s: paper_perfect.time_s,
-            design: DesignSummary {
-                budget_s: budget,
-                accel_mps2: ha.params.accel_mps2(),
-                decel_mps2: ha.params.decel_mps2(),
-                green_margin_s: ha.params.green_margin_s(),
-                time_price_j_per_s: ha.plan.time_price_j_per_s.unwrap_or(0.0),
-                candidates: ha.candidates.len(),
-                admissible: ha.candidates.iter().filter(|c| c.admissible).count(),
-            },
+            design: summary(&ha, designers_eco.time_s),
+            design_paper: summary(&ha_paper, designers_paper.time_s),
             rows,
             recovered_pct,
             points,
@@ -445,13 +474,20 @@ pub fn run(
             (format!("edm:{PAPER_ADVISORY}"), paper_adv.clone()),
             ("eco".to_owned(), eco.advisory),
             ("human-aware".to_owned(), ha.plan.advisory),
+            ("human-aware:paper".to_owned(), ha_paper.plan.advisory),
         ]);
     }
     // The learned model from rest on the plan's vehicle's paper, eco and human-aware profiles.
-    let lstm_driver = LstmDriver { model: lstm };
     let rl0 = vehicles[0].params();
     let mut lstm_checks = Vec::new();
-    for (name, a) in &profiles[0][1..] {
+    let lstm_profiles = if lstm.is_some() {
+        &profiles[0][1..]
+    } else {
+        &[]
+    };
+    for (name, a) in lstm_profiles {
+        let Some(model) = lstm else { break };
+        let lstm_driver = LstmDriver { model };
         let run = lstm_driver.drive(route, a)?;
         let s = score(&run, route, rl0);
         lstm_checks.push(LstmCheck {
@@ -478,6 +514,18 @@ pub fn run(
         },
         profiles,
     })
+}
+
+fn summary(ha: &HumanAware, budget_s: f64) -> DesignSummary {
+    DesignSummary {
+        budget_s,
+        accel_mps2: ha.params.accel_mps2(),
+        decel_mps2: ha.params.decel_mps2(),
+        green_margin_s: ha.params.green_margin_s(),
+        time_price_j_per_s: ha.plan.time_price_j_per_s.unwrap_or(0.0),
+        candidates: ha.candidates.len(),
+        admissible: ha.candidates.iter().filter(|c| c.admissible).count(),
+    }
 }
 
 /// kWh/100 km of one drive.

@@ -162,7 +162,7 @@ fn run_on(
             &data,
             &learning,
             &calibration,
-            model,
+            Some(model),
             &advisory::Design::default(),
         )
     })?;

@@ -447,7 +447,8 @@ fn protocol3_section(s: &mut String, r: &Results) {
     }
 }
 
-fn advise_section(s: &mut String, a: &crate::advise::AdviseResults) {
+/// The advise stage's section (also printed by `cargo xtask advise evaluate`).
+pub fn advise_section(s: &mut String, a: &crate::advise::AdviseResults) {
     let _ = writeln!(s, "\n## Advisory design for human drivers\n");
     let _ = writeln!(
         s,
@@ -461,23 +462,31 @@ fn advise_section(s: &mut String, a: &crate::advise::AdviseResults) {
         a.seeds
     );
     for v in &a.vehicles {
-        let d = &v.design;
         let _ = writeln!(
             s,
-            "### {}\n\nEco budget (perfect-following time of `edm:{}`): {} s. Human-aware budget \
-             (designers' mean time): {} s; chosen: accel {} m/s², decel {} m/s², green margin \
-             {} s, λ = {} J/s ({} of {} design points admissible).\n",
+            "### {}\n\nEco budget (perfect-following time of `edm:{}`): {} s.\n",
             v.vehicle,
             crate::advise::PAPER_ADVISORY,
             fmt_num(v.eco_budget_s, 1),
-            fmt_num(d.budget_s, 1),
-            fmt_num(d.accel_mps2, 2),
-            fmt_num(d.decel_mps2, 2),
-            fmt_num(d.green_margin_s, 1),
-            fmt_num(d.time_price_j_per_s, 0),
-            d.admissible,
-            d.candidates
         );
+        for (name, d) in [
+            ("human-aware", &v.design),
+            ("human-aware:paper", &v.design_paper),
+        ] {
+            let _ = writeln!(
+                s,
+                "- `{name}`: budget {} s (designers' mean time); chosen accel {} m/s², decel {} \
+                 m/s², green margin {} s, λ = {} J/s ({} of {} design points admissible).",
+                fmt_num(d.budget_s, 1),
+                fmt_num(d.accel_mps2, 2),
+                fmt_num(d.decel_mps2, 2),
+                fmt_num(d.green_margin_s, 1),
+                fmt_num(d.time_price_j_per_s, 0),
+                d.admissible,
+                d.candidates
+            );
+        }
+        s.push('\n');
         let rows = v
             .rows
             .iter()
@@ -519,7 +528,7 @@ fn advise_section(s: &mut String, a: &crate::advise::AdviseResults) {
                 .rows
                 .iter()
                 .filter(|r| {
-                    r.advisory != "human-aware"
+                    !r.advisory.starts_with("human-aware")
                         && r.held_out_time_s >= h.held_out_time_s
                         && r.held_out_kwh_per_100km <= h.held_out_kwh_per_100km
                 })

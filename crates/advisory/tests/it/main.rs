@@ -7,4 +7,5 @@ mod common;
 mod bad_input;
 mod convergence;
 mod eco;
+mod human;
 mod limit;

@@ -21,9 +21,9 @@ use std::sync::OnceLock;
 use crate::MetricsError;
 
 pub use curves::{Curve, curves_figure, strip_figure};
-pub use scatter::scatter_figure;
 pub use histograms::{histogram_comparison, parameter_distributions};
 pub use horizon::horizon_rmse_figure;
+pub use scatter::scatter_figure;
 pub use series::{Parameter, RunSeries, Sample, Trajectory, Xy, speed_limit_steps};
 pub use timeseries::{cohort_speed_figure, cohort_speed_figure_for, prediction_figure, run_figure};
 

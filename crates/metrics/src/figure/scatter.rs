@@ -30,8 +30,14 @@ impl Draw for ScatterFigure<'_> {
         let w = area.dim_in_pixel().0;
         let legend_w = side_legend_width(area, &entries).min(w / 3);
         let (main, side) = area.split_horizontally(w - legend_w);
-        let x = range(self.groups.iter().flat_map(|g| g.xy.x.iter().copied()), false);
-        let y = range(self.groups.iter().flat_map(|g| g.xy.y.iter().copied()), false);
+        let x = range(
+            self.groups.iter().flat_map(|g| g.xy.x.iter().copied()),
+            false,
+        );
+        let y = range(
+            self.groups.iter().flat_map(|g| g.xy.y.iter().copied()),
+            false,
+        );
         let mut c = ChartBuilder::on(&main)
             .margin(8)
             .margin_right(28)
@@ -48,9 +54,9 @@ impl Draw for ScatterFigure<'_> {
                     c.draw_series(pts.map(|p| Circle::new(p, RADIUS, col.mix(0.8).filled())))?;
                 }
                 1 => {
-                    c.draw_series(pts.map(|p| {
-                        TriangleMarker::new(p, RADIUS + 1, col.mix(0.8).filled())
-                    }))?;
+                    c.draw_series(
+                        pts.map(|p| TriangleMarker::new(p, RADIUS + 1, col.mix(0.8).filled())),
+                    )?;
                 }
                 _ => {
                     c.draw_series(pts.map(|p| Cross::new(p, RADIUS, col.stroke_width(3))))?;

@@ -2,13 +2,11 @@
 //! closed-form cruise), it never picks a profile a model drives through a red light, it is
 //! deterministic, and every bad input is an error naming what is wrong.
 
-mod common;
-
+use crate::common::*;
 use advisory::{
     AdvisoryError, AdvisoryParams, DesignRaw, DriverModel, PerfectFollower, eco, eco_at_price,
     follow, human_aware, predict,
 };
-use common::*;
 use traces::{Advisory, Route, Run};
 
 /// Median knot speed over the middle of the road, `[0.3 L, 0.7 L]`.
@@ -78,10 +76,7 @@ impl DriverModel for Late {
             tl_phase: phase,
             err_mps: err,
         };
-        let rules = traces::RunRules {
-            min_duration_s: 0.0,
-            ..traces::RunRules::default()
-        };
+        let rules = traces::RunRules::default().without_min_duration();
         Ok(Run::new("late", "late", ch, &rules)?)
     }
 }
@@ -104,6 +99,7 @@ fn eco_shape() -> advisory::Design {
         green_margin_s: vec![0.0],
         quantile: None,
         bisection_steps: 12,
+        time_price_start_j_per_s: 2000.0,
     }
     .check()
     .unwrap()
@@ -137,8 +133,8 @@ fn one_zone_loose_budget_cruises_at_the_preferred_speed() {
     // Perfect following of the design is what the follower drove: energies within 0.5 %.
     let rel = (ha.prediction.energy_j - ha.plan.energy_j).abs() / ha.plan.energy_j;
     assert!(rel < 5e-3, "follower vs plan: {rel}");
-    // Every shape was tried once (λ = 0 met the budget): 3 × 2 × 2.
-    assert_eq!(ha.candidates.len(), 12);
+    // Every shape was tried once (λ = 0 met the budget): 2 × 2 × 2.
+    assert_eq!(ha.candidates.len(), 8);
 }
 
 #[test]
@@ -237,6 +233,7 @@ fn deterministic_whatever_the_thread_count() {
         green_margin_s: vec![0.0, 3.0],
         quantile: Some(0.8),
         bisection_steps: 4,
+        time_price_start_j_per_s: 2000.0,
     }
     .check()
     .unwrap();
@@ -299,7 +296,14 @@ fn bad_inputs_are_errors_naming_the_field() {
         }
         other => panic!("{other:?}"),
     }
-    let cases: [(DesignRaw, &str); 6] = [
+    let cases: [(DesignRaw, &str); 7] = [
+        (
+            DesignRaw {
+                time_price_start_j_per_s: 0.0,
+                ..DesignRaw::default()
+            },
+            "design.time_price_start_j_per_s",
+        ),
         (
             DesignRaw {
                 accel_mps2: vec![],

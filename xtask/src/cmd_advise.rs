@@ -1,0 +1,211 @@
+//! `cargo xtask advise`: one advisory profile for a route and a vehicle (the speed limit, a
+//! paper advisory, the eco profile, or the human-aware design with EDM drivers in the loop),
+//! written as an advisory CSV file; `advise evaluate`: the advise stage of the reproduction
+//! (data, calibration, the designs and their held-out evaluation) and its table.
+
+use std::path::PathBuf;
+
+use advisory::{AdvisoryParams, DesignRaw, PerfectFollower, human_aware, predict};
+use anyhow::Context;
+use clap::{Args, Subcommand};
+use energy::RoadLoadModel;
+use pipeline::advise::{EdmDriver, PAPER_ADVISORY};
+
+use crate::cmd_ranges::real_in;
+
+/// Longest travel-time budget, s (a day).
+pub const MAX_BUDGET_S: f64 = 86_400.0;
+
+fn budget(s: &str) -> Result<f64, String> {
+    real_in(s, 0.0, true, MAX_BUDGET_S)
+}
+
+fn quantile(s: &str) -> Result<f64, String> {
+    real_in(s, 0.0, false, 1.0)
+}
+
+/// Arguments of `advise` (one profile).
+#[derive(Debug, Args)]
+#[command(args_conflicts_with_subcommands = true)]
+pub struct AdviseArgs {
+    /// `evaluate`: the reproduction's advise stage and its table.
+    #[command(subcommand)]
+    cmd: Option<AdviseCmd>,
+    /// Route file (TOML).
+    #[arg(long, required = false)]
+    route: Option<PathBuf>,
+    /// Vehicle: a road-load preset (`cargo xtask energy --list-vehicles`).
+    #[arg(long, default_value = pipeline::advise::ELECTRIC_VEHICLE)]
+    vehicle: String,
+    /// `limit`, `edm:NAME` (a built-in calibration's profile), `eco` or `human-aware`.
+    #[arg(long, default_value = "eco")]
+    method: String,
+    /// Drivers of `human-aware`: comma-separated `edm:NAME` (built-in calibrations), or
+    /// `all` for every built-in calibration.
+    #[arg(long, default_value = "all")]
+    drivers: String,
+    /// Travel-time budget, s, in (0, 86400]: of perfect following for `eco` (default: the
+    /// perfect-following time of `edm:moderate`), of the drivers' time statistic for
+    /// `human-aware` (default: their mean time under `edm:moderate`).
+    #[arg(long, value_parser = budget)]
+    time_budget: Option<f64>,
+    /// `human-aware`: design for this quantile of the drivers, in [0, 1], instead of the mean.
+    #[arg(long, value_parser = quantile)]
+    quantile: Option<f64>,
+    /// Output advisory file (CSV, the format `dataset` reads), written atomically.
+    #[arg(long, default_value = "advisory.csv")]
+    out: PathBuf,
+}
+
+/// Subcommands of `advise`.
+#[derive(Debug, Subcommand)]
+pub enum AdviseCmd {
+    /// Design and evaluate every advisory on held-out virtual participants (the advise stage
+    /// of `reproduce`, after its data and calibration stages; no LSTM training).
+    Evaluate(EvaluateArgs),
+}
+
+/// Arguments of `advise evaluate`.
+#[derive(Debug, Args)]
+pub struct EvaluateArgs {
+    /// The reduced (quick) study instead of the full one.
+    #[arg(long)]
+    quick: bool,
+    /// Output folder: `advise.md` (the table) and `advise.json` (every number).
+    #[arg(long, default_value = "target/advise")]
+    out: PathBuf,
+}
+
+/// Runs `advise`.
+pub fn run(a: &AdviseArgs) -> anyhow::Result<()> {
+    if let Some(AdviseCmd::Evaluate(e)) = &a.cmd {
+        return evaluate(e);
+    }
+    let Some(route_path) = &a.route else {
+        anyhow::bail!("give --route FILE (or use `advise evaluate`)");
+    };
+    let route = dataset::read_route(route_path)?;
+    let model = RoadLoadModel::preset(&a.vehicle)?;
+    let veh = model.params();
+    let params = AdvisoryParams::default();
+    let perfect = PerfectFollower::default();
+    let paper = || -> anyhow::Result<traces::Advisory> {
+        let c = edm::calibration(PAPER_ADVISORY)?;
+        Ok(edm::advisory_for_route(&route, &c.params, 0.1)?)
+    };
+    let advisory = match a.method.as_str() {
+        "limit" => advisory::limit(&route, veh, &params)?.advisory,
+        "eco" => {
+            let t = match a.time_budget {
+                Some(t) => t,
+                None => predict(&route, veh, &paper()?, &[perfect], None)?.time_s,
+            };
+            advisory::eco(&route, veh, &params, t)?.advisory
+        }
+        "human-aware" => {
+            let drivers = drivers(&a.drivers)?;
+            let t = match a.time_budget {
+                Some(t) => t,
+                None => predict(&route, veh, &paper()?, &drivers, a.quantile)?.time_s,
+            };
+            let design = DesignRaw {
+                quantile: a.quantile,
+                ..DesignRaw::default()
+            }
+            .check()?;
+            let ha = human_aware(&route, veh, &params, &drivers, t, &design)?;
+            let p = &ha.prediction;
+            println!(
+                "human-aware for {} drivers: predicted {:.4} kWh, {:.1} s (budget {t:.1} s); \
+                 accel {} m/s², decel {} m/s², green margin {} s, λ = {:.0} J/s",
+                drivers.len(),
+                p.energy_j / energy::J_PER_KWH,
+                p.time_s,
+                ha.params.accel_mps2(),
+                ha.params.decel_mps2(),
+                ha.params.green_margin_s(),
+                ha.plan.time_price_j_per_s.unwrap_or(0.0)
+            );
+            ha.plan.advisory
+        }
+        m => match m.strip_prefix("edm:") {
+            Some(name) => {
+                let c = edm::calibration(name)?;
+                edm::advisory_for_route(&route, &c.params, 0.1)?
+            }
+            None => anyhow::bail!("--method {m:?}: must be limit, edm:NAME, eco or human-aware"),
+        },
+    };
+    let s = predict(&route, veh, &advisory, &[perfect], None)?;
+    println!(
+        "{}: perfect following {:.1} s, {:.4} kWh ({}), red crossings {}",
+        a.method,
+        s.time_s,
+        s.energy_j / energy::J_PER_KWH,
+        a.vehicle,
+        s.red_crossings
+    );
+    dataset::write_advisory(&a.out, &advisory)
+        .with_context(|| format!("writing {}", a.out.display()))?;
+    println!("{} written", a.out.display());
+    Ok(())
+}
+
+/// `edm:NAME,…` or `all` as EDM drivers.
+fn drivers(list: &str) -> anyhow::Result<Vec<EdmDriver>> {
+    if list.trim() == "all" {
+        return Ok(edm::calibrations()
+            .iter()
+            .map(|c| EdmDriver {
+                id: c.name.to_owned(),
+                params: c.params,
+            })
+            .collect());
+    }
+    list.split(',')
+        .map(|item| {
+            let item = item.trim();
+            let Some(name) = item.strip_prefix("edm:") else {
+                anyhow::bail!("--drivers item {item:?}: must be edm:NAME or all");
+            };
+            let c = edm::calibration(name)?;
+            Ok(EdmDriver {
+                id: c.name.to_owned(),
+                params: c.params,
+            })
+        })
+        .collect()
+}
+
+fn evaluate(e: &EvaluateArgs) -> anyhow::Result<()> {
+    let raw = if e.quick {
+        pipeline::PlanRaw::quick()
+    } else {
+        pipeline::PlanRaw::full()
+    };
+    let plan = raw.check()?;
+    let started = std::time::Instant::now();
+    let data = pipeline::data::load(&plan)?;
+    let learning = pipeline::learning::prepare(&plan, &data)?;
+    let calibration = pipeline::calibration::run(&plan, &data, &mut pipeline::Silent)?;
+    let t_cal = started.elapsed().as_secs_f64();
+    let advise = pipeline::advise::run(
+        &plan,
+        &data,
+        &learning,
+        &calibration,
+        None,
+        &advisory::Design::default(),
+    )?;
+    let t_adv = started.elapsed().as_secs_f64() - t_cal;
+    let mut md = String::new();
+    pipeline::report::advise_section(&mut md, &advise.results);
+    print!("{md}");
+    println!("data and calibration {t_cal:.1} s, advise {t_adv:.1} s");
+    std::fs::create_dir_all(&e.out)?;
+    dataset::atomic::write_bytes_atomic(&e.out.join("advise.md"), md.as_bytes())?;
+    let json = serde_json::to_string_pretty(&advise.results)? + "\n";
+    dataset::atomic::write_bytes_atomic(&e.out.join("advise.json"), json.as_bytes())?;
+    println!("{}: advise.md, advise.json written", e.out.display());
+    Ok(())
+}
