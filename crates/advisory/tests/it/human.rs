@@ -202,7 +202,16 @@ fn a_late_driver_never_runs_a_red_with_the_design() {
         &p,
         &late,
         budget,
-        &advisory::Design::default(),
+        &DesignRaw {
+            accel_mps2: vec![0.5, 0.8, 1.2],
+            decel_mps2: vec![0.8, 1.5],
+            green_margin_s: vec![0.0, 4.0],
+            quantile: None,
+            bisection_steps: 6,
+            time_price_start_j_per_s: 500.0,
+        }
+        .check()
+        .unwrap(),
     )
     .unwrap();
     assert_eq!(ha.prediction.red_crossings, 0);
