@@ -12,6 +12,7 @@
 //! | 6 uncertainty | [`uncertainty::run`] | [`uncertainty::Uncertainty`]: probabilistic forecasts, conformal intervals, on held-out participants |
 //! | 7 adaptation | [`uncertainty::adaptation`] | [`uncertainty::AdaptationResults`]: the population model adapted to one driver |
 //! | 8 energy | [`energy::run`] | [`energy::Energy`]: every run's energy, its advisory's, the models' |
+//! | 9 advise | [`advise::run`] | [`advise::Advise`]: the human-aware advisory, designed with the training participants' EDMs, evaluated on the held-out participants |
 //! | results | [`Results`] | the versioned schema of `results.json` |
 //! | report, figures | [`report::render`], [`figures::render`] | markdown, PNG and SVG in memory |
 //! | check | [`check::against_expected`] | every field against an expected file |
@@ -70,6 +71,7 @@
 
 #![warn(missing_docs)]
 
+pub mod advise;
 pub mod calibration;
 pub mod check;
 pub mod data;
@@ -177,11 +179,22 @@ fn run_on(
     let energy = timed(progress, t, Stage::Energy, 0, |_| {
         energy::run(plan.vehicle(), &data, &calibration, &cases, &evaluation)
     })?;
+    let advise = timed(progress, t, Stage::Advise, 0, |_| {
+        advise::run(
+            plan,
+            &data,
+            &learning,
+            &calibration,
+            Some(model),
+            &advisory::Design::default(),
+        )
+    })?;
     let figures = timed(progress, t, Stage::Figures, 0, |_| {
         let mut f = figures::render(&data, &calibration, &cases, &evaluation, &energy)?;
         if let Some(series) = uncertainty.as_ref().and_then(|u| u.figure.as_ref()) {
             f.push(uncertainty::figure(series)?);
         }
+        f.extend(figures::advise(&advise)?);
         Ok(f)
     })?;
     timings.total = started.elapsed().as_secs_f64();
@@ -208,6 +221,7 @@ fn run_on(
         energy: energy.results,
         uncertainty: uncertainty.map(|u| u.results),
         adaptation,
+        advise: Some(advise.results),
         timings_s: Some(timings),
     };
     let report = report::render(&results)?;

@@ -23,13 +23,15 @@ pub enum Stage {
     Adaptation,
     /// The energy of every run, its advisory and the models' drives.
     Energy,
+    /// The human-aware advisory designed and evaluated on held-out drivers.
+    Advise,
     /// The report's figures.
     Figures,
 }
 
 impl Stage {
     /// Every stage, in order.
-    pub const ALL: [Stage; 9] = [
+    pub const ALL: [Stage; 10] = [
         Stage::Data,
         Stage::Learning,
         Stage::Calibration,
@@ -38,6 +40,7 @@ impl Stage {
         Stage::Uncertainty,
         Stage::Adaptation,
         Stage::Energy,
+        Stage::Advise,
         Stage::Figures,
     ];
 
@@ -52,6 +55,7 @@ impl Stage {
             Stage::Uncertainty => "uncertainty",
             Stage::Adaptation => "adaptation",
             Stage::Energy => "energy",
+            Stage::Advise => "advise",
             Stage::Figures => "figures",
         }
     }

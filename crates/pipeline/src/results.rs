@@ -6,6 +6,7 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
+use crate::advise::AdviseResults;
 use crate::calibration::CalibrationResults;
 use crate::energy::EnergyResults;
 use crate::eval::{Protocol1, Protocol2, Protocol3, protocol1};
@@ -43,6 +44,10 @@ pub struct Results {
     /// Adaptation to one driver (`None`: skipped).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub adaptation: Option<crate::uncertainty::AdaptationResults>,
+    /// Advisory design: the human-aware advisory against the others on held-out drivers
+    /// (absent from results written without the advise stage).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub advise: Option<AdviseResults>,
     /// Wall time of each stage, s (left out of the expected files: machines differ).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub timings_s: Option<Timings>,

@@ -9,6 +9,7 @@ mod bands;
 mod curves;
 mod histograms;
 mod horizon;
+mod scatter;
 mod series;
 mod style;
 mod timeseries;
@@ -24,6 +25,7 @@ pub use bands::{Band, band_figure};
 pub use curves::{Curve, curves_figure, strip_figure};
 pub use histograms::{histogram_comparison, parameter_distributions};
 pub use horizon::horizon_rmse_figure;
+pub use scatter::scatter_figure;
 pub use series::{Parameter, RunSeries, Sample, Trajectory, Xy, speed_limit_steps};
 pub use timeseries::{cohort_speed_figure, cohort_speed_figure_for, prediction_figure, run_figure};
 
