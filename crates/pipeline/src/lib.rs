@@ -191,10 +191,10 @@ fn run_on(
     })?;
     let figures = timed(progress, t, Stage::Figures, 0, |_| {
         let mut f = figures::render(&data, &calibration, &cases, &evaluation, &energy)?;
+        f.extend(figures::advise(&advise)?);
         if let Some(series) = uncertainty.as_ref().and_then(|u| u.figure.as_ref()) {
             f.push(uncertainty::figure(series)?);
         }
-        f.extend(figures::advise(&advise)?);
         Ok(f)
     })?;
     timings.total = started.elapsed().as_secs_f64();
