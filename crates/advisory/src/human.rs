@@ -117,18 +117,11 @@ impl DesignRaw {
     }
 }
 
-/// A checked [`DesignRaw`]: the only form [`human_aware`] accepts.
-#[derive(Debug, Clone, PartialEq)]
+/// A checked [`DesignRaw`]: the only form [`human_aware`] accepts. Its default is the raw
+/// default, which passes the check (a unit test says so).
+#[derive(Debug, Clone, PartialEq, Default)]
 pub struct Design {
     raw: DesignRaw,
-}
-
-impl Default for Design {
-    fn default() -> Self {
-        Self {
-            raw: DesignRaw::default(),
-        }
-    }
 }
 
 impl Design {

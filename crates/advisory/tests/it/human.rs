@@ -380,3 +380,9 @@ fn bad_inputs_are_errors_naming_the_field() {
         other => panic!("{other:?}"),
     }
 }
+
+#[test]
+fn the_default_design_is_the_checked_raw_default() {
+    let checked = DesignRaw::default().check().unwrap();
+    assert_eq!(checked, advisory::Design::default());
+}
