@@ -5,7 +5,8 @@
 use metrics::figure::{
     Curve, FONT_FAMILY, Parameter, RunSeries, Sample, Trajectory, Xy, cohort_speed_figure,
     cohort_speed_figure_for, curves_figure, histogram_comparison, horizon_rmse_figure,
-    parameter_distributions, prediction_figure, run_figure, speed_limit_steps, strip_figure,
+    parameter_distributions, prediction_figure, run_figure, scatter_figure, speed_limit_steps,
+    strip_figure,
 };
 use metrics::{Bins, Figure, FigureSize, MetricsError};
 use traces::{Channels, Phase, RouteSpec, Run, RunRules, ZoneSpec};
@@ -411,6 +412,55 @@ fn curves_render_with_a_legend_and_refuse_bad_input() {
     ));
     let nan = [f64::NAN; 200];
     assert!(curves_figure("c", "x", "y", &[Curve::new("r", Xy::new(&x, &nan))], size).is_err());
+}
+
+#[test]
+fn scatter_renders_each_group_in_the_legend_and_refuses_bad_input() {
+    let (t1, e1) = ([571.6, 580.2, 566.0], [9.32, 9.40, 9.25]);
+    let (t2, e2) = ([583.8, 590.1, 579.4], [8.95, 9.01, 8.90]);
+    let groups = [
+        Curve::new("edm:moderate", Xy::new(&t1, &e1)),
+        Curve::new("eco", Xy::new(&t2, &e2)),
+    ];
+    let size = FigureSize::DEFAULT;
+    let title = "Energy against travel time, held-out drivers";
+    let fig = scatter_figure(
+        title,
+        "travel time (s)",
+        "energy (kWh/100 km)",
+        &groups,
+        size,
+    )
+    .unwrap();
+    assert_figure(&fig, title, size);
+    assert!(has_text(&fig.svg, "edm:moderate"), "legend entry");
+    assert!(has_text(&fig.svg, "eco"), "legend entry");
+    assert!(has_text(&fig.svg, "travel time (s)"), "axis description");
+    let again = scatter_figure(
+        title,
+        "travel time (s)",
+        "energy (kWh/100 km)",
+        &groups,
+        size,
+    )
+    .unwrap();
+    assert_eq!(fig, again, "same input, same bytes");
+
+    assert!(matches!(
+        scatter_figure("s", "x", "y", &[], size),
+        Err(MetricsError::Empty { .. })
+    ));
+    let short = [Curve::new("r", Xy::new(&t1, &e1[..2]))];
+    assert!(matches!(
+        scatter_figure("s", "x", "y", &short, size),
+        Err(MetricsError::LengthMismatch {
+            left: 3,
+            right: 2,
+            ..
+        })
+    ));
+    let nan = [f64::NAN; 3];
+    assert!(scatter_figure("s", "x", "y", &[Curve::new("r", Xy::new(&t1, &nan))], size).is_err());
 }
 
 #[test]
