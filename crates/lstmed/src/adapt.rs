@@ -198,3 +198,26 @@ pub fn adapt(model: &Lstmed, cfg: &AdaptConfig, run: &WindowSet) -> Result<Adapt
         windows: (train.len(), val.len()),
     })
 }
+
+/// The optimistic ceiling of adaptation on `run`: `model` fine-tuned on *all* of the run's
+/// windows with `cfg`'s rate and epochs, keeping the epoch with the lowest loss on those same
+/// windows (no held-back part, no guard). Scored on `run` itself this measures in-sample how
+/// much a run's worth of fine-tuning can lower the error at best; it is a diagnostic, never a
+/// model to forecast new runs with.
+pub fn adapt_in_sample(model: &Lstmed, cfg: &AdaptConfig, run: &WindowSet) -> Result<Lstmed> {
+    if run.is_empty() {
+        return Err(LstmedError::Data("adapt: no window to fine-tune on".into()));
+    }
+    let c = cfg.raw();
+    let tune = crate::LstmedConfigRaw {
+        epochs: c.epochs,
+        lr: c.lr,
+        lr_schedule: LrSchedule::Constant,
+        patience: 0,
+        ..model.config().raw().clone()
+    }
+    .check()?;
+    let mut go = |_: &EpochStats| ControlFlow::Continue(());
+    let tuned = fine_tune(model, &tune, run, run, &TrainOptions::default(), &mut go)?;
+    Ok(tuned.model)
+}

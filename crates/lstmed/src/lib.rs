@@ -142,7 +142,9 @@ mod sweep;
 mod train;
 mod train_log;
 
-pub use adapt::{AdaptConfig, AdaptConfigRaw, Adapted, adapt, scaled_mse, split_run};
+pub use adapt::{
+    AdaptConfig, AdaptConfigRaw, Adapted, adapt, adapt_in_sample, scaled_mse, split_run,
+};
 pub use config::{LrSchedule, LstmedConfig, LstmedConfigRaw, TeacherForcing};
 pub use dad::{DAD_MAX_STEPS, DadConfig, DadConfigRaw, DadRun, dad_windows};
 pub use error::{LstmedError, Result};

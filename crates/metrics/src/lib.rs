@@ -4,7 +4,8 @@
 //! - [`distribution`]: bins, histograms and summaries (mean, sd, median, histogram mode);
 //! - [`distance`]: exact Wasserstein-1 and Kolmogorov–Smirnov distances between two samples;
 //! - [`probabilistic`]: CRPS (Gaussian and quantile forecasts), pinball loss, interval coverage,
-//!   and split-conformal intervals per horizon step, marginal or joint (CF-RNN);
+//!   split-conformal intervals per horizon step, marginal or joint (CF-RNN), and adaptive
+//!   conformal intervals that recalibrate online on the run they forecast (ACI);
 //! - [`table`]: Markdown tables, including the analogue of the paper's Table 1 and the
 //!   published values;
 //! - [`figure`]: the paper's figures (3, 4, 6, 7, 8–9) and RMSE per lead time, rendered to PNG
@@ -42,8 +43,8 @@ pub use distribution::{BinSpec, Bins, Histogram, Summary};
 pub use error::MetricsError;
 pub use figure::{Figure, FigureSize};
 pub use probabilistic::{
-    ConformalMode, ConformalRadii, IntervalScores, PerStep, QuantileLevels, crps_gaussian,
-    crps_quantiles, interval_scores, pinball_loss,
+    AdaptiveConfig, AdaptiveConfigRaw, ConformalMode, ConformalRadii, IntervalScores, PerStep,
+    QuantileLevels, crps_gaussian, crps_quantiles, interval_scores, pinball_loss,
 };
 pub use table::{
     Align, MarkdownTable, PAPER_TABLE1, PaperTable1Row, Table1Row, fmt_num, paper_table1_markdown,

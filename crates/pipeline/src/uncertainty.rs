@@ -44,6 +44,9 @@ pub const COVERAGE_TARGETS: [(f64, f64); 2] = [(0.47, 0.53), (0.88, 0.92)];
 pub const CRPS_TARGET: f64 = 0.7;
 /// Adaptation target: mean speed-RMSE reduction at least 10 %, no participant worse by 5 %.
 pub const ADAPT_TARGET: (f64, f64) = (0.10, 0.05);
+/// Step size `γ` of the online intervals (adaptive conformal inference): Gibbs and Candès'
+/// value, fixed before any measurement.
+pub const ACI_GAMMA: f64 = metrics::AdaptiveConfigRaw::DEFAULT_GAMMA;
 /// Learning rates tried per participant; the held-back end of the first run picks one.
 pub const ADAPT_LRS: [f64; 3] = [1e-4, 3e-4, 1e-3];
 /// `Φ⁻¹(0.75)`: the half-width of a unit Gaussian's central 50 % interval.
@@ -83,11 +86,30 @@ pub struct IntervalRow {
     pub radii: Vec<f64>,
 }
 
+/// One level of one model's online intervals (adaptive conformal inference, restarted at every
+/// test run) on the test runs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct OnlineRow {
+    /// Nominal coverage (0.5, 0.9).
+    pub level: f64,
+    /// Step size `γ` of the working level.
+    pub gamma: f64,
+    /// Coverage per step.
+    pub coverage: Vec<f64>,
+    /// Mean width per step, m/s.
+    pub width: Vec<f64>,
+    /// Share of windows per step whose radius was held at the largest calibration score.
+    pub saturated: Vec<f64>,
+}
+
 /// One model's probabilistic scores for one channel.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ChannelScores {
     /// Intervals: 50 % and 90 % marginal, 90 % joint.
     pub intervals: Vec<IntervalRow>,
+    /// Online intervals at 50 % and 90 % per step: the split-conformal scores of the
+    /// calibration runs, each test run's working level updated as its outcomes become known.
+    pub online: Vec<OnlineRow>,
     /// CRPS per step, m/s.
     pub crps: Vec<f64>,
     /// CRPS averaged over the horizon, m/s.
@@ -148,6 +170,9 @@ pub struct AdaptationRow {
     pub population_rmse: f64,
     /// The same, adapted model, m/s.
     pub adapted_rmse: f64,
+    /// The same, the population model fine-tuned on the scored run itself at the largest rate
+    /// of [`ADAPT_LRS`] (in-sample: the most a run's worth of fine-tuning can give), m/s.
+    pub ceiling_rmse: f64,
     /// Closed-loop drive's speed RMSE against the recording, population, m/s.
     pub population_drive_rmse: f64,
     /// The same, adapted, m/s.
@@ -163,6 +188,8 @@ pub struct AdaptationResults {
     pub mean_change: f64,
     /// Worst participant's relative change.
     pub worst_change: f64,
+    /// Mean relative change of the in-sample ceiling ([`AdaptationRow::ceiling_rmse`]).
+    pub ceiling_mean_change: f64,
     /// The issue's target.
     pub targets: Vec<Target>,
 }
@@ -233,6 +260,8 @@ struct Group {
     windows: Vec<usize>,
     /// Per run: id and number of windows.
     runs: Vec<(String, usize)>,
+    /// Time each window's forecast is made (the end of its history), s.
+    origin_s: Vec<f64>,
 }
 
 /// Per run of `idx` (indices into `ld.runs`) in order, its windows in `set` and the
@@ -291,6 +320,7 @@ fn group(
             }
         }
         g.runs.push((id.to_owned(), windows.len()));
+        g.origin_s.extend(origins.iter().map(|o| o.t_s));
         g.windows.extend(windows);
     }
     Ok(g)
@@ -333,17 +363,67 @@ fn calibrate_rows(scores: &[f64], horizon: usize) -> Result<Vec<ConformalRadii>>
     ])
 }
 
+/// How the test windows fall into runs and when their outcomes become known.
+#[derive(Debug, Clone, Copy)]
+struct Timing<'a> {
+    /// Origin time of every test window, s.
+    origin_s: &'a [f64],
+    /// Lead time of every step, s.
+    lead_s: &'a [f64],
+    /// Windows per test run, in order.
+    runs: &'a [usize],
+}
+
+/// Online intervals at every level of [`LEVELS`] from the calibration `scores`.
+fn online_rows(
+    scores: &[f64],
+    center: &[f64],
+    scale: Option<&[f64]>,
+    actual: &[f64],
+    timing: Timing<'_>,
+) -> Result<Vec<OnlineRow>> {
+    let mut rows = Vec::new();
+    for level in LEVELS {
+        let cfg = metrics::AdaptiveConfigRaw {
+            alpha: 1.0 - level,
+            gamma: ACI_GAMMA,
+        }
+        .check()?;
+        let f = metrics::probabilistic::OnlineForecasts {
+            center,
+            scale,
+            actual,
+            origin_s: timing.origin_s,
+            lead_s: timing.lead_s,
+            runs: timing.runs,
+        };
+        let on = metrics::probabilistic::adaptive_intervals(&cfg, scores, &f)?;
+        let sc = on.intervals.scores(actual)?;
+        rows.push(OnlineRow {
+            level,
+            gamma: ACI_GAMMA,
+            coverage: sc.steps.iter().map(|s| s.coverage).collect(),
+            width: sc.steps.iter().map(|s| s.mean_width).collect(),
+            saturated: on.saturated,
+        });
+    }
+    Ok(rows)
+}
+
 /// Scores one channel on the test runs: intervals from `radii` (scaled by `scale` when given),
-/// CRPS from `crps`, RMSE of `point`.
+/// online intervals from the calibration `scores`, CRPS from `crps`, RMSE of `point`.
+#[allow(clippy::too_many_arguments)]
 fn channel_scores(
     radii: &[ConformalRadii],
+    scores: &[f64],
     point: &[f64],
     center: &[f64],
     scale: Option<&[f64]>,
     actual: &[f64],
     crps: PerStep<metrics::probabilistic::MeanScore>,
-    horizon: usize,
+    timing: Timing<'_>,
 ) -> Result<ChannelScores> {
+    let horizon = timing.lead_s.len();
     let mut intervals = Vec::new();
     for r in radii {
         let iv = match scale {
@@ -363,6 +443,7 @@ fn channel_scores(
     let crps_steps: Vec<f64> = crps.steps.iter().map(|s| s.mean).collect();
     Ok(ChannelScores {
         intervals,
+        online: online_rows(scores, center, scale, actual, timing)?,
         crps_mean: crps_steps.iter().sum::<f64>() / crps_steps.len() as f64,
         crps: crps_steps,
         rmse: metrics::rmse_per_step(point, actual, horizon)?,
@@ -381,6 +462,7 @@ fn lstm_channel(
     cal_actual: &[f64],
     test_actual: &[f64],
     o: usize,
+    timing: Timing<'_>,
 ) -> Result<(ChannelScores, Vec<ConformalRadii>)> {
     let h = test.horizon;
     let (cc, cs) = (channel(&cal.center, o), channel(&cal.scale, o));
@@ -413,7 +495,16 @@ fn lstm_channel(
         metrics::probabilistic::crps_quantiles_per_step(&levels, &q, test_actual, h)?
     };
     Ok((
-        channel_scores(&radii, &tp, &tc, Some(&ts), test_actual, crps, h)?,
+        channel_scores(
+            &radii,
+            &scores,
+            &tp,
+            &tc,
+            Some(&ts),
+            test_actual,
+            crps,
+            timing,
+        )?,
         radii,
     ))
 }
@@ -424,8 +515,9 @@ fn baseline_channel(
     cal_actual: &[f64],
     pred: &[f64],
     actual: &[f64],
-    h: usize,
+    timing: Timing<'_>,
 ) -> Result<ChannelScores> {
+    let h = timing.lead_s.len();
     let scores = metrics::probabilistic::abs_scores(cal_pred, cal_actual)?;
     let radii = calibrate_rows(&scores, h)?;
     let mut ms = vec![0.0f64; h];
@@ -436,7 +528,7 @@ fn baseline_channel(
     let rms: Vec<f64> = ms.iter().map(|m| (m / n).sqrt().max(1e-6)).collect();
     let sigma: Vec<f64> = (0..pred.len()).map(|i| rms[i % h]).collect();
     let crps = metrics::probabilistic::crps_gaussian_per_step(pred, &sigma, actual, h)?;
-    channel_scores(&radii, pred, pred, None, actual, crps, h)
+    channel_scores(&radii, &scores, pred, pred, None, actual, crps, timing)
 }
 
 /// Runs the uncertainty stage (one progress unit per epoch of the population model).
@@ -484,6 +576,13 @@ pub fn run(
     let cal = group(data, &ld, &ld.val, &ld.split.val, edm)?;
     let test = group(data, &ld, &ld.test, &ld.split.test, edm)?;
 
+    let lead_s: Vec<f64> = (1..=h).map(|k| k as f64 * cfg.sample_step_s()).collect();
+    let run_lengths: Vec<usize> = test.runs.iter().map(|r| r.1).collect();
+    let timing = Timing {
+        origin_s: &test.origin_s,
+        lead_s: &lead_s,
+        runs: &run_lengths,
+    };
     let defaults = ProbConfigRaw::default();
     let feats = lstmed::set_features(&model, &ld.train, defaults.max_windows, plan.seed())?;
     let mut lstm = BTreeMap::new();
@@ -499,8 +598,8 @@ pub fn run(
         let mut head = ProbHead::fit(&pc, &feats)?;
         let cal_d = lstm_dist(&model, &head, &ld.val, &cal.windows)?;
         let test_d = lstm_dist(&model, &head, &ld.test, &test.windows)?;
-        let (v, rv) = lstm_channel(&cal_d, &test_d, &cal.actual[0], &test.actual[0], 0)?;
-        let (err, re) = lstm_channel(&cal_d, &test_d, &cal.actual[1], &test.actual[1], 1)?;
+        let (v, rv) = lstm_channel(&cal_d, &test_d, &cal.actual[0], &test.actual[0], 0, timing)?;
+        let (err, re) = lstm_channel(&cal_d, &test_d, &cal.actual[1], &test.actual[1], 1, timing)?;
         if kind == defaults.kind {
             for (i, level) in LEVELS.iter().enumerate() {
                 head.radii.push(Radii {
@@ -527,8 +626,8 @@ pub fn run(
             .baselines
             .get(&id)
             .ok_or_else(|| empty("a baseline forecast the calibration runs only"))?;
-        let v = baseline_channel(&cp[0], &cal.actual[0], &tp[0], &test.actual[0], h)?;
-        let err = baseline_channel(&cp[1], &cal.actual[1], &tp[1], &test.actual[1], h)?;
+        let v = baseline_channel(&cp[0], &cal.actual[0], &tp[0], &test.actual[0], timing)?;
+        let err = baseline_channel(&cp[1], &cal.actual[1], &tp[1], &test.actual[1], timing)?;
         baselines.insert(id, ModelScores { v, err });
     }
     let targets = uncertainty_targets(
@@ -591,27 +690,48 @@ fn band_series(
     Ok(s)
 }
 
+/// The target "cover `lo`–`hi` at every step" of one row of per-step coverages.
+fn coverage_target(what: &str, coverage: &[f64], (lo, hi): (f64, f64)) -> Target {
+    let (min, max) = coverage
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &c| {
+            (a.min(c), b.max(c))
+        });
+    Target {
+        name: format!(
+            "{what} cover {:.0}–{:.0} % at every step",
+            100.0 * lo,
+            100.0 * hi
+        ),
+        value: format!("{:.1}–{:.1} %", 100.0 * min, 100.0 * max),
+        met: min >= lo && max <= hi,
+    }
+}
+
 /// Coverage and CRPS targets of the default head.
 fn uncertainty_targets(lstm: &ModelScores, edm: Option<&ModelScores>) -> Vec<Target> {
     let mut t = Vec::new();
     for (name, ch) in [("speed", &lstm.v), ("tracking error", &lstm.err)] {
         for (row, (lo, hi)) in ch.intervals.iter().take(2).zip(COVERAGE_TARGETS) {
-            let (min, max) = row
-                .coverage
-                .iter()
-                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &c| {
-                    (a.min(c), b.max(c))
-                });
-            t.push(Target {
-                name: format!(
-                    "{name}: {:.0} % intervals cover {:.0}–{:.0} % at every step",
-                    100.0 * row.level,
-                    100.0 * lo,
-                    100.0 * hi
+            t.push(coverage_target(
+                &format!(
+                    "{name}: {:.0} % split-conformal intervals",
+                    100.0 * row.level
                 ),
-                value: format!("{:.1}–{:.1} %", 100.0 * min, 100.0 * max),
-                met: min >= lo && max <= hi,
-            });
+                &row.coverage,
+                (lo, hi),
+            ));
+        }
+        for (row, (lo, hi)) in ch.online.iter().zip(COVERAGE_TARGETS) {
+            t.push(coverage_target(
+                &format!(
+                    "{name}: {:.0} % online intervals (ACI, γ = {})",
+                    100.0 * row.level,
+                    row.gamma
+                ),
+                &row.coverage,
+                (lo, hi),
+            ));
         }
     }
     if let Some(e) = edm {
@@ -712,6 +832,12 @@ pub fn adaptation(
             let d = Drive::align(&r, eval_1hz, sr.run.duration_s());
             Ok(metrics::rmse(&d.v, &d.v_rec)?)
         };
+        let ceiling_cfg = lstmed::AdaptConfigRaw {
+            lr: ADAPT_LRS[ADAPT_LRS.len() - 1],
+            ..lstmed::AdaptConfigRaw::default()
+        }
+        .check()?;
+        let ceiling = lstmed::adapt_in_sample(model, &ceiling_cfg, &other)?;
         rows.push(AdaptationRow {
             driver: driver.to_owned(),
             adapt_run: ld.runs[ra].run_id().to_owned(),
@@ -720,6 +846,7 @@ pub fn adaptation(
             kept_population: adapted.kept_population,
             population_rmse: rmse(model)?,
             adapted_rmse: rmse(&adapted.model)?,
+            ceiling_rmse: rmse(&ceiling)?,
             population_drive_rmse: drive(model)?,
             adapted_drive_rmse: drive(&adapted.model)?,
         });
@@ -737,6 +864,11 @@ pub fn adaptation(
         .collect();
     let mean_change = changes.iter().sum::<f64>() / changes.len() as f64;
     let worst_change = changes.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let ceiling_mean_change = rows
+        .iter()
+        .map(|r| r.ceiling_rmse / r.population_rmse - 1.0)
+        .sum::<f64>()
+        / rows.len() as f64;
     let targets = vec![
         Target {
             name: format!(
@@ -759,6 +891,7 @@ pub fn adaptation(
         participants: rows,
         mean_change,
         worst_change,
+        ceiling_mean_change,
         targets,
     })
 }
@@ -911,6 +1044,37 @@ pub fn report_section(
         }
     }
     s.push_str(&table(&step_cols("interval"), rows));
+    let gamma = models
+        .first()
+        .and_then(|(_, m)| m.v.online.first())
+        .map_or(ACI_GAMMA, |r| r.gamma);
+    let _ = writeln!(
+        s,
+        "\nOnline intervals (adaptive conformal inference, γ = {gamma}): the same calibration \
+         scores, but each test run's working level moves after every outcome that has become \
+         known (a step-k outcome k s after its forecast), from the nominal level at the run's \
+         start. Coverage per step, %, and in brackets the mean width at the last step, m/s, and \
+         the share of windows whose radius was held at the largest calibration score, %:\n"
+    );
+    let mut rows = Vec::new();
+    for (name, m) in &models {
+        for (ch, c) in [("speed", &m.v), ("error", &m.err)] {
+            for row in &c.online {
+                let mut r = vec![
+                    name.clone(),
+                    format!(
+                        "{ch} {:.0} % ({}, {})",
+                        100.0 * row.level,
+                        row.width.last().map_or_else(String::new, |&w| num(w)),
+                        pct(row.saturated.iter().copied().fold(0.0, f64::max))
+                    ),
+                ];
+                r.extend(row.coverage.iter().map(|&c| pct(c)));
+                rows.push(r);
+            }
+        }
+    }
+    s.push_str(&table(&step_cols("interval"), rows));
     let _ = writeln!(
         s,
         "\nCRPS per step, m/s (each model's distribution recalibrated on the calibration runs; \
@@ -949,6 +1113,7 @@ pub fn report_section(
         "5-s RMSE population",
         "5-s RMSE adapted",
         "change %",
+        "ceiling (in-sample)",
         "drive RMSE population",
         "drive RMSE adapted",
     ]
@@ -971,12 +1136,25 @@ pub fn report_section(
                 num(r.population_rmse),
                 num(r.adapted_rmse),
                 format!("{:+.1}", 100.0 * (r.adapted_rmse / r.population_rmse - 1.0)),
+                format!(
+                    "{} ({:+.1} %)",
+                    num(r.ceiling_rmse),
+                    100.0 * (r.ceiling_rmse / r.population_rmse - 1.0)
+                ),
                 num(r.population_drive_rmse),
                 num(r.adapted_drive_rmse),
             ]
         })
         .collect();
     s.push_str(&table(&header, rows));
-    let _ = writeln!(s, "\nTargets:\n");
+    let _ = writeln!(
+        s,
+        "\nThe ceiling column fine-tunes the population model on the scored run itself (rate \
+         {:e}, in-sample, no guard): the most one run of fine-tuning can lower that run's error. \
+         Its mean change: {:+.1} %.\n",
+        ADAPT_LRS[ADAPT_LRS.len() - 1],
+        100.0 * a.ceiling_mean_change
+    );
+    let _ = writeln!(s, "Targets:\n");
     targets_list(s, &a.targets);
 }

@@ -372,3 +372,47 @@ fn adaptation_never_does_worse_on_the_held_back_part() {
         }
     }
 }
+
+#[test]
+fn the_in_sample_ceiling_fits_the_run_it_is_scored_on() {
+    // A driver with another gain than the population's: fine-tuned on all of the run, the loss
+    // on that run drops well below the population model's (here by more than half).
+    let runs = synthetic_runs(6, 2);
+    let (set, scaler) = scaled_set(&runs);
+    let cfg = tiny_raw().check().unwrap();
+    let trained = lstmed::train(
+        &cfg,
+        &scaler,
+        &set,
+        &lstmed::TrainOptions::default(),
+        &mut |_: &lstmed::EpochStats| std::ops::ControlFlow::Continue(()),
+    )
+    .unwrap();
+    let driver = [synthetic_run(9, 120, 0.8, 1.5, 7)];
+    let refs: Vec<&traces::Run> = driver.iter().collect();
+    let mut one = traces::learn::WindowSet::build(&refs, common::spec()).unwrap();
+    trained.model.scaler().scale_set(&mut one);
+    let acfg = AdaptConfigRaw {
+        epochs: 10,
+        lr: 1e-2,
+        ..AdaptConfigRaw::default()
+    }
+    .check()
+    .unwrap();
+    let before = lstmed::scaled_mse(&trained.model, &one).unwrap();
+    let fitted = lstmed::adapt_in_sample(&trained.model, &acfg, &one).unwrap();
+    let after = lstmed::scaled_mse(&fitted, &one).unwrap();
+    assert!(
+        after < 0.5 * before,
+        "in-sample loss {after} vs population {before}"
+    );
+    // Deterministic: the same call gives the same weights.
+    let again = lstmed::adapt_in_sample(&trained.model, &acfg, &one).unwrap();
+    assert_eq!(again.weights(), fitted.weights());
+    // No window, no fine-tuning.
+    let empty = one.select(&[]);
+    assert!(matches!(
+        lstmed::adapt_in_sample(&trained.model, &acfg, &empty),
+        Err(LstmedError::Data(_))
+    ));
+}

@@ -39,7 +39,7 @@ pub enum ConformalMode {
 }
 
 /// A miscoverage level inside (0, 1).
-fn check_alpha(alpha: f64) -> Result<(), MetricsError> {
+pub(super) fn check_alpha(alpha: f64) -> Result<(), MetricsError> {
     if alpha > 0.0 && alpha < 1.0 {
         Ok(())
     } else {
@@ -48,7 +48,7 @@ fn check_alpha(alpha: f64) -> Result<(), MetricsError> {
 }
 
 /// `⌈(n + 1)(1 − a)⌉`, at least 1, robust to the representation error of `a`.
-fn rank_of(n: usize, a: f64) -> usize {
+pub(super) fn rank_of(n: usize, a: f64) -> usize {
     let x = (n as f64 + 1.0) * (1.0 - a);
     // A level such as 0.1 is not exact in binary, so (n + 1)(1 − a) can land a few ulps above
     // the integer it stands for (20 · 0.9 → 18.000…004); without the slack its ceiling would be
@@ -93,7 +93,7 @@ pub fn conformal_rank(n: usize, alpha: f64) -> Result<usize, MetricsError> {
 }
 
 /// Refuses non-finite and negative scores.
-fn check_scores(scores: &[f64]) -> Result<(), MetricsError> {
+pub(super) fn check_scores(scores: &[f64]) -> Result<(), MetricsError> {
     check_finite("scores", scores)?;
     match scores.iter().position(|&s| s < 0.0) {
         Some(index) => Err(MetricsError::NegativeScore {
@@ -151,7 +151,7 @@ pub fn scaled_scores(
 }
 
 /// Refuses a non-finite or non-positive scale.
-fn check_positive_scale(scale: &[f64]) -> Result<(), MetricsError> {
+pub(super) fn check_positive_scale(scale: &[f64]) -> Result<(), MetricsError> {
     check_finite("scale", scale)?;
     match scale.iter().position(|&s| s <= 0.0) {
         Some(index) => Err(MetricsError::Scale {
@@ -307,7 +307,7 @@ pub struct Intervals {
 
 impl Intervals {
     /// Refuses ends that overflowed (a huge forecast plus its radius).
-    fn new(lo: Vec<f64>, hi: Vec<f64>, horizon: usize) -> Result<Self, MetricsError> {
+    pub(super) fn new(lo: Vec<f64>, hi: Vec<f64>, horizon: usize) -> Result<Self, MetricsError> {
         check_finite("lo", &lo)
             .and_then(|()| check_finite("hi", &hi))
             .map_err(|_| MetricsError::Invalid {

@@ -9,6 +9,8 @@
 //! - split-conformal calibration ([`conformal`]): one radius per horizon step from held-out
 //!   nonconformity scores, per step ([`ConformalMode::Marginal`]) or jointly over all steps with
 //!   the Bonferroni correction of CF-RNN ([`ConformalMode::Joint`]), and the intervals they give;
+//! - adaptive conformal inference ([`adaptive`]): intervals that recalibrate online on the run
+//!   they forecast, as outcomes become known (Gibbs and Candès 2021);
 //! - the error function and the standard normal distribution ([`normal`]), after W. J. Cody.
 //!
 //! Formulas and the procedure are in `docs/metrics.md`, section "Probabilistic forecasts".
@@ -30,10 +32,14 @@
 //! # Ok::<(), metrics::MetricsError>(())
 //! ```
 
+pub mod adaptive;
 pub mod conformal;
 pub mod normal;
 pub mod scores;
 
+pub use adaptive::{
+    AdaptiveConfig, AdaptiveConfigRaw, OnlineForecasts, OnlineIntervals, adaptive_intervals,
+};
 pub use conformal::{
     ConformalMode, ConformalRadii, Intervals, abs_scores, conformal_quantile, conformal_rank,
     scaled_scores,

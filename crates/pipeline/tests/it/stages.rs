@@ -411,3 +411,46 @@ fn energy_stage_scores_every_run_and_model() {
     }
     assert!(e.models.contains_key(&ModelId::LstmEd));
 }
+
+#[test]
+fn the_uncertainty_stage_scores_online_intervals_and_the_adaptation_ceiling() {
+    let (o, _) = outcome();
+    let u = o.results.uncertainty.as_ref().expect("uncertainty results");
+    let models = u.lstm.values().chain(u.baselines.values());
+    for m in models {
+        for ch in [&m.v, &m.err] {
+            let levels: Vec<f64> = ch.online.iter().map(|r| r.level).collect();
+            assert_eq!(levels, pipeline::uncertainty::LEVELS);
+            for r in &ch.online {
+                assert_eq!(r.gamma, pipeline::uncertainty::ACI_GAMMA);
+                assert_eq!(r.coverage.len(), 5);
+                assert_eq!(r.width.len(), 5);
+                assert_eq!(r.saturated.len(), 5);
+                assert!(r.coverage.iter().all(|c| (0.0..=1.0).contains(c)), "{r:?}");
+                assert!(r.saturated.iter().all(|c| (0.0..=1.0).contains(c)), "{r:?}");
+                assert!(r.width.iter().all(|w| w.is_finite() && *w >= 0.0), "{r:?}");
+            }
+        }
+    }
+    // Per channel: split-conformal and online at 50 % and 90 %; then CRPS per channel.
+    assert_eq!(u.targets.len(), 2 * 4 + 2);
+    assert_eq!(
+        u.targets
+            .iter()
+            .filter(|t| t.name.contains("online"))
+            .count(),
+        4
+    );
+    let a = o.results.adaptation.as_ref().expect("adaptation results");
+    assert!(!a.participants.is_empty());
+    let mean: f64 = a
+        .participants
+        .iter()
+        .map(|r| {
+            assert!(r.ceiling_rmse.is_finite() && r.ceiling_rmse > 0.0, "{r:?}");
+            r.ceiling_rmse / r.population_rmse - 1.0
+        })
+        .sum::<f64>()
+        / a.participants.len() as f64;
+    assert!((a.ceiling_mean_change - mean).abs() < 1e-12);
+}
