@@ -1,5 +1,6 @@
-//! `cargo xtask edm ...`: the named calibrations, advisory profiles, whole-route simulation and
-//! cost profiles along a gene (`cmd_profile`).
+//! `cargo xtask edm ...`: the named calibrations, advisory profiles, whole-route simulation,
+//! closed-loop evaluation of a data set (`cmd_evaluate`) and cost profiles along a gene
+//! (`cmd_profile`).
 
 use std::path::{Path, PathBuf};
 
@@ -16,6 +17,9 @@ pub enum EdmCmd {
     Advisory(AdvisoryArgs),
     /// Simulate the EDM following an advisory over a route and write a trace file.
     Simulate(SimulateArgs),
+    /// Drive every run of a data set in closed loop with its calibrated parameters (or one set
+    /// for all) and score the drives against the recordings, one row per run.
+    Evaluate(crate::cmd_evaluate::EvaluateArgs),
     /// Calibrate runs, then profile the fit cost along genes (the others held at their
     /// calibrated values).
     Profile(crate::cmd_profile::ProfileArgs),
@@ -98,6 +102,7 @@ pub fn run(cmd: EdmCmd) -> anyhow::Result<()> {
             Ok(())
         }
         EdmCmd::Profile(a) => crate::cmd_profile::run(&a),
+        EdmCmd::Evaluate(a) => crate::cmd_evaluate::run(&a),
         EdmCmd::Simulate(a) => {
             let route = dataset::read_route(&a.route)?;
             let advisory = dataset::read_advisory(&a.advisory)?;

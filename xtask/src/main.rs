@@ -5,6 +5,7 @@ mod cmd_advise;
 mod cmd_calibrate;
 mod cmd_edm;
 mod cmd_energy;
+mod cmd_evaluate;
 mod cmd_lstmed;
 mod cmd_profile;
 mod cmd_ranges;

@@ -67,7 +67,7 @@ pub use advisory_file::{parse_advisory, read_advisory, write_advisory};
 pub use error::DatasetError;
 pub use route_file::{parse_route, read_route, write_route};
 pub use stream_write::{TableWriter, TraceWriter};
-pub use table::{TableColumn, merge_tables, write_table};
+pub use table::{ColumnKind, TableColumn, merge_tables, read_table_columns, write_table};
 pub use trace_file::{
     BATCH_ROWS, ReadOptions, RunCheck, RunStream, TraceFormat, check_runs, read_runs, write_runs,
 };

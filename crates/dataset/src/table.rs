@@ -175,3 +175,133 @@ pub fn merge_tables(parts: &[impl AsRef<Path>], out: impl AsRef<Path>) -> Result
         }
     }
 }
+
+/// The type a column of [`read_table_columns`] is read as.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ColumnKind {
+    /// Text, each cell required.
+    Text,
+    /// A finite number, each cell required (integers are read as numbers).
+    Float,
+}
+
+/// Reads the columns `wanted` of a result table (`.csv` or `.parquet`, as [`write_table`] writes
+/// them), in that order; other columns are ignored.
+///
+/// Refuses, naming the file (and the row and column of a bad cell, with the row's value of the
+/// first text column as its run): a missing column ([`DatasetError::MissingColumn`]), a wanted
+/// column that appears twice ([`DatasetError::DuplicateColumn`]), an empty cell
+/// ([`DatasetError::MissingValue`]), and a cell of a number column that is not a finite number
+/// ([`DatasetError::BadValue`]). The table is read whole: it has a row per run, not per sample.
+pub fn read_table_columns(
+    path: impl AsRef<Path>,
+    wanted: &[(&'static str, ColumnKind)],
+) -> Result<Vec<TableColumn>, DatasetError> {
+    let path = path.as_ref();
+    let pe = |source| DatasetError::Polars {
+        file: path.to_path_buf(),
+        source,
+    };
+    let file = std::fs::File::open(path).map_err(|source| DatasetError::Io {
+        file: path.to_path_buf(),
+        source,
+    })?;
+    let df = match TraceFormat::from_path(path)? {
+        // Every cell as text, so a bad one can be named by row; the header is read first,
+        // since the CSV reader renames a repeated name instead of refusing it.
+        TraceFormat::Csv => {
+            let header = crate::trace_file::csv_header(path, &file)?;
+            crate::trace_file::unique_names(path, header.iter().map(String::as_str))?;
+            let file = std::fs::File::open(path).map_err(|source| DatasetError::Io {
+                file: path.to_path_buf(),
+                source,
+            })?;
+            CsvReadOptions::default()
+                .with_has_header(true)
+                .with_infer_schema_length(Some(0))
+                .into_reader_with_file_handle(file)
+                .finish()
+                .map_err(pe)?
+        }
+        TraceFormat::Parquet => ParquetReader::new(file).finish().map_err(pe)?,
+    };
+    let mut cells: Vec<Vec<Option<String>>> = Vec::with_capacity(wanted.len());
+    for (name, _) in wanted {
+        let count = df
+            .get_column_names()
+            .iter()
+            .filter(|c| c.as_str().trim_start_matches('\u{feff}') == *name)
+            .count();
+        if count > 1 {
+            return Err(DatasetError::DuplicateColumn {
+                file: path.to_path_buf(),
+                column: (*name).to_owned(),
+                count,
+            });
+        }
+        let Some(c) = df
+            .columns()
+            .iter()
+            .find(|c| c.name().as_str().trim_start_matches('\u{feff}') == *name)
+        else {
+            return Err(DatasetError::MissingColumn {
+                file: path.to_path_buf(),
+                column: name,
+                hint: "",
+            });
+        };
+        let text = c.cast(&DataType::String).map_err(pe)?;
+        let s = text.str().map_err(pe)?;
+        cells.push(
+            s.iter()
+                .map(|v| {
+                    v.map(str::trim)
+                        .filter(|v| !v.is_empty())
+                        .map(str::to_owned)
+                })
+                .collect(),
+        );
+    }
+    let run_col = wanted.iter().position(|(_, k)| *k == ColumnKind::Text);
+    let run_of = |row: usize| -> String {
+        run_col
+            .and_then(|c| cells[c][row].clone())
+            .unwrap_or_default()
+    };
+    let mut out = Vec::with_capacity(wanted.len());
+    for (c, (name, kind)) in wanted.iter().enumerate() {
+        let mut text = Vec::new();
+        let mut nums = Vec::new();
+        for (row, cell) in cells[c].iter().enumerate() {
+            let Some(v) = cell else {
+                return Err(DatasetError::MissingValue {
+                    file: path.to_path_buf(),
+                    run: run_of(row),
+                    row: row + 1,
+                    column: name,
+                });
+            };
+            match kind {
+                ColumnKind::Text => text.push(v.clone()),
+                ColumnKind::Float => match v.parse::<f64>() {
+                    Ok(x) if x.is_finite() => nums.push(x),
+                    _ => {
+                        return Err(DatasetError::BadValue {
+                            file: path.to_path_buf(),
+                            run: run_of(row),
+                            row: row + 1,
+                            column: name,
+                            value: v.clone(),
+                            expected: "a finite number",
+                        });
+                    }
+                },
+            }
+        }
+        out.push(match kind {
+            ColumnKind::Text => TableColumn::Text(text),
+            ColumnKind::Float => TableColumn::Float(nums),
+        });
+    }
+    Ok(out)
+}

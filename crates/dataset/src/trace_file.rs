@@ -237,7 +237,7 @@ fn open(path: &Path) -> Result<File, DatasetError> {
 }
 
 /// Refuses a repeated column name (the reader would keep one copy, or rename the other).
-fn unique_names<'n>(
+pub(crate) fn unique_names<'n>(
     path: &Path,
     names: impl IntoIterator<Item = &'n str>,
 ) -> Result<(), DatasetError> {
@@ -257,7 +257,7 @@ fn unique_names<'n>(
 
 /// The names in a CSV file's header line, as written (a leading BOM dropped, surrounding
 /// double quotes removed, `""` inside quotes read as `"`).
-fn csv_header(path: &Path, file: &File) -> Result<Vec<String>, DatasetError> {
+pub(crate) fn csv_header(path: &Path, file: &File) -> Result<Vec<String>, DatasetError> {
     use std::io::BufRead as _;
     let mut line = String::new();
     std::io::BufReader::new(file)

@@ -79,6 +79,7 @@ pub mod energy;
 mod error;
 pub mod eval;
 pub mod figures;
+pub mod fleet;
 pub mod learning;
 mod model_id;
 pub mod plan;

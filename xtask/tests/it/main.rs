@@ -7,6 +7,7 @@ mod common;
 mod cli;
 mod cli_ranges;
 mod energy_cli;
+mod evaluate_cli;
 mod lstmed_prob;
 mod shard_cli;
 mod tidy;

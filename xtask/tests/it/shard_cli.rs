@@ -1,5 +1,6 @@
 //! `--shard K/N` and `merge` end to end: over a directory of trace files, the merged parts of
-//! `traces check --report`, `calibrate` and `energy` are byte for byte the unsharded outputs;
+//! `traces check --report`, `calibrate`, `edm evaluate` and `energy` are byte for byte the
+//! unsharded outputs;
 //! a bad `--shard` and a missing part are refused.
 
 use crate::common;
@@ -90,6 +91,30 @@ fn merged_shards_are_the_unsharded_outputs() {
                 .arg("--out")
                 .arg(out)
                 .args(["--population", "10", "--generations", "2"]);
+            if let Some(s) = shard {
+                c.args(["--shard", s]);
+            }
+            ok(&mut c);
+        });
+    }
+    // Closed-loop evaluation with the fits just made, and with one calibration for all.
+    let fits = dir.path().join("whole-fits.csv");
+    for (name, source) in [
+        ("eval-fits.csv", ["--fits".as_ref(), fits.as_os_str()]),
+        (
+            "eval-moderate.parquet",
+            ["--calibration".as_ref(), "moderate".as_ref()],
+        ),
+    ] {
+        same_merged(dir.path(), name, 3, |out, shard| {
+            let mut c = xtask();
+            c.args(["edm", "evaluate", "--data"])
+                .arg(&data)
+                .arg("--route")
+                .arg(fixture("route.toml"))
+                .arg("--out")
+                .arg(out)
+                .args(source);
             if let Some(s) = shard {
                 c.args(["--shard", s]);
             }

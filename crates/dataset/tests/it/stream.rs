@@ -1,13 +1,13 @@
 //! The streaming reader: runs read batch by batch are the runs read whole, whatever the batch
 //! size and wherever the Parquet row groups cut a run; a bad file gives the same error either
 //! way; the reader holds at most one run and one batch; and the batch writers and the table
-//! merge write the bytes the whole-file writers do.
+//! merge write the bytes the whole-file writers do; a written table reads back by column.
 
 use std::path::Path;
 
 use dataset::{
-    ReadOptions, RunStream, TableColumn, TraceWriter, check_runs, merge_tables, read_runs,
-    write_runs, write_table,
+    DatasetError, ReadOptions, RunStream, TableColumn, TraceWriter, check_runs, merge_tables,
+    read_runs, write_runs, write_table,
 };
 use proptest::prelude::*;
 use traces::{Channels, Phase, Run, RunRules};
@@ -252,4 +252,61 @@ fn realism_built_run_by_run_is_realism_of_the_runs() {
     let whole = realism(&read_runs(&p, &opts()).unwrap());
     assert_eq!(whole.runs.len(), 4);
     assert_eq!(b.finish(), whole);
+}
+
+#[test]
+fn a_written_table_reads_back_by_column_in_both_formats() {
+    let dir = tempfile::tempdir().unwrap();
+    let columns = [
+        (
+            "run_id",
+            TableColumn::Text(vec!["r1".into(), "r2".into(), "r3".into()]),
+        ),
+        ("x", TableColumn::Float(vec![0.5, -1.25, 1e-300])),
+        ("n", TableColumn::Int(vec![3, -4, 5])),
+        (
+            "unused",
+            TableColumn::Text(vec!["".into(), "b".into(), "c".into()]),
+        ),
+    ];
+    for ext in ["csv", "parquet"] {
+        let p = dir.path().join(format!("t.{ext}"));
+        dataset::write_table(&p, &columns).unwrap();
+        let got = dataset::read_table_columns(
+            &p,
+            &[
+                ("n", dataset::ColumnKind::Float),
+                ("run_id", dataset::ColumnKind::Text),
+                ("x", dataset::ColumnKind::Float),
+            ],
+        )
+        .unwrap();
+        assert_eq!(
+            got,
+            vec![
+                TableColumn::Float(vec![3.0, -4.0, 5.0]),
+                TableColumn::Text(vec!["r1".into(), "r2".into(), "r3".into()]),
+                TableColumn::Float(vec![0.5, -1.25, 1e-300]),
+            ],
+            "{ext}"
+        );
+        // The ignored column's empty cell is never looked at; a wanted one is refused.
+        let e = dataset::read_table_columns(
+            &p,
+            &[
+                ("run_id", dataset::ColumnKind::Text),
+                ("unused", dataset::ColumnKind::Text),
+            ],
+        )
+        .unwrap_err();
+        assert!(
+            matches!(e, DatasetError::MissingValue { row: 1, column: "unused", ref run, .. } if run == "r1"),
+            "{ext}: {e}"
+        );
+        let e = dataset::read_table_columns(&p, &[("y", dataset::ColumnKind::Float)]).unwrap_err();
+        assert!(
+            matches!(e, DatasetError::MissingColumn { column: "y", .. }),
+            "{ext}: {e}"
+        );
+    }
 }
