@@ -17,14 +17,13 @@
 
 use std::collections::BTreeMap;
 
-use edm::{SimOptions, State};
 use energy::{EnergyModel, RoadLoadModel, SpeedTrace, per_100km};
 use serde::{Deserialize, Serialize};
 use traces::{Advisory, AdvisoryBasis, Route, Run};
 
 use crate::calibration::Calibration;
 use crate::data::StudyData;
-use crate::eval::protocol3::{CaseDrives, MAX_DURATION_FACTOR};
+use crate::eval::protocol3::CaseDrives;
 use crate::eval::{Evaluation, TestCase};
 use crate::progress::Stage;
 use crate::{ModelId, PipelineError, Result};
@@ -398,21 +397,7 @@ fn closed_loop_edm(
     sr: &crate::data::StudyRun,
     params: &edm::EdmParams,
 ) -> Result<Run> {
-    let run = &sr.run;
-    let c = run.channels();
-    let opts = SimOptions {
-        dt_s: run.dt_s(),
-        initial: State {
-            t_s: c.t_s[0],
-            x_m: c.x_m[0],
-            v_mps: c.v_mps[0],
-        },
-        max_duration_s: MAX_DURATION_FACTOR * run.duration_s(),
-        run_id: format!("{}-edm", sr.id()),
-        driver_id: run.driver_id().to_owned(),
-        ..SimOptions::default()
-    };
-    Ok(edm::simulate_run(route, &sr.advisory, params, &opts)?)
+    crate::eval::protocol3::edm_drive(route, &sr.run, sr.id(), &sr.advisory, params)
 }
 
 /// Every model's drive of one test run against the recorded drive at the model's step.

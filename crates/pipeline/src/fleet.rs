@@ -9,11 +9,11 @@ use std::collections::BTreeMap;
 use std::path::Path;
 
 use dataset::{ColumnKind, TableColumn};
-use edm::{EdmParams, SimOptions, State};
+use edm::EdmParams;
 use traces::sanity::{DriveRules, drive_violations};
 use traces::{Advisory, Route, Run};
 
-use crate::eval::protocol3::{ClosedLoopRun, Drive, MAX_DURATION_FACTOR};
+use crate::eval::protocol3::{ClosedLoopRun, Drive, edm_drive};
 use crate::{PipelineError, Result, Stage};
 
 /// Reads the calibrated parameters of every run from a table `calibrate` wrote (`run_id` and
@@ -59,28 +59,15 @@ pub fn read_fit_params(path: &Path, base: &EdmParams) -> Result<BTreeMap<String,
     Ok(out)
 }
 
-/// The EDM with `params` driving `run` from its recorded start (at the run's step, for at most
-/// [`MAX_DURATION_FACTOR`] times its duration) against `advisory`, scored against the recording.
+/// The EDM with `params` driving `run` from its recorded start against `advisory`
+/// ([`edm_drive`]), scored against the recording.
 pub fn edm_closed_loop(
     route: &Route,
     run: &Run,
     advisory: &Advisory,
     params: &EdmParams,
 ) -> Result<ClosedLoopRun> {
-    let c = run.channels();
-    let opts = SimOptions {
-        dt_s: run.dt_s(),
-        initial: State {
-            t_s: c.t_s[0],
-            x_m: c.x_m[0],
-            v_mps: c.v_mps[0],
-        },
-        max_duration_s: MAX_DURATION_FACTOR * run.duration_s(),
-        run_id: format!("{}-edm", run.run_id()),
-        driver_id: run.driver_id().to_owned(),
-        ..SimOptions::default()
-    };
-    let sim = edm::simulate_run(route, advisory, params, &opts)?;
+    let sim = edm_drive(route, run, run.run_id(), advisory, params)?;
     let violations = drive_violations(&sim, route, &DriveRules::default());
     let d = Drive::align(&sim, run, run.duration_s());
     Ok(ClosedLoopRun {

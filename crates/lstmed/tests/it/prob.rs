@@ -332,9 +332,9 @@ fn the_run_split_shares_no_sample_and_refuses_two_runs() {
     assert!(matches!(split_run(&both, 0.25), Err(LstmedError::Data(_))));
 }
 
-#[test]
-fn adaptation_never_does_worse_on_the_held_back_part() {
-    // A population trained on drivers with one gain, adapted to a driver with another.
+/// A population model trained on drivers with one gain, and the scaled windows of one run of
+/// a driver with another.
+fn population_and_driver() -> (lstmed::Trained, traces::learn::WindowSet) {
     let runs = synthetic_runs(6, 2);
     let (set, scaler) = scaled_set(&runs);
     let cfg = tiny_raw().check().unwrap();
@@ -350,6 +350,13 @@ fn adaptation_never_does_worse_on_the_held_back_part() {
     let refs: Vec<&traces::Run> = driver.iter().collect();
     let mut one = traces::learn::WindowSet::build(&refs, common::spec()).unwrap();
     trained.model.scaler().scale_set(&mut one);
+    (trained, one)
+}
+
+#[test]
+fn adaptation_never_does_worse_on_the_held_back_part() {
+    // A population trained on drivers with one gain, adapted to a driver with another.
+    let (trained, one) = population_and_driver();
     for lr in [1e-3, 1e-2] {
         let a = adapt(
             &trained.model,
@@ -377,21 +384,7 @@ fn adaptation_never_does_worse_on_the_held_back_part() {
 fn the_in_sample_ceiling_fits_the_run_it_is_scored_on() {
     // A driver with another gain than the population's: fine-tuned on all of the run, the loss
     // on that run drops well below the population model's (here by more than half).
-    let runs = synthetic_runs(6, 2);
-    let (set, scaler) = scaled_set(&runs);
-    let cfg = tiny_raw().check().unwrap();
-    let trained = lstmed::train(
-        &cfg,
-        &scaler,
-        &set,
-        &lstmed::TrainOptions::default(),
-        &mut |_: &lstmed::EpochStats| std::ops::ControlFlow::Continue(()),
-    )
-    .unwrap();
-    let driver = [synthetic_run(9, 120, 0.8, 1.5, 7)];
-    let refs: Vec<&traces::Run> = driver.iter().collect();
-    let mut one = traces::learn::WindowSet::build(&refs, common::spec()).unwrap();
-    trained.model.scaler().scale_set(&mut one);
+    let (trained, one) = population_and_driver();
     let acfg = AdaptConfigRaw {
         epochs: 10,
         lr: 1e-2,

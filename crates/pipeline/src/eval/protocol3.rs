@@ -118,25 +118,40 @@ pub struct CaseDrives {
     pub recorded_violations: DriveViolations,
 }
 
+/// The EDM with `params` driving `advisory` on its own from `run`'s recorded start, at the run's
+/// step, for at most [`MAX_DURATION_FACTOR`] times its duration; the drive is `{id}-edm`.
+pub fn edm_drive(
+    route: &Route,
+    run: &Run,
+    id: &str,
+    advisory: &traces::Advisory,
+    params: &edm::EdmParams,
+) -> Result<Run> {
+    let c = run.channels();
+    let opts = SimOptions {
+        dt_s: run.dt_s(),
+        initial: State {
+            t_s: c.t_s[0],
+            x_m: c.x_m[0],
+            v_mps: c.v_mps[0],
+        },
+        max_duration_s: MAX_DURATION_FACTOR * run.duration_s(),
+        run_id: format!("{id}-edm"),
+        driver_id: run.driver_id().to_owned(),
+        ..SimOptions::default()
+    };
+    Ok(edm::simulate_run(route, advisory, params, &opts)?)
+}
+
 /// Every EDM variant the case has parameters for, and the LSTM, driving one test run.
 pub fn drives(route: &Route, model: &Lstmed, case: &TestCase<'_>) -> Result<CaseDrives> {
-    let c = case.run.channels();
     let max = MAX_DURATION_FACTOR * case.run.duration_s();
     let mut sims = Vec::new();
     for (&id, params) in &case.edm {
-        let opts = SimOptions {
-            dt_s: case.run.dt_s(),
-            initial: State {
-                t_s: c.t_s[0],
-                x_m: c.x_m[0],
-                v_mps: c.v_mps[0],
-            },
-            max_duration_s: max,
-            run_id: format!("{}-edm", case.id),
-            driver_id: case.run.driver_id().to_owned(),
-            ..SimOptions::default()
-        };
-        sims.push((id, edm::simulate_run(route, case.advisory, params, &opts)?));
+        sims.push((
+            id,
+            edm_drive(route, case.run, case.id, case.advisory, params)?,
+        ));
     }
     let lstm = lstmed::rollout_counted(
         model,
