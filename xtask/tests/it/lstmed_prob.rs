@@ -1,5 +1,6 @@
-//! `lstmed train --probabilistic`, `lstmed predict` with interval columns, and `lstmed adapt`'s
-//! refusals (not one run, too short a run), which leave no output behind.
+//! `lstmed train --probabilistic`, `lstmed predict` with interval columns, and `lstmed adapt`:
+//! its refusals (not one run, too short a run), which leave no output behind, and a model
+//! adapted to a whole drive and saved with the population's head.
 
 use crate::common;
 
@@ -122,6 +123,64 @@ fn probabilistic_train_predict_and_adapt_refusals() {
         std::fs::read(model.join(lstmed::io::PROB_FILE)).unwrap(),
         before
     );
+
+    // A whole virtual drive (about 500 s): adapted and saved, with the population's head; the
+    // population model untouched.
+    let st = dir.path().join("st");
+    let out = xtask()
+        .args(["study", "generate", "--participants", "1", "--out"])
+        .arg(&st)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let drives = dataset::read_runs(st.join("study.parquet"), &Default::default()).unwrap();
+    let long = dir.path().join("long.csv");
+    dataset::write_runs(&long, &drives[..1]).unwrap();
+    let out = xtask()
+        .args(["lstmed", "adapt", "--model"])
+        .arg(&model)
+        .arg("--data")
+        .arg(&long)
+        .arg("--out")
+        .arg(&adapted)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let a = lstmed::Lstmed::load(&adapted).unwrap();
+    assert_eq!(a.prob_head(), m.prob_head());
+    // The architecture is the population's; the training settings recorded are the fine-tuning's.
+    let arch = |c: &lstmed::LstmedConfigRaw| (c.n_e, c.n_d, c.layers, c.history, c.horizon);
+    assert_eq!(arch(a.config().raw()), arch(m.config().raw()));
+    assert_eq!(a.config().raw().lr_schedule, lstmed::LrSchedule::Constant);
+    assert_ne!(a.weights(), m.weights());
+    assert_eq!(
+        std::fs::read(model.join(lstmed::io::PROB_FILE)).unwrap(),
+        before
+    );
+    // Adapting into an existing model directory replaces it whole.
+    let out = xtask()
+        .args(["lstmed", "adapt", "--model"])
+        .arg(&model)
+        .arg("--data")
+        .arg(&long)
+        .args(["--lr", "1e-3", "--out"])
+        .arg(&adapted)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(lstmed::Lstmed::load(&adapted).is_ok());
 
     // Out-of-range flags are refused before any file is read.
     let out = xtask()
