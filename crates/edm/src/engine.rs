@@ -562,6 +562,11 @@ impl<'a, L: Law, R: Reference> Engine<'a, L, R> {
         Some(self.advance(&fr, &a, t, x, v, dt))
     }
 
+    /// The law, read by the corrected engine below.
+    fn law_ref(&self) -> &L {
+        &self.law
+    }
+
     /// How many steps from `(t, x, v)` on (this one included, before its update) are certain
     /// to be free-road steps, at most `max`: steps whose update would find no stop within
     /// reach, pass no stop line, hold nothing and meet no yellow still to decide or decided
@@ -847,5 +852,37 @@ impl<'a, L: Law, R: Reference> Engine<'a, L, R> {
         } else {
             3
         }
+    }
+}
+
+impl<L: Law, R: Reference> Engine<'_, crate::corrected::Corrected<L>, R> {
+    /// [`Self::step`] with a residual on the free-road law: the acceleration is first
+    /// evaluated with none, `residual` sees that sample (`k, t, x, v, a`) and returns the
+    /// residual of this step, and the acceleration is evaluated again with it when it is not
+    /// 0. The residual stays set over the step's Heun stages (and a release inside the step).
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn step_corrected<S: Sink>(
+        &mut self,
+        k: usize,
+        t: f64,
+        x: f64,
+        v: f64,
+        dt: f64,
+        sink: &mut S,
+        residual: &mut impl FnMut(usize, f64, f64, f64, f64) -> f64,
+    ) -> Option<(f64, f64)> {
+        let v_r = self.reference.at(t, x);
+        let fr = self.update(t, x, v, v_r);
+        self.law_ref().set(0.0);
+        let mut a = self.accel(&fr, t, x, v, v_r);
+        let r = residual(k, t, x, v, a.f);
+        if r != 0.0 {
+            self.law_ref().set(r);
+            a = self.accel(&fr, t, x, v, v_r);
+        }
+        if !sink.sample(k, t, x, v, a.f, v_r) {
+            return None;
+        }
+        Some(self.advance(&fr, &a, t, x, v, dt))
     }
 }

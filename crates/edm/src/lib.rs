@@ -7,7 +7,9 @@
 //! - Parameters: [`EdmParamsRaw`] (file form) → [`EdmParamsRaw::check`] → [`EdmParams`], the
 //!   only form the simulator accepts; ranges in [`PARAM_TABLE`].
 //! - Simulation: [`simulate_run`] (whole route → [`traces::Run`]), [`simulate_from`] (a short
-//!   horizon from any recorded state), [`advisory_from_run`].
+//!   horizon from any recorded state), [`advisory_from_run`]; [`simulate_run_corrected`] and
+//!   [`simulate_from_corrected`] add a [`Corrector`]'s bounded residual to the free-road law
+//!   (the backbone of a hybrid model; stop mode stays the physics').
 //! - Advisories: [`calibrations`], [`advisory_for_route`].
 //! - Baselines: [`Predictor`] with [`EdmPredictor`], [`IdmPredictor`], [`ConstantSpeed`],
 //!   [`ConstantAcceleration`], [`PerfectFollower`].
@@ -93,6 +95,7 @@
 
 mod baselines;
 mod calibrations;
+mod corrected;
 mod engine;
 mod error;
 mod fastmath;
@@ -108,6 +111,7 @@ pub use baselines::{
     PredictContext, Predictor, rest_since,
 };
 pub use calibrations::{NamedCalibration, advisory_for_route, calibration, calibrations};
+pub use corrected::{Corrector, simulate_from_corrected, simulate_run_corrected};
 pub use engine::{REST_SPEED_MPS, Start};
 pub use error::EdmError;
 pub use fit::{

@@ -156,12 +156,12 @@ pub(crate) fn steps_for(horizon_s: f64, dt_s: f64) -> Result<usize, EdmError> {
 /// Builds a whole run until the route's end or the time budget: every channel, the route's
 /// and the validation in the same pass as the integration (whose latency-bound arithmetic
 /// leaves room for them).
-struct RunSink<'a> {
-    run: RunBuilder,
-    route: RouteCursor<'a>,
-    t0: f64,
-    end_x: f64,
-    max_duration_s: f64,
+pub(crate) struct RunSink<'a> {
+    pub(crate) run: RunBuilder,
+    pub(crate) route: RouteCursor<'a>,
+    pub(crate) t0: f64,
+    pub(crate) end_x: f64,
+    pub(crate) max_duration_s: f64,
 }
 
 impl Sink for RunSink<'_> {
@@ -208,15 +208,24 @@ impl Sink for PathSink {
 /// Room to reserve up front: the samples a whole run at an average of 8 m/s would take, capped
 /// by the time budget and at a million (about 80 MB of channels; longer runs grow as needed, so
 /// a long route at a tiny step does not reserve gigabytes before the first step).
-fn capacity(route: &Route, dt_s: f64, max_duration_s: f64) -> usize {
+pub(crate) fn capacity(route: &Route, dt_s: f64, max_duration_s: f64) -> usize {
     let guess = (route.length_m() / 8.0 / dt_s).min(max_duration_s / dt_s) as usize + 2;
     guess.min(1_000_000)
 }
 
 /// Collects `steps` samples after the start.
-struct TrajSink {
-    traj: Trajectory,
+pub(crate) struct TrajSink {
+    pub(crate) traj: Trajectory,
     steps: usize,
+}
+
+impl TrajSink {
+    pub(crate) fn new(steps: usize) -> Self {
+        Self {
+            traj: Trajectory::with_capacity(steps.min(1_000_000)),
+            steps,
+        }
+    }
 }
 
 impl Sink for TrajSink {

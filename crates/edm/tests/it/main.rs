@@ -8,6 +8,7 @@ mod accuracy;
 mod api;
 mod baselines;
 mod calibrate_ga;
+mod corrected;
 mod fit;
 mod following;
 mod golden;
