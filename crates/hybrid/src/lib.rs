@@ -1,0 +1,353 @@
+//! A physics-informed driver model: the EDM drives, and the LSTM encoder-decoder adds a
+//! bounded residual to its free-road acceleration.
+//!
+//! At every model step (1 s for the default LSTM) the learned model forecasts the next speed
+//! `v̂` — in closed loop from the hybrid's own last `history` seconds ([`drive`]), in a 5-s
+//! forecast from its forecast of that step ([`forecast`]) — and the residual of the following
+//! second is
+//!
+//! ```text
+//! r = R · tanh(((v̂ − v) / Δt − a_EDM) / R)
+//! ```
+//!
+//! where `a_EDM` is the backbone's command at that instant (every mode applied) and `R` the
+//! bound ([`HybridConfigRaw::bound_mps2`]). `r` is added to the EDM's free-road law only
+//! (`edm::simulate_run_corrected`): the command is `min(free + r, stop)`, so braking for a
+//! red light or a stop sign stays the physics' (a residual may only make it stronger), a
+//! vehicle held at a stop stays held, and the speed never goes negative. No clamp acts: the
+//! bound is the smooth `tanh`, and [`ResidualStats`] counts how often the learned model asked
+//! for more than `R`. Until the hybrid has driven `history` seconds of its own the residual
+//! is 0 (the backbone alone). With `R = 0` the hybrid is the EDM bit for bit.
+//!
+//! Invariants: deterministic (no randomness at all); no I/O; every residual lies in `[−R, R]`.
+
+#![warn(missing_docs)]
+
+use edm::{EdmParams, SimOptions, Start, Trajectory};
+use lstmed::Lstmed;
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+use traces::learn::{AccelInput, N_INPUTS, N_KNOWN, feature_row};
+use traces::{Advisory, Route, Run};
+
+/// Everything that can go wrong in a hybrid drive or forecast.
+#[derive(Debug, Error)]
+#[non_exhaustive]
+pub enum HybridError {
+    /// A configuration field is out of range.
+    #[error("hybrid setting {field} = {value} is invalid: {reason}")]
+    Config {
+        /// The field.
+        field: &'static str,
+        /// The value found.
+        value: f64,
+        /// Why it is refused.
+        reason: &'static str,
+    },
+    /// The simulation step does not divide the learned model's step.
+    #[error("the model steps {model_s} s, the simulation {sim_s} s: must be a whole multiple")]
+    Step {
+        /// The learned model's step, s.
+        model_s: f64,
+        /// The simulation step, s.
+        sim_s: f64,
+    },
+    /// A forecast was given no learned speeds.
+    #[error("a hybrid forecast needs the learned model's forecast speeds; none given")]
+    NoForecast,
+    /// The backbone refused.
+    #[error(transparent)]
+    Edm(#[from] edm::EdmError),
+    /// The learned model refused.
+    #[error(transparent)]
+    Lstmed(#[from] lstmed::LstmedError),
+}
+
+/// The crate's result type.
+pub type Result<T> = std::result::Result<T, HybridError>;
+
+/// The hybrid's settings, unchecked (see docs/hybrid.md for the table).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HybridConfigRaw {
+    /// Bound `R` of the residual on the backbone's acceleration, m/s² (0–3; 0 is the EDM).
+    pub bound_mps2: f64,
+}
+
+impl Default for HybridConfigRaw {
+    fn default() -> Self {
+        Self {
+            bound_mps2: DEFAULT_BOUND_MPS2,
+        }
+    }
+}
+
+/// Default residual bound, m/s².
+pub const DEFAULT_BOUND_MPS2: f64 = 0.5;
+/// Largest residual bound accepted, m/s².
+pub const MAX_BOUND_MPS2: f64 = 3.0;
+
+impl HybridConfigRaw {
+    /// Checks every field.
+    pub fn check(&self) -> Result<HybridConfig> {
+        let b = self.bound_mps2;
+        if !(b.is_finite() && (0.0..=MAX_BOUND_MPS2).contains(&b)) {
+            return Err(HybridError::Config {
+                field: "bound_mps2",
+                value: b,
+                reason: "must be finite and in [0, 3] m/s²",
+            });
+        }
+        Ok(HybridConfig(*self))
+    }
+}
+
+/// Checked [`HybridConfigRaw`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HybridConfig(HybridConfigRaw);
+
+impl HybridConfig {
+    /// The fields.
+    pub fn raw(&self) -> &HybridConfigRaw {
+        &self.0
+    }
+
+    /// The residual bound `R`, m/s².
+    pub fn bound_mps2(&self) -> f64 {
+        self.0.bound_mps2
+    }
+}
+
+/// `R · tanh(raw / R)`: the residual for a wished correction `raw`, m/s² (0 when `R = 0`).
+pub fn squash(raw: f64, bound: f64) -> f64 {
+    if bound <= 0.0 {
+        0.0
+    } else {
+        bound * (raw / bound).tanh()
+    }
+}
+
+/// How the residual behaved over a drive or forecasts.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct ResidualStats {
+    /// Model steps at which a residual was chosen.
+    pub updates: usize,
+    /// Of those, the steps at which the learned model wished for more than the bound
+    /// (`|raw| > R`; the residual then saturates towards ±R).
+    pub saturated: usize,
+    /// Sum of `|r|` over the updates, m/s² (mean: divide by `updates`).
+    pub abs_sum_mps2: f64,
+}
+
+impl ResidualStats {
+    fn note(&mut self, raw: f64, r: f64, bound: f64) {
+        self.updates += 1;
+        if raw.abs() > bound {
+            self.saturated += 1;
+        }
+        self.abs_sum_mps2 += r.abs();
+    }
+
+    /// Adds another's counts.
+    pub fn add(&mut self, o: &ResidualStats) {
+        self.updates += o.updates;
+        self.saturated += o.saturated;
+        self.abs_sum_mps2 += o.abs_sum_mps2;
+    }
+
+    /// Mean `|r|` over the updates, m/s² (0 without updates).
+    pub fn mean_abs_mps2(&self) -> f64 {
+        if self.updates == 0 {
+            0.0
+        } else {
+            self.abs_sum_mps2 / self.updates as f64
+        }
+    }
+}
+
+/// A hybrid closed-loop drive.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HybridDrive {
+    /// The drive (acceleration channel: the corrected command).
+    pub run: Run,
+    /// The residual's statistics.
+    pub stats: ResidualStats,
+}
+
+/// Steps of `sim_s` per model step of `model_s`.
+fn ratio(model_s: f64, sim_s: f64) -> Result<usize> {
+    let q = model_s / sim_s;
+    let n = q.round();
+    if !(q.is_finite() && n >= 1.0 && (q - n).abs() < 1e-6 * n) {
+        return Err(HybridError::Step { model_s, sim_s });
+    }
+    // A whole, positive, finite number: the cast is exact.
+    Ok(n as usize)
+}
+
+/// The closed-loop corrector: records the drive at the model's rate, and at every model step
+/// with a full history asks the learned model for the next speed.
+struct Closed<'a> {
+    model: &'a Lstmed,
+    route: &'a Route,
+    advisory: &'a Advisory,
+    per: usize,
+    dt: f64,
+    bound: f64,
+    accel: AccelInput,
+    d_cap: f64,
+    feats: Vec<[f64; N_INPUTS]>,
+    prev: Option<(f64, f64)>,
+    window: Vec<f32>,
+    known: Vec<f32>,
+    r: f64,
+    stats: ResidualStats,
+    error: Option<lstmed::LstmedError>,
+}
+
+impl Closed<'_> {
+    fn at(&mut self, k: usize, t: f64, x: f64, v: f64, a_edm: f64) -> f64 {
+        if k % self.per != 0 {
+            return self.r;
+        }
+        // The acceleration channel of a 1 Hz drive: the backward difference of its speeds,
+        // as `lstmed::rollout` computes for its own drives.
+        let a_chan = self.prev.map_or(0.0, |(tp, vp)| (v - vp) / (t - tp));
+        let a_in = self.accel.value(self.prev, t, v, a_chan);
+        self.prev = Some((t, v));
+        let v_ref = self.advisory.at(t, x);
+        let (d, phase) = self.route.light_ahead(x, t);
+        self.feats
+            .push(feature_row(v, a_in, d, v_ref, phase, v - v_ref, self.d_cap));
+        let h = self.model.spec().history;
+        let n = self.feats.len();
+        if n < h || self.error.is_some() {
+            self.r = 0.0;
+            return 0.0;
+        }
+        for (dst, src) in self.window.chunks_exact_mut(N_INPUTS).zip(&self.feats[n - h..]) {
+            for (d, s) in dst.iter_mut().zip(src) {
+                *d = *s as f32;
+            }
+        }
+        for (j, kn) in self.known.chunks_exact_mut(N_KNOWN).enumerate() {
+            let tk = t + (j + 1) as f64 * self.dt;
+            let xk = x + v * (j + 1) as f64 * self.dt;
+            let (_, ph) = self.route.light_ahead(xk, tk);
+            kn[0] = self.advisory.at(tk, xk) as f32;
+            kn[1] = f32::from(ph.code());
+        }
+        match self.model.predict(&self.window, &self.known) {
+            Ok(y) => {
+                let raw = (f64::from(y[0][0]) - v) / self.dt - a_edm;
+                self.r = squash(raw, self.bound);
+                self.stats.note(raw, self.r, self.bound);
+            }
+            Err(e) => {
+                self.error = Some(e);
+                self.r = 0.0;
+            }
+        }
+        self.r
+    }
+}
+
+/// The hybrid drives `route` under `advisory` from `opts.initial` at step `opts.dt_s` (a whole
+/// fraction of the model's step) until the route's end or `opts.max_duration_s`, the backbone
+/// with `params`, the residual from `model` driving on the hybrid's own history.
+pub fn drive(
+    model: &Lstmed,
+    route: &Route,
+    advisory: &Advisory,
+    params: &EdmParams,
+    opts: &SimOptions,
+    cfg: &HybridConfig,
+) -> Result<HybridDrive> {
+    let dt = model.config().sample_step_s();
+    let per = ratio(dt, opts.dt_s)?;
+    let spec = model.spec();
+    let known = if model.config().decoder_known() {
+        spec.horizon * N_KNOWN
+    } else {
+        0
+    };
+    let mut c = Closed {
+        model,
+        route,
+        advisory,
+        per,
+        dt,
+        bound: cfg.bound_mps2(),
+        accel: spec.accel,
+        d_cap: spec.d_tl_cap_m,
+        feats: Vec::new(),
+        prev: None,
+        window: vec![0.0; spec.history * N_INPUTS],
+        known: vec![0.0; known],
+        r: 0.0,
+        stats: ResidualStats::default(),
+        error: None,
+    };
+    let mut corrector = |k: usize, t: f64, x: f64, v: f64, a: f64| c.at(k, t, x, v, a);
+    let run = edm::simulate_run_corrected(
+        route,
+        advisory,
+        params,
+        opts,
+        cfg.bound_mps2(),
+        &mut corrector,
+    )?;
+    if let Some(e) = c.error {
+        return Err(e.into());
+    }
+    Ok(HybridDrive {
+        run,
+        stats: c.stats,
+    })
+}
+
+/// A hybrid forecast from `start`: `learned.len()` model steps of `model_dt_s` integrated at
+/// `dt_s`, the residual of model step `j` pulling towards the learned model's forecast speed
+/// `learned[j]` for its end (from the same origin). Returns the trajectory (every `dt_s`
+/// sample after the start) and the residual's statistics.
+#[allow(clippy::too_many_arguments)]
+pub fn forecast(
+    route: &Route,
+    advisory: &Advisory,
+    params: &EdmParams,
+    start: &Start,
+    learned: &[f64],
+    model_dt_s: f64,
+    dt_s: f64,
+    cfg: &HybridConfig,
+) -> Result<(Trajectory, ResidualStats)> {
+    if learned.is_empty() {
+        return Err(HybridError::NoForecast);
+    }
+    let per = ratio(model_dt_s, dt_s)?;
+    let bound = cfg.bound_mps2();
+    let mut stats = ResidualStats::default();
+    let mut r = 0.0;
+    let mut corrector = |k: usize, _t: f64, _x: f64, v: f64, a: f64| {
+        if k % per == 0
+            && let Some(&target) = learned.get(k / per)
+        {
+            let raw = (target - v) / model_dt_s - a;
+            r = squash(raw, bound);
+            stats.note(raw, r, bound);
+        }
+        r
+    };
+    let horizon = learned.len() as f64 * model_dt_s;
+    let tr = edm::simulate_from_corrected(
+        route,
+        advisory,
+        params,
+        start,
+        horizon,
+        dt_s,
+        bound,
+        &mut corrector,
+    )?;
+    Ok((tr, stats))
+}

@@ -1,0 +1,143 @@
+//! The hybrid's values: R = 0 is the EDM bit for bit, residuals stay within the bound, no
+//! residual pushes through a red light or a stop sign, same inputs give the same drive, and
+//! bad settings are refused by name.
+
+use edm::{SimOptions, Start, State};
+use hybrid::{HybridConfigRaw, HybridError, squash};
+use lstmed::internals::stream_rng;
+use lstmed::params::{Architecture, Weights};
+use lstmed::{Lstmed, LstmedConfigRaw};
+use traces::learn::{AccelInput, MinMaxScaler, WindowSpec};
+use traces::sanity::{DriveRules, drive_violations};
+use traces::{Advisory, Route, RouteSpec};
+
+fn fixture_route() -> Route {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../fixtures/route.toml");
+    let text = std::fs::read_to_string(path).expect("fixtures/route.toml");
+    toml::from_str::<RouteSpec>(&text)
+        .expect("route parses")
+        .check()
+        .expect("valid")
+}
+
+/// A randomly initialised model (10 s history, 5 s horizon, 1 Hz): its forecasts are
+/// nonsense, which is what the bound and the stop authority must survive.
+fn random_model(seed: u64) -> Lstmed {
+    let cfg = LstmedConfigRaw {
+        n_e: 8,
+        n_d: 8,
+        history: 10,
+        horizon: 5,
+        ..LstmedConfigRaw::default()
+    }
+    .check()
+    .expect("config");
+    let arch = Architecture::new(&cfg);
+    let w = Weights::init(&arch, &mut stream_rng(seed, 0));
+    let spec = WindowSpec {
+        history: 10,
+        horizon: 5,
+        stride: 1,
+        d_tl_cap_m: 500.0,
+        accel: AccelInput::Recorded,
+    };
+    let scaler = MinMaxScaler {
+        min: [0.0, -3.0, 0.0, 0.0, 0.0, -10.0],
+        max: [20.0, 3.0, 500.0, 20.0, 3.0, 10.0],
+    };
+    Lstmed::new(cfg, spec, scaler, w).expect("model")
+}
+
+fn scene() -> (Route, Advisory, edm::EdmParams) {
+    let route = fixture_route();
+    let p = edm::calibration("moderate").expect("named").params;
+    let adv = edm::advisory_for_route(&route, &p, 0.1).expect("advisory");
+    (route, adv, p)
+}
+
+#[test]
+fn a_zero_bound_is_the_edm_bit_for_bit() {
+    let (route, adv, p) = scene();
+    let model = random_model(3);
+    let opts = SimOptions::default();
+    let cfg = HybridConfigRaw { bound_mps2: 0.0 }.check().expect("R = 0");
+    let d = hybrid::drive(&model, &route, &adv, &p, &opts, &cfg).expect("drive");
+    let plain = edm::simulate_run(&route, &adv, &p, &opts).expect("edm");
+    assert_eq!(d.run, plain);
+    assert_eq!(d.stats.abs_sum_mps2, 0.0);
+    assert!(d.stats.updates > 100, "{:?}", d.stats);
+
+    let c = plain.channels();
+    let start = Start::from(State {
+        t_s: c.t_s[900],
+        x_m: c.x_m[900],
+        v_mps: c.v_mps[900],
+    });
+    let (tr, _) = hybrid::forecast(&route, &adv, &p, &start, &[30.0; 5], 1.0, 0.1, &cfg)
+        .expect("forecast");
+    let want = edm::simulate_from(&route, &adv, &p, &start, 5.0, 0.1).expect("from");
+    assert_eq!(tr, want);
+}
+
+#[test]
+fn residuals_are_bounded_and_stops_stay_the_physics() {
+    let (route, adv, p) = scene();
+    let rules = DriveRules::default();
+    for (seed, bound) in [(1, 0.5), (2, 1.0), (5, 3.0)] {
+        let model = random_model(seed);
+        let cfg = HybridConfigRaw { bound_mps2: bound }.check().expect("bound");
+        let opts = SimOptions::default();
+        let d = hybrid::drive(&model, &route, &adv, &p, &opts, &cfg).expect("drive");
+        let plain = edm::simulate_run(&route, &adv, &p, &opts).expect("edm");
+        assert_ne!(d.run, plain, "the residual acted (seed {seed})");
+        assert!(d.stats.mean_abs_mps2() <= bound);
+        assert!(d.stats.mean_abs_mps2() > 0.0);
+        let v = drive_violations(&d.run, &route, &rules);
+        assert_eq!(v.red_crossings, 0, "seed {seed}: {v:?}");
+        assert_eq!(v.signs_not_served, 0, "seed {seed}: {v:?}");
+        assert!(d.run.channels().v_mps.iter().all(|&v| v >= 0.0));
+        // Deterministic: the same inputs give the same drive.
+        let again = hybrid::drive(&model, &route, &adv, &p, &opts, &cfg).expect("again");
+        assert_eq!(again, d);
+    }
+    // The squashing never leaves [−R, R] and is odd and monotone.
+    let mut last = -f64::INFINITY;
+    for i in -400..=400 {
+        let raw = f64::from(i) * 0.05;
+        let r = squash(raw, 0.5);
+        assert!(r.abs() <= 0.5 && r >= last, "{raw} → {r}");
+        assert_eq!(squash(-raw, 0.5), -r);
+        last = r;
+    }
+    assert_eq!(squash(1e300, 0.5), 0.5);
+    assert_eq!(squash(3.0, 0.0), 0.0);
+}
+
+#[test]
+fn bad_settings_are_refused_by_name() {
+    for b in [-0.1, 3.5, f64::NAN, f64::INFINITY] {
+        match (HybridConfigRaw { bound_mps2: b }).check() {
+            Err(HybridError::Config {
+                field: "bound_mps2", ..
+            }) => {}
+            other => panic!("{b}: {other:?}"),
+        }
+    }
+    let (route, adv, p) = scene();
+    let model = random_model(1);
+    let cfg = HybridConfigRaw::default().check().expect("default");
+    assert_eq!(cfg.bound_mps2(), hybrid::DEFAULT_BOUND_MPS2);
+    let opts = SimOptions {
+        dt_s: 0.3,
+        ..SimOptions::default()
+    };
+    assert!(matches!(
+        hybrid::drive(&model, &route, &adv, &p, &opts, &cfg),
+        Err(HybridError::Step { .. })
+    ));
+    let start = Start::from(State::default());
+    assert!(matches!(
+        hybrid::forecast(&route, &adv, &p, &start, &[], 1.0, 0.1, &cfg),
+        Err(HybridError::NoForecast)
+    ));
+}
