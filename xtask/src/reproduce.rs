@@ -66,6 +66,11 @@ pub struct ReproduceArgs {
     /// A closed-loop drive starts every this many model samples along each training run.
     #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u64).range(1..=3600))]
     dad_every: u64,
+    /// Also evaluate the hybrid (the EDM with the LSTM's bounded residual on its acceleration,
+    /// docs/hybrid.md) in protocols 2 and 3; the value is the bound R in m/s² (0–3; 0.5 when
+    /// the flag is given without one).
+    #[arg(long, num_args = 0..=1, default_missing_value = "0.5", value_name = "R")]
+    hybrid: Option<f64>,
 }
 
 /// The split choices of the command line.
@@ -147,6 +152,9 @@ pub fn plan_of(a: &ReproduceArgs) -> PlanRaw {
             epochs: a.dad_epochs as usize,
         }),
         split,
+        hybrid: a
+            .hybrid
+            .map(|bound_mps2| pipeline::plan::HybridConfigRaw { bound_mps2 }),
         accel: match a.accel {
             Accel::Recorded => traces::learn::AccelInput::Recorded,
             Accel::BackwardDifference => traces::learn::AccelInput::BackwardDifference,
@@ -177,6 +185,9 @@ pub fn run(a: &ReproduceArgs) -> anyhow::Result<std::process::ExitCode> {
         }
         if a.dad_rounds > 0 {
             drop.push("--dad-rounds".to_owned());
+        }
+        if a.hybrid.is_some() {
+            drop.push("--hybrid".to_owned());
         }
         if a.vehicle != pipeline::energy::DEFAULT_VEHICLE {
             drop.push(format!("--vehicle {}", a.vehicle));

@@ -210,10 +210,10 @@ impl Closed<'_> {
         if k % self.per != 0 {
             return self.r;
         }
-        // The acceleration channel of a 1 Hz drive: the backward difference of its speeds,
-        // as `lstmed::rollout` computes for its own drives.
-        let a_chan = self.prev.map_or(0.0, |(tp, vp)| (v - vp) / (t - tp));
-        let a_in = self.accel.value(self.prev, t, v, a_chan);
+        // The acceleration channel: the backbone's instantaneous command, as a recording's
+        // channel is the vehicle's acceleration at the sample (`AccelInput::Recorded`); a
+        // model reading the backward difference computes it from the speeds.
+        let a_in = self.accel.value(self.prev, t, v, a_edm);
         self.prev = Some((t, v));
         let v_ref = self.advisory.at(t, x);
         let (d, phase) = self.route.light_ahead(x, t);
@@ -225,7 +225,11 @@ impl Closed<'_> {
             self.r = 0.0;
             return 0.0;
         }
-        for (dst, src) in self.window.chunks_exact_mut(N_INPUTS).zip(&self.feats[n - h..]) {
+        for (dst, src) in self
+            .window
+            .chunks_exact_mut(N_INPUTS)
+            .zip(&self.feats[n - h..])
+        {
             for (d, s) in dst.iter_mut().zip(src) {
                 *d = *s as f32;
             }

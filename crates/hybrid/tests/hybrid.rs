@@ -73,8 +73,8 @@ fn a_zero_bound_is_the_edm_bit_for_bit() {
         x_m: c.x_m[900],
         v_mps: c.v_mps[900],
     });
-    let (tr, _) = hybrid::forecast(&route, &adv, &p, &start, &[30.0; 5], 1.0, 0.1, &cfg)
-        .expect("forecast");
+    let (tr, _) =
+        hybrid::forecast(&route, &adv, &p, &start, &[30.0; 5], 1.0, 0.1, &cfg).expect("forecast");
     let want = edm::simulate_from(&route, &adv, &p, &start, 5.0, 0.1).expect("from");
     assert_eq!(tr, want);
 }
@@ -85,7 +85,9 @@ fn residuals_are_bounded_and_stops_stay_the_physics() {
     let rules = DriveRules::default();
     for (seed, bound) in [(1, 0.5), (2, 1.0), (5, 3.0)] {
         let model = random_model(seed);
-        let cfg = HybridConfigRaw { bound_mps2: bound }.check().expect("bound");
+        let cfg = HybridConfigRaw { bound_mps2: bound }
+            .check()
+            .expect("bound");
         let opts = SimOptions::default();
         let d = hybrid::drive(&model, &route, &adv, &p, &opts, &cfg).expect("drive");
         let plain = edm::simulate_run(&route, &adv, &p, &opts).expect("edm");
@@ -118,7 +120,8 @@ fn bad_settings_are_refused_by_name() {
     for b in [-0.1, 3.5, f64::NAN, f64::INFINITY] {
         match (HybridConfigRaw { bound_mps2: b }).check() {
             Err(HybridError::Config {
-                field: "bound_mps2", ..
+                field: "bound_mps2",
+                ..
             }) => {}
             other => panic!("{b}: {other:?}"),
         }

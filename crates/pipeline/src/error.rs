@@ -81,6 +81,9 @@ pub enum PipelineError {
     /// The LSTM encoder-decoder.
     #[error(transparent)]
     Lstmed(#[from] lstmed::LstmedError),
+    /// The hybrid model refused.
+    #[error(transparent)]
+    Hybrid(#[from] hybrid::HybridError),
     /// Vehicle energy.
     #[error(transparent)]
     Energy(#[from] energy::EnergyError),

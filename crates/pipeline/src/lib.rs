@@ -156,7 +156,7 @@ fn run_on(
     let cases = eval::test_cases(&data, &learning, &calibration, plan.base_params())?;
     let model = &training.trained.model;
     let evaluation = timed(progress, t, Stage::Evaluation, cases.len() as u64, |p| {
-        eval::evaluate(&data.route, model, &learning, &cases, p)
+        eval::evaluate(&data.route, model, &learning, &cases, plan.hybrid(), p)
     })?;
     let uncertainty = match plan.uncertainty() {
         None => None,

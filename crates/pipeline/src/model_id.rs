@@ -39,11 +39,18 @@ pub enum ModelId {
     /// A driver who follows the advisory exactly.
     #[serde(rename = "perfect follower")]
     PerfectFollower,
+    /// The hybrid (`docs/hybrid.md`): the population EDM as the backbone, the LSTM's bounded
+    /// residual on its free-road acceleration (out of sample, as the population EDM).
+    #[serde(rename = "hybrid (EDM population + LSTM)")]
+    HybridPopulation,
+    /// The hybrid on the EDM fitted to the run's own advisory (in sample, as that EDM).
+    #[serde(rename = "hybrid (EDM fitted to advisory + LSTM)")]
+    HybridAdvisoryFit,
 }
 
 impl ModelId {
     /// Every model, in report order.
-    pub const ALL: [ModelId; 9] = [
+    pub const ALL: [ModelId; 11] = [
         ModelId::LstmEd,
         ModelId::EdmLimitFit,
         ModelId::EdmAdvisoryFit,
@@ -53,6 +60,15 @@ impl ModelId {
         ModelId::ConstantSpeed,
         ModelId::ConstantAcceleration,
         ModelId::PerfectFollower,
+        ModelId::HybridPopulation,
+        ModelId::HybridAdvisoryFit,
+    ];
+
+    /// The hybrid variants, each with the EDM variant it is built on (evaluated only when the
+    /// plan asks for them).
+    pub const HYBRID: [(ModelId, ModelId); 2] = [
+        (ModelId::HybridPopulation, ModelId::EdmPopulation),
+        (ModelId::HybridAdvisoryFit, ModelId::EdmAdvisoryFit),
     ];
 
     /// The EDM variants: one model, parameters from different fits.
@@ -83,6 +99,8 @@ impl ModelId {
             ModelId::ConstantSpeed => "constant speed",
             ModelId::ConstantAcceleration => "constant acceleration",
             ModelId::PerfectFollower => "perfect follower",
+            ModelId::HybridPopulation => "hybrid (EDM population + LSTM)",
+            ModelId::HybridAdvisoryFit => "hybrid (EDM fitted to advisory + LSTM)",
         }
     }
 
@@ -93,7 +111,7 @@ impl ModelId {
 
     /// The predictor of a model: an EDM variant with its parameters for the run (`None` when
     /// the run has none, e.g. no other run of the participant), or a baseline; `None` for the
-    /// learned model.
+    /// learned model and the hybrids.
     pub fn predictor(self, edm: Option<EdmParams>) -> Option<Box<dyn Predictor>> {
         if self.is_edm() {
             return edm.map(|params| Box::new(EdmPredictor { params }) as Box<dyn Predictor>);
@@ -132,6 +150,10 @@ mod tests {
     fn physical_models_have_predictors_and_the_lstm_has_none() {
         let p = edm::calibration("moderate").expect("named").params;
         assert!(ModelId::LstmEd.predictor(Some(p)).is_none());
+        for (h, backbone) in ModelId::HYBRID {
+            assert!(h.predictor(Some(p)).is_none(), "{h}");
+            assert!(backbone.is_edm() && !h.is_edm());
+        }
         for m in ModelId::EDM {
             assert!(m.predictor(Some(p)).is_some(), "{m}");
             assert!(m.predictor(None).is_none(), "{m}");
@@ -141,7 +163,7 @@ mod tests {
             assert!(!m.is_edm());
         }
         assert_eq!(
-            ModelId::EDM.len() + ModelId::BASELINES.len() + 1,
+            ModelId::EDM.len() + ModelId::BASELINES.len() + ModelId::HYBRID.len() + 1,
             ModelId::ALL.len()
         );
     }

@@ -2,6 +2,7 @@
 //! [`PlanRaw::check`] into [`Plan`], the only form the stages accept. Every sub-configuration
 //! (study, learning data, GA, LSTM) is checked here, before any stage runs.
 
+pub use hybrid::HybridConfigRaw;
 use std::path::PathBuf;
 
 use calibrate::GaConfig;
@@ -72,6 +73,10 @@ pub struct PlanRaw {
     /// the stages are skipped; `full` and `quick` run them).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub uncertainty: Option<UncertaintyPlan>,
+    /// The hybrid model (the EDM with the LSTM's bounded residual, `docs/hybrid.md`) as extra
+    /// variants of protocols 2 and 3 (`None`: not evaluated; left out of `results.json` then).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hybrid: Option<hybrid::HybridConfigRaw>,
 }
 
 /// The uncertainty and adaptation stages: a participant split of their own, and the epochs of
@@ -133,6 +138,7 @@ impl PlanRaw {
             accel: AccelInput::Recorded,
             vehicle: default_vehicle(),
             closed_loop_training: None,
+            hybrid: None,
             uncertainty: Some(UncertaintyPlan {
                 test_participants: 8,
                 val_participants: 6,
@@ -159,6 +165,7 @@ impl PlanRaw {
             accel: AccelInput::Recorded,
             vehicle: default_vehicle(),
             closed_loop_training: None,
+            hybrid: None,
             uncertainty: Some(UncertaintyPlan {
                 test_participants: 3,
                 val_participants: 2,
@@ -296,6 +303,16 @@ impl PlanRaw {
             ga,
             lstm,
             base: edm::calibration("moderate")?.params,
+            hybrid: match self.hybrid {
+                None => None,
+                Some(h) => Some(h.check().map_err(|e| {
+                    bad(
+                        "hybrid.bound_mps2",
+                        h.bound_mps2.to_string(),
+                        &e.to_string(),
+                    )
+                })?),
+            },
         })
     }
 }
@@ -325,6 +342,7 @@ pub struct Plan {
     base: EdmParams,
     vehicle: energy::RoadLoadModel,
     dad: Option<(usize, lstmed::DadConfig, LstmedConfig)>,
+    hybrid: Option<hybrid::HybridConfig>,
 }
 
 impl Plan {
@@ -366,6 +384,11 @@ impl Plan {
     /// The uncertainty and adaptation stages' settings (`None`: skipped).
     pub fn uncertainty(&self) -> Option<&UncertaintyPlan> {
         self.raw.uncertainty.as_ref()
+    }
+
+    /// The hybrid variants' settings (`None`: not evaluated).
+    pub fn hybrid(&self) -> Option<&hybrid::HybridConfig> {
+        self.hybrid.as_ref()
     }
 
     /// The energy stage's vehicle.

@@ -224,13 +224,80 @@ pub fn physical(
     Ok(out)
 }
 
+/// A hybrid's forecasts (`hybrid::forecast`) from the LSTM's origins: the backbone with
+/// `params` restarted from the recorded state at each origin (at rest since when the recorded
+/// history says, as the EDM's forecasts), integrated at [`FINE_DT_S`], its residual pulling
+/// towards the LSTM's forecast from the same origin; scored as [`physical`] scores.
+pub fn hybrid(
+    params: &edm::EdmParams,
+    route: &Route,
+    case: &TestCase<'_>,
+    lstm: &RunForecasts,
+    cfg: &hybrid::HybridConfig,
+) -> Result<RunForecasts> {
+    let c1 = case.run_1hz.channels();
+    let c = case.run.channels();
+    let dt_model = case.run_1hz.dt_s();
+    let per = (dt_model / FINE_DT_S).round() as usize;
+    let horizon = lstm.horizon;
+    let mut out = RunForecasts::new(case.id, horizon);
+    for (i, &o) in lstm.origins.iter().enumerate() {
+        let start = State {
+            t_s: c1.t_s[o.index],
+            x_m: c1.x_m[o.index],
+            v_mps: c1.v_mps[o.index],
+        };
+        let end = ((start.t_s - c.t_s[0]) / case.run.dt_s()).round() as usize;
+        let begin = end.saturating_sub((PREDICTOR_HISTORY_S / case.run.dt_s()) as usize);
+        let history: Vec<State> = (begin..end.min(c.t_s.len()))
+            .map(|i| State {
+                t_s: c.t_s[i],
+                x_m: c.x_m[i],
+                v_mps: c.v_mps[i],
+            })
+            .collect();
+        let st = edm::Start {
+            state: start,
+            rest_since_s: edm::rest_since(&start, &history),
+        };
+        let learned = &lstm.v.pred[i * horizon..(i + 1) * horizon];
+        let (tr, _) = hybrid::forecast(
+            route,
+            case.advisory,
+            params,
+            &st,
+            learned,
+            dt_model,
+            FINE_DT_S,
+            cfg,
+        )?;
+        out.origins.push(o);
+        let mut x = start.x_m;
+        let mut prev = start.v_mps;
+        for (j, &vj) in tr.v_mps.iter().enumerate() {
+            x += 0.5 * (prev + vj) * FINE_DT_S;
+            prev = vj;
+            if (j + 1) % per == 0 {
+                let k = (j + 1) / per;
+                let i = o.index + k;
+                let t_k = start.t_s + k as f64 * dt_model;
+                out.v.push(vj, c1.v_mps[i]);
+                out.err.push(vj - case.advisory.at(t_k, x), c1.err_mps[i]);
+            }
+        }
+    }
+    Ok(out)
+}
+
 /// Every model's forecasts along one test run: the LSTM's first, then each physical model's
-/// from the LSTM's origins (an EDM variant without parameters for the run is left out).
+/// from the LSTM's origins (an EDM variant without parameters for the run is left out), and
+/// with `hybrid_cfg` each hybrid whose backbone the run has parameters for.
 pub fn all_models(
     route: &Route,
     model: &Lstmed,
     learning: &crate::learning::Learning,
     case: &TestCase<'_>,
+    hybrid_cfg: Option<&hybrid::HybridConfig>,
 ) -> Result<CaseForecasts> {
     let lstm = lstm(model, learning, case)?;
     let horizon = lstm.horizon;
@@ -239,6 +306,13 @@ pub fn all_models(
         if let Some(p) = id.predictor(case.edm.get(&id).copied()) {
             let f = physical(id, p.as_ref(), route, case, &lstm.origins, horizon)?;
             by_model.insert(id, f);
+        }
+    }
+    if let Some(cfg) = hybrid_cfg {
+        for (id, backbone) in ModelId::HYBRID {
+            if let Some(p) = case.edm.get(&backbone) {
+                by_model.insert(id, hybrid(p, route, case, &lstm, cfg)?);
+            }
         }
     }
     by_model.insert(ModelId::LstmEd, lstm);

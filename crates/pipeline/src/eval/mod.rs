@@ -124,13 +124,14 @@ pub struct Evaluation {
     pub drives: Vec<CaseDrives>,
 }
 
-/// Runs protocols 2 and 3 on every test case (one progress unit per case); protocol 1 is
-/// [`protocol1::table`] of their scores.
+/// Runs protocols 2 and 3 on every test case (one progress unit per case), with the hybrid
+/// variants when `hybrid` is given; protocol 1 is [`protocol1::table`] of their scores.
 pub fn evaluate(
     route: &Route,
     model: &Lstmed,
     learning: &Learning,
     cases: &[TestCase<'_>],
+    hybrid: Option<&hybrid::HybridConfig>,
     progress: &mut impl Progress,
 ) -> Result<Evaluation> {
     if cases.is_empty() {
@@ -142,8 +143,8 @@ pub fn evaluate(
     let mut forecasts = Vec::with_capacity(cases.len());
     let mut drives = Vec::with_capacity(cases.len());
     for case in cases {
-        forecasts.push(forecasts::all_models(route, model, learning, case)?);
-        drives.push(protocol3::drives(route, model, case)?);
+        forecasts.push(forecasts::all_models(route, model, learning, case, hybrid)?);
+        drives.push(protocol3::drives(route, model, case, hybrid)?);
         progress.advance(Stage::Evaluation, 1, case.id);
     }
     let horizon = model.spec().horizon;

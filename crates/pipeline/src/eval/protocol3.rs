@@ -118,8 +118,15 @@ pub struct CaseDrives {
     pub recorded_violations: DriveViolations,
 }
 
-/// Every EDM variant the case has parameters for, and the LSTM, driving one test run.
-pub fn drives(route: &Route, model: &Lstmed, case: &TestCase<'_>) -> Result<CaseDrives> {
+/// Every EDM variant the case has parameters for, and the LSTM, driving one test run; with
+/// `hybrid_cfg` also each hybrid whose backbone the case has parameters for (`hybrid::drive`,
+/// from the recorded start as the EDM).
+pub fn drives(
+    route: &Route,
+    model: &Lstmed,
+    case: &TestCase<'_>,
+    hybrid_cfg: Option<&hybrid::HybridConfig>,
+) -> Result<CaseDrives> {
     let c = case.run.channels();
     let max = MAX_DURATION_FACTOR * case.run.duration_s();
     let mut sims = Vec::new();
@@ -137,6 +144,16 @@ pub fn drives(route: &Route, model: &Lstmed, case: &TestCase<'_>) -> Result<Case
             ..SimOptions::default()
         };
         sims.push((id, edm::simulate_run(route, case.advisory, params, &opts)?));
+        if let Some(cfg) = hybrid_cfg
+            && let Some(&(h, _)) = ModelId::HYBRID.iter().find(|(_, b)| *b == id)
+        {
+            let opts = SimOptions {
+                run_id: format!("{}-hybrid", case.id),
+                ..opts
+            };
+            let d = hybrid::drive(model, route, case.advisory, params, &opts, cfg)?;
+            sims.push((h, d.run));
+        }
     }
     let lstm = lstmed::rollout_counted(
         model,

@@ -454,3 +454,88 @@ fn the_uncertainty_stage_scores_online_intervals_and_the_adaptation_ceiling() {
         / a.participants.len() as f64;
     assert!((a.ceiling_mean_change - mean).abs() < 1e-12);
 }
+
+#[test]
+fn hybrids_with_a_zero_bound_score_exactly_as_their_backbones() {
+    let (o, _) = outcome();
+    let (plan, data, learning) = stages_1_2();
+    let cases = pipeline::eval::test_cases(&data, &learning, &o.calibration, plan.base_params())
+        .expect("cases");
+    let model = &o.training.trained.model;
+    let zero = pipeline::plan::HybridConfigRaw { bound_mps2: 0.0 }
+        .check()
+        .expect("R = 0");
+    let ev = pipeline::eval::evaluate(
+        &data.route,
+        model,
+        &learning,
+        &cases,
+        Some(&zero),
+        &mut pipeline::Silent,
+    )
+    .expect("evaluation");
+    for (h, backbone) in ModelId::HYBRID {
+        assert_eq!(
+            ev.protocol2.pooled[&h], ev.protocol2.pooled[&backbone],
+            "{h}"
+        );
+        let (a, b) = (&ev.protocol3.pooled[&h], &ev.protocol3.pooled[&backbone]);
+        assert_eq!(a, b, "{h}");
+    }
+    // Off by default: the plain evaluation has no hybrid at all, and the other models' scores
+    // are the same with the hybrids on.
+    assert!(plan.hybrid().is_none());
+    let r = &o.results;
+    for (h, _) in ModelId::HYBRID {
+        assert!(!r.protocol2.pooled.contains_key(&h));
+        assert!(!r.protocol3.pooled.contains_key(&h));
+    }
+    for (id, s) in &r.protocol2.pooled {
+        assert_eq!(&ev.protocol2.pooled[id], s, "{id}");
+    }
+    for (id, s) in &r.protocol3.pooled {
+        assert_eq!(&ev.protocol3.pooled[id], s, "{id}");
+    }
+    // With a bound, the residual acts and breaks no stop rule the backbone keeps.
+    let cfg = pipeline::plan::HybridConfigRaw { bound_mps2: 0.5 }
+        .check()
+        .expect("R = 0.5");
+    let ev = pipeline::eval::evaluate(
+        &data.route,
+        model,
+        &learning,
+        &cases,
+        Some(&cfg),
+        &mut pipeline::Silent,
+    )
+    .expect("evaluation");
+    for (h, backbone) in ModelId::HYBRID {
+        let (a, b) = (&ev.protocol3.pooled[&h], &ev.protocol3.pooled[&backbone]);
+        assert_ne!(a.v_rmse, b.v_rmse, "{h}");
+        assert!(
+            a.violations.red_crossings <= b.violations.red_crossings,
+            "{h}"
+        );
+        assert_eq!(a.violations.clamped_steps, 0, "{h}");
+        assert_ne!(
+            ev.protocol2.pooled[&h].v_rmse,
+            ev.protocol2.pooled[&backbone].v_rmse
+        );
+    }
+}
+
+#[test]
+fn a_bad_hybrid_bound_is_refused_by_its_field() {
+    for b in [-1.0, 4.0, f64::NAN] {
+        let raw = PlanRaw {
+            hybrid: Some(pipeline::plan::HybridConfigRaw { bound_mps2: b }),
+            ..tiny()
+        };
+        match raw.check() {
+            Err(pipeline::PipelineError::Plan { field, .. }) => {
+                assert_eq!(field, "hybrid.bound_mps2")
+            }
+            other => panic!("{b}: {other:?}"),
+        }
+    }
+}
