@@ -205,6 +205,7 @@ pub fn simulate_run_corrected<C: Corrector>(
 
 /// [`crate::simulate_from`] with `corrector`'s residual added to the free-road law at every
 /// step: `round(horizon_s / dt_s)` samples after `start` (not included).
+#[allow(clippy::too_many_arguments)]
 pub fn simulate_from_corrected<C: Corrector>(
     route: &Route,
     advisory: &Advisory,

@@ -207,7 +207,7 @@ struct Closed<'a> {
 
 impl Closed<'_> {
     fn at(&mut self, k: usize, t: f64, x: f64, v: f64, a_edm: f64) -> f64 {
-        if k % self.per != 0 {
+        if !k.is_multiple_of(self.per) {
             return self.r;
         }
         // The acceleration channel: the backbone's instantaneous command, as a recording's
@@ -333,7 +333,7 @@ pub fn forecast(
     let mut stats = ResidualStats::default();
     let mut r = 0.0;
     let mut corrector = |k: usize, _t: f64, _x: f64, v: f64, a: f64| {
-        if k % per == 0
+        if k.is_multiple_of(per)
             && let Some(&target) = learned.get(k / per)
         {
             let raw = (target - v) / model_dt_s - a;
