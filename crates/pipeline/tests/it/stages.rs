@@ -113,8 +113,11 @@ fn stages_hand_forward_what_the_next_needs() {
     // Epochs count from 0.
     assert_eq!(r.training.best_epoch, Some(0));
     assert!(r.training.final_train_loss.is_some());
-    // Every model of the comparison forecast the same test windows.
-    assert_eq!(r.protocol2.pooled.len(), ModelId::ALL.len());
+    // Every model of the comparison forecast the same test windows (the hybrids are off).
+    assert_eq!(
+        r.protocol2.pooled.len(),
+        ModelId::ALL.len() - ModelId::HYBRID.len()
+    );
     let n = r.protocol2.pooled[&ModelId::LstmEd].n;
     assert_eq!(n, r.data.test_windows * 5);
     for (m, s) in &r.protocol2.pooled {

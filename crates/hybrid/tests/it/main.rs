@@ -1,0 +1,3 @@
+//! The integration tests of `hybrid`, one module per concern, linked into one test binary.
+
+mod drive;
