@@ -118,17 +118,11 @@ pub struct CaseDrives {
     pub recorded_violations: DriveViolations,
 }
 
-/// The EDM with `params` driving `advisory` on its own from `run`'s recorded start, at the run's
-/// step, for at most [`MAX_DURATION_FACTOR`] times its duration; the drive is `{id}-edm`.
-pub fn edm_drive(
-    route: &Route,
-    run: &Run,
-    id: &str,
-    advisory: &traces::Advisory,
-    params: &edm::EdmParams,
-) -> Result<Run> {
+/// Simulation options for a drive of `run` on its own from its recorded start, at the run's
+/// step, for at most [`MAX_DURATION_FACTOR`] times its duration, named `{id}-edm`.
+fn from_recorded_start(run: &Run, id: &str) -> SimOptions {
     let c = run.channels();
-    let opts = SimOptions {
+    SimOptions {
         dt_s: run.dt_s(),
         initial: State {
             t_s: c.t_s[0],
@@ -139,12 +133,31 @@ pub fn edm_drive(
         run_id: format!("{id}-edm"),
         driver_id: run.driver_id().to_owned(),
         ..SimOptions::default()
-    };
+    }
+}
+
+/// The EDM with `params` driving `advisory` on its own from `run`'s recorded start, at the run's
+/// step, for at most [`MAX_DURATION_FACTOR`] times its duration; the drive is `{id}-edm`.
+pub fn edm_drive(
+    route: &Route,
+    run: &Run,
+    id: &str,
+    advisory: &traces::Advisory,
+    params: &edm::EdmParams,
+) -> Result<Run> {
+    let opts = from_recorded_start(run, id);
     Ok(edm::simulate_run(route, advisory, params, &opts)?)
 }
 
-/// Every EDM variant the case has parameters for, and the LSTM, driving one test run.
-pub fn drives(route: &Route, model: &Lstmed, case: &TestCase<'_>) -> Result<CaseDrives> {
+/// Every EDM variant the case has parameters for, and the LSTM, driving one test run; with
+/// `hybrid_cfg` also each hybrid whose backbone the case has parameters for (`hybrid::drive`,
+/// from the recorded start as the EDM).
+pub fn drives(
+    route: &Route,
+    model: &Lstmed,
+    case: &TestCase<'_>,
+    hybrid_cfg: Option<&hybrid::HybridConfig>,
+) -> Result<CaseDrives> {
     let max = MAX_DURATION_FACTOR * case.run.duration_s();
     let mut sims = Vec::new();
     for (&id, params) in &case.edm {
@@ -152,6 +165,16 @@ pub fn drives(route: &Route, model: &Lstmed, case: &TestCase<'_>) -> Result<Case
             id,
             edm_drive(route, case.run, case.id, case.advisory, params)?,
         ));
+        if let Some(cfg) = hybrid_cfg
+            && let Some(&(h, _)) = ModelId::HYBRID.iter().find(|(_, b)| *b == id)
+        {
+            let opts = SimOptions {
+                run_id: format!("{}-hybrid", case.id),
+                ..from_recorded_start(case.run, case.id)
+            };
+            let d = hybrid::drive(model, route, case.advisory, params, &opts, cfg)?;
+            sims.push((h, d.run));
+        }
     }
     let lstm = lstmed::rollout_counted(
         model,
