@@ -44,9 +44,13 @@ pub const COVERAGE_TARGETS: [(f64, f64); 2] = [(0.47, 0.53), (0.88, 0.92)];
 pub const CRPS_TARGET: f64 = 0.7;
 /// Adaptation target: mean speed-RMSE reduction at least 10 %, no participant worse by 5 %.
 pub const ADAPT_TARGET: (f64, f64) = (0.10, 0.05);
-/// Step size `γ` of the online intervals (adaptive conformal inference): Gibbs and Candès'
-/// value, fixed before any measurement.
+/// Step size `γ` of the online intervals (adaptive conformal inference) when the calibration
+/// runs cannot be split in two folds by participant: Gibbs and Candès' value.
 pub const ACI_GAMMA: f64 = metrics::AdaptiveConfigRaw::DEFAULT_GAMMA;
+/// The step sizes the calibration participants choose from (two folds by participant: each
+/// fold's runs get online intervals from the other fold's scores; the `γ` whose coverage is
+/// closest to the nominal levels over the steps, levels and folds wins, ties to the smaller).
+pub const ACI_GAMMAS: [f64; 6] = [0.001, 0.002, 0.005, 0.01, 0.02, 0.05];
 /// Learning rates tried per participant; the held-back end of the first run picks one.
 pub const ADAPT_LRS: [f64; 3] = [1e-4, 3e-4, 1e-3];
 /// `Φ⁻¹(0.75)`: the half-width of a unit Gaussian's central 50 % interval.
@@ -374,19 +378,123 @@ struct Timing<'a> {
     runs: &'a [usize],
 }
 
-/// Online intervals at every level of [`LEVELS`] from the calibration `scores`.
+/// The calibration runs' windows for choosing `γ`: origin times, windows per run and each
+/// run's fold (by participant, alternating in sorted order).
+#[derive(Debug, Clone)]
+struct CalFolds {
+    /// Origin time of every calibration window, s.
+    origin_s: Vec<f64>,
+    /// Windows per calibration run, in order.
+    runs: Vec<usize>,
+    /// Fold (0 or 1) of every calibration run.
+    fold: Vec<usize>,
+}
+
+impl CalFolds {
+    /// Folds of `group`'s runs by their drivers.
+    fn of(group: &Group, driver_of: impl Fn(&str) -> String) -> Self {
+        let drivers: Vec<String> = group.runs.iter().map(|(id, _)| driver_of(id)).collect();
+        let mut unique = drivers.clone();
+        unique.sort();
+        unique.dedup();
+        let fold = drivers
+            .iter()
+            .map(|d| unique.iter().position(|u| u == d).unwrap_or(0) % 2)
+            .collect();
+        Self {
+            origin_s: group.origin_s.clone(),
+            runs: group.runs.iter().map(|r| r.1).collect(),
+            fold,
+        }
+    }
+}
+
+/// The element indices (`[window, step]` flattened with `horizon`) of fold `f`'s windows, or of
+/// the other fold's; and the fold's origins and run lengths.
+fn fold_parts(
+    folds: &CalFolds,
+    f: usize,
+    horizon: usize,
+) -> (Vec<usize>, Vec<usize>, Vec<f64>, Vec<usize>) {
+    let (mut own, mut other, mut origin, mut runs) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let mut w = 0;
+    for (r, &len) in folds.runs.iter().enumerate() {
+        let elems = (w * horizon)..((w + len) * horizon);
+        if folds.fold[r] == f {
+            own.extend(elems);
+            origin.extend_from_slice(&folds.origin_s[w..w + len]);
+            runs.push(len);
+        } else {
+            other.extend(elems);
+        }
+        w += len;
+    }
+    (own, other, origin, runs)
+}
+
+/// The `γ` of [`ACI_GAMMAS`] whose online intervals on each calibration fold, calibrated on the
+/// other, come closest to the nominal coverage (mean absolute deviation over folds, levels and
+/// steps); [`ACI_GAMMA`] when the calibration runs do not make two folds.
+fn choose_gamma(
+    scores: &[f64],
+    center: &[f64],
+    scale: Option<&[f64]>,
+    actual: &[f64],
+    folds: &CalFolds,
+    lead_s: &[f64],
+) -> Result<f64> {
+    let h = lead_s.len();
+    let parts: Vec<_> = (0..2).map(|f| fold_parts(folds, f, h)).collect();
+    if parts
+        .iter()
+        .any(|(own, other, _, _)| own.is_empty() || other.is_empty())
+    {
+        return Ok(ACI_GAMMA);
+    }
+    let pick = |v: &[f64], idx: &[usize]| -> Vec<f64> { idx.iter().map(|&i| v[i]).collect() };
+    let mut best = (f64::INFINITY, ACI_GAMMA);
+    for gamma in ACI_GAMMAS {
+        let mut dev = 0.0;
+        for (own, other, origin, runs) in &parts {
+            let cal = pick(scores, other);
+            let (c, a) = (pick(center, own), pick(actual, own));
+            let sc = scale.map(|s| pick(s, own));
+            let timing = Timing {
+                origin_s: origin,
+                lead_s,
+                runs,
+            };
+            for row in online_rows(&cal, &c, sc.as_deref(), &a, timing, gamma)? {
+                dev += row
+                    .coverage
+                    .iter()
+                    .map(|cv| (cv - row.level).abs())
+                    .sum::<f64>();
+            }
+        }
+        if dev < best.0 {
+            best = (dev, gamma);
+        }
+    }
+    Ok(best.1)
+}
+
+/// Online intervals at every level of [`LEVELS`] from the calibration `scores`, step size
+/// `gamma`.
 fn online_rows(
     scores: &[f64],
     center: &[f64],
     scale: Option<&[f64]>,
     actual: &[f64],
     timing: Timing<'_>,
+    gamma: f64,
 ) -> Result<Vec<OnlineRow>> {
     let mut rows = Vec::new();
     for level in LEVELS {
         let cfg = metrics::AdaptiveConfigRaw {
             alpha: 1.0 - level,
-            gamma: ACI_GAMMA,
+            gamma,
         }
         .check()?;
         let f = metrics::probabilistic::OnlineForecasts {
@@ -401,7 +509,7 @@ fn online_rows(
         let sc = on.intervals.scores(actual)?;
         rows.push(OnlineRow {
             level,
-            gamma: ACI_GAMMA,
+            gamma,
             coverage: sc.steps.iter().map(|s| s.coverage).collect(),
             width: sc.steps.iter().map(|s| s.mean_width).collect(),
             saturated: on.saturated,
@@ -422,6 +530,7 @@ fn channel_scores(
     actual: &[f64],
     crps: PerStep<metrics::probabilistic::MeanScore>,
     timing: Timing<'_>,
+    gamma: f64,
 ) -> Result<ChannelScores> {
     let horizon = timing.lead_s.len();
     let mut intervals = Vec::new();
@@ -443,7 +552,7 @@ fn channel_scores(
     let crps_steps: Vec<f64> = crps.steps.iter().map(|s| s.mean).collect();
     Ok(ChannelScores {
         intervals,
-        online: online_rows(scores, center, scale, actual, timing)?,
+        online: online_rows(scores, center, scale, actual, timing, gamma)?,
         crps_mean: crps_steps.iter().sum::<f64>() / crps_steps.len() as f64,
         crps: crps_steps,
         rmse: metrics::rmse_per_step(point, actual, horizon)?,
@@ -463,10 +572,12 @@ fn lstm_channel(
     test_actual: &[f64],
     o: usize,
     timing: Timing<'_>,
+    folds: &CalFolds,
 ) -> Result<(ChannelScores, Vec<ConformalRadii>)> {
     let h = test.horizon;
     let (cc, cs) = (channel(&cal.center, o), channel(&cal.scale, o));
     let scores = metrics::probabilistic::scaled_scores(&cc, &cs, cal_actual)?;
+    let gamma = choose_gamma(&scores, &cc, Some(&cs), cal_actual, folds, timing.lead_s)?;
     let radii = calibrate_rows(&scores, h)?;
     let (tc, ts, tp) = (
         channel(&test.center, o),
@@ -504,6 +615,7 @@ fn lstm_channel(
             test_actual,
             crps,
             timing,
+            gamma,
         )?,
         radii,
     ))
@@ -516,6 +628,7 @@ fn baseline_channel(
     pred: &[f64],
     actual: &[f64],
     timing: Timing<'_>,
+    folds: &CalFolds,
 ) -> Result<ChannelScores> {
     let h = timing.lead_s.len();
     let scores = metrics::probabilistic::abs_scores(cal_pred, cal_actual)?;
@@ -528,7 +641,10 @@ fn baseline_channel(
     let rms: Vec<f64> = ms.iter().map(|m| (m / n).sqrt().max(1e-6)).collect();
     let sigma: Vec<f64> = (0..pred.len()).map(|i| rms[i % h]).collect();
     let crps = metrics::probabilistic::crps_gaussian_per_step(pred, &sigma, actual, h)?;
-    channel_scores(&radii, &scores, pred, pred, None, actual, crps, timing)
+    let gamma = choose_gamma(&scores, cal_pred, None, cal_actual, folds, timing.lead_s)?;
+    channel_scores(
+        &radii, &scores, pred, pred, None, actual, crps, timing, gamma,
+    )
 }
 
 /// Runs the uncertainty stage (one progress unit per epoch of the population model).
@@ -583,6 +699,10 @@ pub fn run(
         lead_s: &lead_s,
         runs: &run_lengths,
     };
+    let folds = CalFolds::of(&cal, |id| {
+        data.run(id)
+            .map_or_else(String::new, |r| r.run.driver_id().to_owned())
+    });
     let defaults = ProbConfigRaw::default();
     let feats = lstmed::set_features(&model, &ld.train, defaults.max_windows, plan.seed())?;
     let mut lstm = BTreeMap::new();
@@ -598,8 +718,24 @@ pub fn run(
         let mut head = ProbHead::fit(&pc, &feats)?;
         let cal_d = lstm_dist(&model, &head, &ld.val, &cal.windows)?;
         let test_d = lstm_dist(&model, &head, &ld.test, &test.windows)?;
-        let (v, rv) = lstm_channel(&cal_d, &test_d, &cal.actual[0], &test.actual[0], 0, timing)?;
-        let (err, re) = lstm_channel(&cal_d, &test_d, &cal.actual[1], &test.actual[1], 1, timing)?;
+        let (v, rv) = lstm_channel(
+            &cal_d,
+            &test_d,
+            &cal.actual[0],
+            &test.actual[0],
+            0,
+            timing,
+            &folds,
+        )?;
+        let (err, re) = lstm_channel(
+            &cal_d,
+            &test_d,
+            &cal.actual[1],
+            &test.actual[1],
+            1,
+            timing,
+            &folds,
+        )?;
         if kind == defaults.kind {
             for (i, level) in LEVELS.iter().enumerate() {
                 head.radii.push(Radii {
@@ -626,8 +762,22 @@ pub fn run(
             .baselines
             .get(&id)
             .ok_or_else(|| empty("a baseline forecast the calibration runs only"))?;
-        let v = baseline_channel(&cp[0], &cal.actual[0], &tp[0], &test.actual[0], timing)?;
-        let err = baseline_channel(&cp[1], &cal.actual[1], &tp[1], &test.actual[1], timing)?;
+        let v = baseline_channel(
+            &cp[0],
+            &cal.actual[0],
+            &tp[0],
+            &test.actual[0],
+            timing,
+            &folds,
+        )?;
+        let err = baseline_channel(
+            &cp[1],
+            &cal.actual[1],
+            &tp[1],
+            &test.actual[1],
+            timing,
+            &folds,
+        )?;
         baselines.insert(id, ModelScores { v, err });
     }
     let targets = uncertainty_targets(
@@ -1044,17 +1194,17 @@ pub fn report_section(
         }
     }
     s.push_str(&table(&step_cols("interval"), rows));
-    let gamma = models
-        .first()
-        .and_then(|(_, m)| m.v.online.first())
-        .map_or(ACI_GAMMA, |r| r.gamma);
     let _ = writeln!(
         s,
-        "\nOnline intervals (adaptive conformal inference, γ = {gamma}): the same calibration \
-         scores, but each test run's working level moves after every outcome that has become \
-         known (a step-k outcome k s after its forecast), from the nominal level at the run's \
-         start. Coverage per step, %, and in brackets the mean width at the last step, m/s, and \
-         the share of windows whose radius was held at the largest calibration score, %:\n"
+        "\nOnline intervals (adaptive conformal inference): the same calibration scores, but \
+         each test run's working level moves after every outcome that has become known (a \
+         step-k outcome k s after its forecast), from the nominal level at the run's start. \
+         The step size γ of each model and channel is chosen from {ACI_GAMMAS:?} on the \
+         calibration participants alone (two folds by participant, each fold's runs given \
+         online intervals from the other's scores; the γ closest to the nominal coverage wins). \
+         Coverage per step, %; in brackets γ, the mean width at the last step, m/s, and the \
+         largest share of windows of a step whose radius was held at the largest calibration \
+         score, %:\n"
     );
     let mut rows = Vec::new();
     for (name, m) in &models {
@@ -1063,8 +1213,9 @@ pub fn report_section(
                 let mut r = vec![
                     name.clone(),
                     format!(
-                        "{ch} {:.0} % ({}, {})",
+                        "{ch} {:.0} % (γ {}, {}, {})",
                         100.0 * row.level,
+                        row.gamma,
                         row.width.last().map_or_else(String::new, |&w| num(w)),
                         pct(row.saturated.iter().copied().fold(0.0, f64::max))
                     ),
@@ -1157,4 +1308,47 @@ pub fn report_section(
     );
     let _ = writeln!(s, "Targets:\n");
     targets_list(s, &a.targets);
+}
+
+#[cfg(test)]
+mod tests {
+    //! The choice of ACI's step size on the calibration folds.
+
+    use super::*;
+
+    /// Two runs of `n` one-step windows, one per driver (fold 0 then fold 1), centre 0, whose
+    /// absolute errors cycle through `(i % 10 + 0.5) / 10` times the run's scale.
+    fn two_runs(n: usize, scales: [f64; 2]) -> (Vec<f64>, Vec<f64>, CalFolds) {
+        let mut actual = Vec::new();
+        for s in scales {
+            actual.extend((0..n).map(|i| s * ((i % 10) as f64 + 0.5) / 10.0));
+        }
+        let folds = CalFolds {
+            origin_s: (0..2 * n).map(|i| (i % n) as f64).collect(),
+            runs: vec![n, n],
+            fold: vec![0, 1],
+        };
+        (vec![0.0; 2 * n], actual, folds)
+    }
+
+    #[test]
+    fn a_drift_between_drivers_asks_for_a_larger_step() {
+        // Errors three times larger in one fold: split intervals from the other fold cover far
+        // too little or too much, and only a fast-moving level corrects it within 400 windows.
+        let (center, actual, folds) = two_runs(400, [1.0, 3.0]);
+        let g = choose_gamma(&actual, &center, None, &actual, &folds, &[1.0]).unwrap();
+        assert!(g >= 0.01, "γ = {g}");
+        // The same errors in both folds: every γ covers alike, and ties go to the smallest.
+        let (center, actual, folds) = two_runs(400, [1.0, 1.0]);
+        let g = choose_gamma(&actual, &center, None, &actual, &folds, &[1.0]).unwrap();
+        assert!(g <= ACI_GAMMA, "γ = {g}");
+    }
+
+    #[test]
+    fn one_driver_cannot_choose_and_gets_the_default() {
+        let (center, actual, mut folds) = two_runs(50, [1.0, 3.0]);
+        folds.fold = vec![0, 0];
+        let g = choose_gamma(&actual, &center, None, &actual, &folds, &[1.0]).unwrap();
+        assert_eq!(g, ACI_GAMMA);
+    }
 }

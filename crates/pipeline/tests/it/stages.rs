@@ -425,6 +425,7 @@ fn the_uncertainty_stage_scores_online_intervals_and_the_adaptation_ceiling() {
             let levels: Vec<f64> = ch.online.iter().map(|r| r.level).collect();
             assert_eq!(levels, pipeline::uncertainty::LEVELS);
             for r in &ch.online {
+                // One calibration participant: no two folds to choose γ on, the default.
                 assert_eq!(r.gamma, pipeline::uncertainty::ACI_GAMMA);
                 assert_eq!(r.coverage.len(), 5);
                 assert_eq!(r.width.len(), 5);
