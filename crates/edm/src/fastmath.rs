@@ -63,23 +63,39 @@ pub(crate) fn ln(x: f64) -> f64 {
 }
 
 /// `e^y`, with `y` clamped to `[−700, 700]` first (exact `exp(0) = 1`).
+///
+/// fdlibm's reduction `y = n·ln 2 + r`, `|r| ≤ ½ ln 2`, then `e^r` by its Taylor polynomial
+/// to degree 13 (truncation below `(½ ln 2)¹⁴/14! < 5·10⁻¹⁸` relative) instead of fdlibm's
+/// rational form, so there is no division; evaluated by Estrin's scheme (pairs of terms, then
+/// powers `r²`, `r⁴`, `r⁸`), which shortens the chain of dependent operations.
 #[inline(always)]
 pub(crate) fn exp(y: f64) -> f64 {
-    const P1: f64 = 1.666_666_666_666_660_190_37e-01;
-    const P2: f64 = -2.777_777_777_701_559_338_42e-03;
-    const P3: f64 = 6.613_756_321_437_934_361_17e-05;
-    const P4: f64 = -1.653_390_220_546_525_153_90e-06;
-    const P5: f64 = 4.138_136_797_057_238_460_39e-08;
+    // 1/k! for k = 2..=13.
+    const C2: f64 = 1.0 / 2.0;
+    const C3: f64 = 1.0 / 6.0;
+    const C4: f64 = 1.0 / 24.0;
+    const C5: f64 = 1.0 / 120.0;
+    const C6: f64 = 1.0 / 720.0;
+    const C7: f64 = 1.0 / 5040.0;
+    const C8: f64 = 1.0 / 40320.0;
+    const C9: f64 = 1.0 / 362_880.0;
+    const C10: f64 = 1.0 / 3_628_800.0;
+    const C11: f64 = 1.0 / 39_916_800.0;
+    const C12: f64 = 1.0 / 479_001_600.0;
+    const C13: f64 = 1.0 / 6_227_020_800.0;
     let y = y.clamp(-EXP_LIM, EXP_LIM);
     // n = round(y / ln 2), held both as a float and in the low bits of `t`.
     let t = y * INV_LN2 + ROUND_MAGIC;
     let n = t - ROUND_MAGIC;
-    let hi = y - n * LN2_HI;
-    let lo = n * LN2_LO;
-    let r = hi - lo;
-    let rr = r * r;
-    let c = r - rr * (P1 + rr * (P2 + rr * (P3 + rr * (P4 + rr * P5))));
-    let e_r = 1.0 - ((lo - (r * c) / (2.0 - c)) - hi);
+    let r = (y - n * LN2_HI) - n * LN2_LO;
+    let r2 = r * r;
+    let r4 = r2 * r2;
+    let r8 = r4 * r4;
+    // e^r − 1 − r = r²·q(r), q summed from the smallest terms up.
+    let q = ((C10 + C11 * r) + r2 * (C12 + C13 * r)) * r8
+        + ((C6 + C7 * r) + r2 * (C8 + C9 * r)) * r4
+        + ((C2 + C3 * r) + r2 * (C4 + C5 * r));
+    let e_r = 1.0 + (r + r2 * q);
     // 2ⁿ from the integer in the low bits of `t` (|n| ≤ 1010, so the biased exponent is valid).
     let n_int = t.to_bits().wrapping_sub(ROUND_MAGIC.to_bits());
     let scale = f64::from_bits(n_int.wrapping_add(1023) << 52);

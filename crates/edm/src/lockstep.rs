@@ -72,7 +72,7 @@ fn free_ratio(theta0: f64, launch: f64, v: f64, v_r: f64, departing: bool) -> (f
         v_r
     };
     let vt = v_r - theta0;
-    let usable = vt > 0.0 && v > 0.0;
+    let usable = (vt > 0.0) & (v > 0.0);
     // One division of selected operands (`v / vt` or `vt / v`): no branch in a lane loop.
     let below = v < v_r;
     let r = if below { v } else { vt } / if below { vt } else { v };
@@ -126,7 +126,7 @@ fn stop_accel(
     let near = -need.max(b);
     let g = if s > S_MIN_M { far } else { near };
     let g = if v <= 0.0 { 0.0 } else { g };
-    let binds = stopping && g < f;
+    let binds = stopping & (g < f);
     let f = if binds { g } else { f };
     let f = if f < -HARD_DECEL_CAP_MPS2 {
         -HARD_DECEL_CAP_MPS2
@@ -138,7 +138,7 @@ fn stop_accel(
     } else {
         f
     };
-    let f = if v <= 0.0 && f < 0.0 { 0.0 } else { f };
+    let f = if (v <= 0.0) & (f < 0.0) { 0.0 } else { f };
     (f, !binds)
 }
 
@@ -449,7 +449,7 @@ fn reference_lanes(
             .min(top_w);
         let [lo, hi, v, m] = page[w & (PAGE - 1)];
         let j = base + w;
-        let inside = in_page && lo <= si && si < hi;
+        let inside = in_page & (lo <= si) & (si < hi);
         let before = si <= table.first.0;
         let after = si >= table.last.0;
         let r = v + m * (si - lo);
@@ -519,7 +519,7 @@ fn free_step(
     let (mut r, mut raised, mut p) = ([1.0; LANES], [0.0; LANES], [1.0; LANES]);
     for i in 0..n {
         // The update's departing rule: released once the advisory asks for the launch speed.
-        let d = io.departing[i] && !(by_x && vr[i] - law.theta0[i] >= law.launch[i]);
+        let d = io.departing[i] & !(by_x & (vr[i] - law.theta0[i] >= law.launch[i]));
         io.departing1[i] = d;
         (r[i], raised[i]) = free_ratio(law.theta0[i], law.launch[i], v[i], vr[i], d);
     }
@@ -567,17 +567,17 @@ fn free_step(
         let am = 0.5 * (f0[i] + f1);
         let v1 = v[i] + h * am;
         // The free law never crosses its equilibrium within a step (see the engine's Heun).
-        let crossed = free0[i] && free1 && (v[i] - target) * (v1 - target) < 0.0;
+        let crossed = free0[i] & free1 & ((v[i] - target) * (v1 - target) < 0.0);
         let v1c = if crossed { target } else { v1 };
         let x1 = x[i] + 0.5 * h * (v[i] + v1c);
         // Slowing through the rest speed towards a target below it, or near the line braked
         // for, ends in rest: the engine's step does that.
-        let rests = v1c < REST_SPEED_MPS
-            && v1c < v[i]
-            && (target < REST_SPEED_MPS || io.line[i] - x1 <= STOP_ZONE_M);
+        let rests = (v1c < REST_SPEED_MPS)
+            & (v1c < v[i])
+            & ((target < REST_SPEED_MPS) | (io.line[i] - x1 <= STOP_ZONE_M));
         // A stop step starts short of its line (the update would pass it).
-        let short = !io.stopping[i] || x[i] < io.line[i];
-        io.ok[i] = vp[i] > 0.0 && v1 > 0.0 && !rests && short;
+        let short = !io.stopping[i] | (x[i] < io.line[i]);
+        io.ok[i] = (vp[i] > 0.0) & (v1 > 0.0) & !rests & short;
         io.v1[i] = v1c;
         io.x1[i] = x1;
     }
