@@ -1,16 +1,22 @@
-//! `ln`, `exp` and `powf` for positive finite arguments, written so that a loop over lanes
-//! vectorises: no branches (selects only), no calls, no integer↔float conversions beyond bit
-//! casts. The lockstep evaluator ([`crate::lockstep`]) takes its powers from here, and so does
-//! the scalar law it is checked against, so both give the same bits.
+//! `ln(a/b)`, `exp` and `(a/b)^d` for positive finite arguments, written so that a loop over
+//! lanes vectorises: no branches (selects only), no calls, no integer↔float conversions beyond
+//! bit casts, and two divisions fewer per power than `exp(d·ln(a/b))` done the textbook way
+//! (none in `exp`, and `ln_ratio` takes the ratio's division into its own). The lockstep
+//! evaluator ([`crate::lockstep`]) takes its powers from here, and so does the scalar law it
+//! is checked against, so both give the same bits.
 //!
-//! The reductions and polynomials are those of fdlibm (Sun Microsystems, 1993, freely
-//! redistributable), `e_log.c` and `e_exp.c`, with the special-case branches replaced by input
-//! clamps. Plain `*` and `+` only (no `mul_add`): Rust never contracts them, so a lane gives
-//! the same bits on SSE2, AVX2 and AVX-512.
+//! The reductions and the logarithm's polynomial are those of fdlibm (Sun Microsystems, 1993,
+//! freely redistributable), `e_log.c` and `e_exp.c`, with the special-case branches replaced
+//! by input clamps; `exp`'s rational form is replaced by a Taylor polynomial. Plain `*` and
+//! `+` only (no `mul_add`): Rust never contracts them, so a lane gives the same bits on SSE2,
+//! AVX2 and AVX-512.
 //!
-//! Accuracy, checked by the tests against the standard library: `ln` and `exp` within 1 ulp on
-//! the clamped ranges; `powf(r, d)` within `4e-16·(1 + |d·ln r|)` relative, the error of
-//! `exp` at an argument carrying `ln`'s rounding.
+//! Accuracy, checked by the tests against the standard library: `exp` within 1 ulp on the
+//! clamped range; `ln_ratio(x, 1)` within 2 ulp of `ln x` (the rounding of `ma + mb` and of
+//! the division, which fdlibm avoids for one argument); `ln_ratio(a, b)` within
+//! `2.5e-16 + 2ε·|ln(a/b)|` of `ln` of the rounded ratio (the 2.5e-16 is mostly that rounding,
+//! which `ln_ratio` does not make); `pow_ratio(a, b, d)` within
+//! `4e-16·(1 + |d·ln(a/b)|) + 1.2e-16·d` relative of `powf` of the rounded ratio.
 
 // The constants are kept as fdlibm publishes them.
 #![allow(clippy::excessive_precision)]
@@ -24,43 +30,12 @@ const LN2_HI: f64 = 6.931_471_803_691_238_164_90e-1;
 const LN2_LO: f64 = 1.908_214_929_270_587_700_02e-10;
 const INV_LN2: f64 = std::f64::consts::LOG2_E;
 
-/// Smallest and largest arguments of [`ln`]: a power below 1e-300 or above 1e300 is not a
+/// Smallest and largest arguments of [`ln_ratio`]: a power below 1e-300 or above 1e300 is not a
 /// physical ratio of speeds, so no subnormal, zero or infinite input is ever taken apart.
 const LN_MIN: f64 = 1e-300;
 const LN_MAX: f64 = 1e300;
 /// Arguments of [`exp`] are clamped to ±`EXP_LIM`, inside the normal range of the result.
 const EXP_LIM: f64 = 700.0;
-
-/// Natural logarithm of `x`, clamped to `[1e-300, 1e300]` first (exact `ln(1) = 0`).
-#[inline(always)]
-pub(crate) fn ln(x: f64) -> f64 {
-    const LG1: f64 = 6.666_666_666_666_735_130e-01;
-    const LG2: f64 = 3.999_999_999_940_941_908e-01;
-    const LG3: f64 = 2.857_142_874_366_239_149e-01;
-    const LG4: f64 = 2.222_219_843_214_978_396e-01;
-    const LG5: f64 = 1.818_357_216_161_805_012e-01;
-    const LG6: f64 = 1.531_383_769_920_937_332e-01;
-    const LG7: f64 = 1.479_819_860_511_658_591e-01;
-    const SQRT2: f64 = std::f64::consts::SQRT_2;
-    let x = x.clamp(LN_MIN, LN_MAX);
-    let bits = x.to_bits();
-    // Mantissa in [1, 2) and the biased exponent as a float, by bit casts only.
-    let m = f64::from_bits((bits & 0x000f_ffff_ffff_ffff) | 0x3ff0_0000_0000_0000);
-    let e_biased = f64::from_bits((bits >> 52) | TWO52.to_bits()) - TWO52;
-    // Keep the mantissa in [√2/2, √2) so that f = m − 1 is small on both sides.
-    let big = m > SQRT2;
-    let m = if big { 0.5 * m } else { m };
-    let k = e_biased - 1023.0 + if big { 1.0 } else { 0.0 };
-    let f = m - 1.0;
-    let s = f / (2.0 + f);
-    let z = s * s;
-    let w = z * z;
-    let t1 = w * (LG2 + w * (LG4 + w * LG6));
-    let t2 = z * (LG1 + w * (LG3 + w * (LG5 + w * LG7)));
-    let r = t2 + t1;
-    let hfsq = 0.5 * f * f;
-    k * LN2_HI - ((hfsq - (s * (hfsq + r) + k * LN2_LO)) - f)
-}
 
 /// `e^y`, with `y` clamped to `[−700, 700]` first (exact `exp(0) = 1`).
 ///
@@ -102,16 +77,60 @@ pub(crate) fn exp(y: f64) -> f64 {
     e_r * scale
 }
 
-/// `r^d` for `r > 0` as `exp(d·ln r)` (see the module docs for its accuracy).
+/// `ln(a/b)` for `a, b > 0` (each clamped to `[1e-300, 1e300]` first; exact `0` for `a = b`),
+/// with one division and no rounded ratio: fdlibm's `ln` of the mantissa ratio `m = ma/mb`
+/// (brought into `[√2/2, √2)`), whose `s = (m − 1)/(m + 1)` is `(ma − mb)/(ma + mb)` directly,
+/// and `ln m = 2s + s·R(s²)` with fdlibm's polynomial `R`.
 #[inline(always)]
-pub(crate) fn powf(r: f64, d: f64) -> f64 {
-    exp(d * ln(r))
+pub(crate) fn ln_ratio(a: f64, b: f64) -> f64 {
+    const LG1: f64 = 6.666_666_666_666_735_130e-01;
+    const LG2: f64 = 3.999_999_999_940_941_908e-01;
+    const LG3: f64 = 2.857_142_874_366_239_149e-01;
+    const LG4: f64 = 2.222_219_843_214_978_396e-01;
+    const LG5: f64 = 1.818_357_216_161_805_012e-01;
+    const LG6: f64 = 1.531_383_769_920_937_332e-01;
+    const LG7: f64 = 1.479_819_860_511_658_591e-01;
+    const SQRT2: f64 = std::f64::consts::SQRT_2;
+    const MANT: u64 = 0x000f_ffff_ffff_ffff;
+    const ONE: u64 = 0x3ff0_0000_0000_0000;
+    let (a, b) = (a.clamp(LN_MIN, LN_MAX), b.clamp(LN_MIN, LN_MAX));
+    let (ba, bb) = (a.to_bits(), b.to_bits());
+    // Mantissas in [1, 2) and the biased exponents as floats, by bit casts only.
+    let ma = f64::from_bits((ba & MANT) | ONE);
+    let mb = f64::from_bits((bb & MANT) | ONE);
+    let ea = f64::from_bits((ba >> 52) | TWO52.to_bits()) - TWO52;
+    let eb = f64::from_bits((bb >> 52) | TWO52.to_bits()) - TWO52;
+    // ma/mb lies in (½, 2): halve or double ma so that it lies in about [√2/2, √2].
+    let big = ma > SQRT2 * mb;
+    let small = SQRT2 * ma < mb;
+    let ma = if big {
+        0.5 * ma
+    } else if small {
+        2.0 * ma
+    } else {
+        ma
+    };
+    let k = (ea - eb) + if big { 1.0 } else { 0.0 } - if small { 1.0 } else { 0.0 };
+    // ma − mb is exact (the two are within a factor of 2).
+    let s = (ma - mb) / (ma + mb);
+    let z = s * s;
+    let w = z * z;
+    let t1 = w * (LG2 + w * (LG4 + w * LG6));
+    let t2 = z * (LG1 + w * (LG3 + w * (LG5 + w * LG7)));
+    let r = t2 + t1;
+    k * LN2_HI + (2.0 * s + (s * r + k * LN2_LO))
+}
+
+/// `(a/b)^d` for `a, b > 0` as `exp(d·ln_ratio(a, b))` (see the module docs for its accuracy).
+#[inline(always)]
+pub(crate) fn pow_ratio(a: f64, b: f64, d: f64) -> f64 {
+    exp(d * ln_ratio(a, b))
 }
 
 #[cfg(test)]
 mod tests {
     //! Accuracy against the standard library on random and edge arguments.
-    use super::{exp, ln, powf};
+    use super::{exp, ln_ratio, pow_ratio};
     use rand::{Rng, SeedableRng};
     use rand_chacha::ChaCha8Rng;
 
@@ -121,15 +140,17 @@ mod tests {
 
     #[test]
     fn exact_points() {
-        assert_eq!(ln(1.0), 0.0);
+        assert_eq!(ln_ratio(1.0, 1.0), 0.0);
+        assert_eq!(ln_ratio(3.7, 3.7), 0.0);
         assert_eq!(exp(0.0), 1.0);
-        assert_eq!(powf(1.0, 7.3), 1.0);
-        assert_eq!(powf(2.0, 0.0), 1.0);
-        assert!((ln(2.0) - std::f64::consts::LN_2).abs() <= f64::EPSILON);
+        assert_eq!(pow_ratio(1.0, 1.0, 7.3), 1.0);
+        assert_eq!(pow_ratio(12.5, 12.5, 7.3), 1.0);
+        assert_eq!(pow_ratio(2.0, 1.0, 0.0), 1.0);
+        assert!((ln_ratio(2.0, 1.0) - std::f64::consts::LN_2).abs() <= f64::EPSILON);
     }
 
     #[test]
-    fn ln_within_one_ulp() {
+    fn ln_of_one_argument_within_two_ulp() {
         let mut rng = ChaCha8Rng::seed_from_u64(7);
         for _ in 0..200_000 {
             // Log-uniform over 1e-30 .. 1e30, and a dense band around 1.
@@ -138,8 +159,28 @@ mod tests {
             } else {
                 rng.random_range(0.5..2.0)
             };
-            let (got, want) = (ln(x), x.ln());
-            assert!(ulps(got, want) <= 1, "ln({x}) = {got}, std {want}");
+            let (got, want) = (ln_ratio(x, 1.0), x.ln());
+            assert!(ulps(got, want) <= 2, "ln({x}) = {got}, std {want}");
+        }
+    }
+
+    #[test]
+    fn ln_ratio_within_its_stated_bound() {
+        let mut rng = ChaCha8Rng::seed_from_u64(10);
+        for _ in 0..200_000 {
+            // Pairs of speeds (m/s) near and far from each other.
+            let b = rng.random_range(0.01..40.0);
+            let a = if rng.random::<bool>() {
+                b * rng.random_range(0.9..1.1)
+            } else {
+                rng.random_range(0.01..40.0)
+            };
+            // The reference carries the rounding of a/b (≤ 1.2e-16 in the logarithm).
+            let (got, want) = (ln_ratio(a, b), (a / b).ln());
+            assert!(
+                (got - want).abs() <= 2.5e-16 + 2.0 * f64::EPSILON * want.abs(),
+                "ln({a}/{b}) = {got}, std {want}"
+            );
         }
     }
 
@@ -157,17 +198,19 @@ mod tests {
     }
 
     #[test]
-    fn powf_within_its_stated_bound() {
+    fn pow_ratio_within_its_stated_bound() {
         let mut rng = ChaCha8Rng::seed_from_u64(9);
         for _ in 0..200_000 {
             // Speed ratios near and far from 1, exponents over the EDM's δ range and beyond.
-            let r = 10f64.powf(rng.random_range(-4.0..1.0));
+            let b = rng.random_range(0.5..40.0);
+            let a = b * 10f64.powf(rng.random_range(-4.0..1.0));
             let d = rng.random_range(0.5..12.0);
-            let (got, want) = (powf(r, d), r.powf(d));
-            let bound = 4e-16 * (1.0 + (d * r.ln()).abs());
+            let (got, want) = (pow_ratio(a, b, d), (a / b).powf(d));
+            // Plus the rounding of a/b in the reference, times d.
+            let bound = 4e-16 * (1.0 + (d * (a / b).ln()).abs()) + 1.2e-16 * d;
             assert!(
                 ((got - want) / want).abs() <= bound,
-                "powf({r}, {d}) = {got}, std {want}"
+                "pow_ratio({a}, {b}, {d}) = {got}, std {want}"
             );
         }
     }

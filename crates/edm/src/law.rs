@@ -104,7 +104,7 @@ pub(crate) trait Law {
 }
 
 /// The EDM with per-run constants cached. `FAST` takes every power from
-/// [`crate::fastmath::powf`] (the lockstep evaluator's law, see [`crate::lockstep`]); the default
+/// [`crate::fastmath::pow_ratio`] (the lockstep evaluator's law, see [`crate::lockstep`]); the default
 /// takes exact integer and half-integer powers and `f64::powf` otherwise.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct EdmLaw<const FAST: bool = false> {
@@ -130,7 +130,7 @@ impl EdmLaw {
 }
 
 impl EdmLaw<true> {
-    /// The law with every power from [`crate::fastmath::powf`].
+    /// The law with every power from [`crate::fastmath::pow_ratio`].
     pub(crate) fn fast(p: &EdmParams) -> Self {
         EdmLaw::build(p)
     }
@@ -155,13 +155,13 @@ impl<const FAST: bool> EdmLaw<FAST> {
         }
     }
 
-    /// `r^δ` for `r > 0`.
+    /// `(num/den)^δ` for `num, den > 0`.
     #[inline(always)]
-    fn power(&self, r: f64) -> f64 {
+    fn power(&self, num: f64, den: f64) -> f64 {
         if FAST {
-            crate::fastmath::powf(r, self.delta)
+            crate::fastmath::pow_ratio(num, den, self.delta)
         } else {
-            self.pow.of(r)
+            self.pow.of(num / den)
         }
     }
 }
@@ -190,9 +190,9 @@ impl<const FAST: bool> Law for EdmLaw<FAST> {
         // only (a power is ≥ 0, so a·(1 − p) ≤ a and −b·(1 − q) ≥ −b), so one bound each
         // gives the two-sided clamp's result with half its latency.
         let f = if v < v_r {
-            (self.a * (1.0 - self.power(v / vt))).max(-self.b)
+            (self.a * (1.0 - self.power(v, vt))).max(-self.b)
         } else {
-            (-self.b * (1.0 - self.power(vt / v))).min(self.a)
+            (-self.b * (1.0 - self.power(vt, v))).min(self.a)
         };
         (f, vt)
     }

@@ -62,10 +62,11 @@ struct LawLanes {
     margin: [f64; LANES],
 }
 
-/// The ratio whose power the free law of [`crate::law::EdmLaw`] takes at `(v, v_r)`, and the
-/// raised reference: `(r, v_r')`, with `r = 1` where no power is taken.
+/// The ratio whose power the free law of [`crate::law::EdmLaw`] takes at `(v, v_r)`, as its
+/// numerator and denominator, and the raised reference: `(num, den, v_r')`, with `1/1` where
+/// no power is taken.
 #[inline(always)]
-fn free_ratio(theta0: f64, launch: f64, v: f64, v_r: f64, departing: bool) -> (f64, f64) {
+fn free_ratio(theta0: f64, launch: f64, v: f64, v_r: f64, departing: bool) -> (f64, f64, f64) {
     let v_r = if departing {
         v_r.max(launch + theta0)
     } else {
@@ -73,10 +74,14 @@ fn free_ratio(theta0: f64, launch: f64, v: f64, v_r: f64, departing: bool) -> (f
     };
     let vt = v_r - theta0;
     let usable = (vt > 0.0) & (v > 0.0);
-    // One division of selected operands (`v / vt` or `vt / v`): no branch in a lane loop.
+    // `v / vt` or `vt / v`, selected: no branch in a lane loop.
     let below = v < v_r;
-    let r = if below { v } else { vt } / if below { vt } else { v };
-    (if usable { r } else { 1.0 }, v_r)
+    let (num, den) = if below { (v, vt) } else { (vt, v) };
+    if usable {
+        (num, den, v_r)
+    } else {
+        (1.0, 1.0, v_r)
+    }
 }
 
 /// The free law of [`crate::law::EdmLaw`] (`free`) given the power `p` of [`free_ratio`]'s
@@ -116,15 +121,13 @@ fn stop_accel(
 ) -> (f64, bool) {
     let s_line = line - x;
     let s = s_line - margin;
-    let d = v * v / (2.0 * s);
-    let far = -d * d * inv_b;
-    let need = if s_line > S_MIN_M {
-        v * v / s_line
-    } else {
-        f64::INFINITY
-    };
+    // One division: the far branch's `v²/2s` or the near one's `v²/s_line`, whichever is used.
+    let far_mode = s > S_MIN_M;
+    let q = v * v / if far_mode { 2.0 * s } else { s_line };
+    let far = -q * q * inv_b;
+    let need = if s_line > S_MIN_M { q } else { f64::INFINITY };
     let near = -need.max(b);
-    let g = if s > S_MIN_M { far } else { near };
+    let g = if far_mode { far } else { near };
     let g = if v <= 0.0 { 0.0 } else { g };
     let binds = stopping & (g < f);
     let f = if binds { g } else { f };
@@ -516,15 +519,16 @@ fn free_step(
         s[i] = if by_x { x[i] } else { t };
     }
     reference_lanes(table, seg, &io.active, &s, &mut vr, n);
-    let (mut r, mut raised, mut p) = ([1.0; LANES], [0.0; LANES], [1.0; LANES]);
+    let (mut num, mut den) = ([1.0; LANES], [1.0; LANES]);
+    let (mut raised, mut p) = ([0.0; LANES], [1.0; LANES]);
     for i in 0..n {
         // The update's departing rule: released once the advisory asks for the launch speed.
         let d = io.departing[i] & !(by_x & (vr[i] - law.theta0[i] >= law.launch[i]));
         io.departing1[i] = d;
-        (r[i], raised[i]) = free_ratio(law.theta0[i], law.launch[i], v[i], vr[i], d);
+        (num[i], den[i], raised[i]) = free_ratio(law.theta0[i], law.launch[i], v[i], vr[i], d);
     }
     for i in 0..n {
-        p[i] = crate::fastmath::powf(r[i], law.delta[i]);
+        p[i] = crate::fastmath::pow_ratio(num[i], den[i], law.delta[i]);
     }
     let (mut f0, mut vp, mut xp) = ([0.0; LANES], [0.0; LANES], [0.0; LANES]);
     let mut free0 = [true; LANES];
@@ -546,11 +550,11 @@ fn free_step(
     }
     reference_lanes(table, seg, &io.active, &s, &mut vr, n);
     for i in 0..n {
-        (r[i], raised[i]) =
+        (num[i], den[i], raised[i]) =
             free_ratio(law.theta0[i], law.launch[i], vp[i], vr[i], io.departing1[i]);
     }
     for i in 0..n {
-        p[i] = crate::fastmath::powf(r[i], law.delta[i]);
+        p[i] = crate::fastmath::pow_ratio(num[i], den[i], law.delta[i]);
     }
     for i in 0..n {
         let (f, target) = free_accel(law.a[i], law.b[i], law.theta0[i], vp[i], raised[i], p[i]);
