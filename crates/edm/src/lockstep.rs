@@ -154,8 +154,11 @@ pub(crate) fn rmse_many(fit: &FitRun<'_>, params: &[EdmParams], out: &mut [f64])
     }
 }
 
-/// [`rmse_many`] for at most [`LANES`] parameter sets.
-fn rmse_chunk(fit: &FitRun<'_>, params: &[EdmParams], out: &mut [f64]) {
+/// [`rmse_many`] for at most [`LANES`] parameter sets: compiled for AVX-512 and AVX2 as well as
+/// the baseline and picked at run time (the `multiversion` crate), so that the kernel
+/// ([`free_step`], inlined) and the per-lane bookkeeping around it vectorise alike.
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512dq+avx512vl", "x86_64+avx2+fma",))]
+fn rmse_chunk<'a>(fit: &FitRun<'a>, params: &[EdmParams], out: &mut [f64]) {
     let n = params.len();
     debug_assert!(n <= LANES && n == out.len());
     if n == 0 {
@@ -209,90 +212,103 @@ fn rmse_chunk(fit: &FitRun<'_>, params: &[EdmParams], out: &mut [f64]) {
     // Held steps certified ahead (at rest at a stop, see `Engine::hold_steps`).
     let mut hold = [0usize; LANES];
     let mut done = [false; LANES];
+    // The per-lane bookkeeping of a time step is mask arithmetic over all lanes; the lanes
+    // that need their engine (a certification, an engine step, the end of a certified
+    // stretch) are picked out as bits and visited one by one.
     for k in 0..len {
         let t = t0 + k as f64 * dt;
         let last = k + 1 == len;
-        let mut any_free = false;
         #[cfg(test)]
         let clock = std::time::Instant::now();
+        let mut need = 0u64;
         for i in 0..n {
-            if done[i] {
-                continue;
-            }
-            if free[i] == 0 && hold[i] == 0 {
-                free[i] = engines[i].free_steps(t, io.x[i], io.v[i], dt, MAX_FREE_STEPS);
-                (io.stopping[i], io.line[i]) = (false, f64::INFINITY);
-                if free[i] == 0 && io.v[i] > 0.0 {
-                    let (m, line) = engines[i].stop_steps(t, io.x[i], io.v[i], dt, MAX_FREE_STEPS);
-                    if m > 0 {
-                        (free[i], io.stopping[i], io.line[i]) = (m, true, line);
-                    }
-                }
-                if free[i] > 0 {
-                    io.departing[i] = engines[i].departing();
-                    engines[i].clear_rest();
-                } else if io.v[i] <= 0.0 {
-                    hold[i] = engines[i].hold_steps(t, io.x[i], dt, MAX_FREE_STEPS);
+            need |= u64::from(!done[i] & (free[i] == 0) & (hold[i] == 0)) << i;
+        }
+        for i in Bits(need) {
+            free[i] = engines[i].free_steps(t, io.x[i], io.v[i], dt, MAX_FREE_STEPS);
+            (io.stopping[i], io.line[i]) = (false, f64::INFINITY);
+            if free[i] == 0 && io.v[i] > 0.0 {
+                let (m, line) = engines[i].stop_steps(t, io.x[i], io.v[i], dt, MAX_FREE_STEPS);
+                if m > 0 {
+                    (free[i], io.stopping[i], io.line[i]) = (m, true, line);
                 }
             }
-            io.active[i] = free[i] > 0;
+            if free[i] > 0 {
+                io.departing[i] = engines[i].departing();
+                engines[i].clear_rest();
+            } else if io.v[i] <= 0.0 {
+                hold[i] = engines[i].hold_steps(t, io.x[i], dt, MAX_FREE_STEPS);
+            }
+        }
+        let mut any_free = false;
+        for i in 0..n {
+            io.active[i] = !done[i] & (free[i] > 0);
             any_free |= io.active[i];
         }
         #[cfg(test)]
         let clock = profile::lap(clock, |c| &mut c.certify_ns);
-        let mut took = [false; LANES];
         if any_free {
             free_step(&law, &table, &mut seg, &mut io, t, dt, n);
-            for i in 0..n {
-                if !io.active[i] {
-                    continue;
-                }
-                if !(last || io.ok[i]) {
-                    // The step would come to rest: the engine takes it from the state before.
-                    #[cfg(test)]
-                    profile::add(|c| c.handed_back += 1);
-                    engines[i].set_departing(io.departing[i]);
-                    free[i] = 0;
-                    continue;
-                }
-                took[i] = true;
-                #[cfg(test)]
-                profile::add(|c| c.stop += u64::from(io.stopping[i]));
-                if k > 0 {
-                    let e = io.v[i] - rec[k];
-                    sum[i] += e * e;
-                }
-                if last {
-                    done[i] = true;
-                    continue;
-                }
-                (io.x[i], io.v[i]) = (io.x1[i], io.v1[i]);
-                io.departing[i] = io.departing1[i];
-                free[i] -= 1;
-                if free[i] == 0 {
-                    engines[i].set_departing(io.departing[i]);
-                }
+        }
+        // Kernel steps taken, handed back (the step would come to rest: the engine takes it
+        // from the state before), held; the engine's lanes.
+        let rec_k = rec[k];
+        let sampled = k > 0;
+        let mut engine = 0u64;
+        let (mut tell, mut eng) = ([false; LANES], [false; LANES]);
+        #[cfg(test)]
+        let mut counts = [0u64; 4];
+        for i in 0..n {
+            let active = io.active[i];
+            let took = active & (last | io.ok[i]);
+            let back = active & !took;
+            let held = !done[i] & !active & (hold[i] > 0);
+            let e = io.v[i] - rec_k;
+            sum[i] += if (took | held) & sampled { e * e } else { 0.0 };
+            let moves = took & !last;
+            io.x[i] = if moves { io.x1[i] } else { io.x[i] };
+            io.v[i] = if moves {
+                io.v1[i]
+            } else if held {
+                0.0
+            } else {
+                io.v[i]
+            };
+            io.departing[i] = if moves {
+                io.departing1[i]
+            } else {
+                io.departing[i]
+            };
+            free[i] = if back { 0 } else { free[i] - usize::from(moves) };
+            hold[i] -= usize::from(held);
+            // A lane whose certified stretch ends (or is handed back) tells its engine the
+            // departing flag; one not taken by the kernel nor held takes an engine step.
+            tell[i] = (moves & (free[i] == 0)) | back;
+            eng[i] = !done[i] & !took & !held;
+            done[i] |= (took | held) & last;
+            engine |= u64::from(tell[i] | eng[i]) << i;
+            #[cfg(test)]
+            {
+                counts[0] += u64::from(took);
+                counts[1] += u64::from(took & io.stopping[i]);
+                counts[2] += u64::from(held);
+                counts[3] += u64::from(back);
             }
         }
         #[cfg(test)]
-        let clock = profile::lap(clock, |c| &mut c.free_ns);
+        profile::add(|c| {
+            c.free += counts[0];
+            c.stop += counts[1];
+            c.held += counts[2];
+            c.handed_back += counts[3];
+        });
         #[cfg(test)]
-        profile::add(|c| c.free += took[..n].iter().filter(|&&b| b).count() as u64);
-        for i in 0..n {
-            if done[i] || took[i] {
-                continue;
+        let clock = profile::lap(clock, |c| &mut c.free_ns);
+        for i in Bits(engine) {
+            if tell[i] {
+                engines[i].set_departing(io.departing[i]);
             }
-            if hold[i] > 0 {
-                // A held step: the sample, then the same place at rest.
-                #[cfg(test)]
-                profile::add(|c| c.held += 1);
-                if k > 0 {
-                    let e = io.v[i] - rec[k];
-                    sum[i] += e * e;
-                }
-                done[i] = last;
-                io.v[i] = 0.0;
-                hold[i] -= 1;
+            if !eng[i] {
                 continue;
             }
             #[cfg(test)]
@@ -310,6 +326,22 @@ fn rmse_chunk(fit: &FitRun<'_>, params: &[EdmParams], out: &mut [f64]) {
     let samples = len.saturating_sub(1).max(1) as f64;
     for (o, s) in out.iter_mut().zip(&sum) {
         *o = (s / samples).sqrt();
+    }
+}
+
+/// The indices of the set bits of a mask, lowest first.
+struct Bits(u64);
+
+impl Iterator for Bits {
+    type Item = usize;
+    #[inline(always)]
+    fn next(&mut self) -> Option<usize> {
+        if self.0 == 0 {
+            return None;
+        }
+        let i = self.0.trailing_zeros() as usize;
+        self.0 &= self.0 - 1;
+        Some(i)
     }
 }
 
@@ -497,10 +529,10 @@ struct FreeIo {
 }
 
 /// A free Heun step from time `t` for the first `n` lanes: both evaluations of the free law
-/// and both reference lookups, compiled for AVX-512 and AVX2 as well as the baseline and
-/// picked at run time (the `multiversion` crate), every loop simple enough to vectorise.
-/// The bits are the same on every path (no fused operations, see [`crate::fastmath`]).
-#[multiversion::multiversion(targets("x86_64+avx512f+avx512dq+avx512vl", "x86_64+avx2+fma",))]
+/// and both reference lookups, inlined into each target's [`rmse_chunk`], every loop simple
+/// enough to vectorise. The bits are the same on every path (no fused operations, see
+/// [`crate::fastmath`]).
+#[inline(always)]
 fn free_step(
     law: &LawLanes,
     table: &Table,
