@@ -162,10 +162,11 @@ pub fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Runs fitted at once: enough to keep every thread busy, few enough that memory stays a few
-/// runs (the file is read run by run; docs/scale.md).
+/// Runs fitted at once: enough to keep every thread busy to the end of a chunk (each is
+/// fitted largest first, and at least 32 leave little for a straggler), few enough that
+/// memory stays a few runs (the file is read run by run; docs/scale.md).
 fn chunk_runs() -> usize {
-    4 * std::thread::available_parallelism().map_or(1, |n| n.get())
+    (4 * std::thread::available_parallelism().map_or(1, |n| n.get())).max(32)
 }
 
 /// How every run is fitted: the optimiser, and what it is fitted against.

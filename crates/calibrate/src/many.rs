@@ -1,6 +1,8 @@
-//! Many independent problems at once: one rayon task per problem, per-problem seeds derived
-//! from one seed, progress funnelled to the calling thread.
+//! Many independent problems at once: one rayon worker per thread taking the problems largest
+//! first ([`Problem::work`]), per-problem seeds derived from one seed, progress funnelled to the
+//! calling thread.
 
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::mpsc;
 
 use rayon::prelude::*;
@@ -104,20 +106,51 @@ pub fn minimize_many_from<P: Problem>(
                 }
             }
         });
-        let results = problems
-            .par_iter()
-            .enumerate()
-            .map_with(tx, |tx, (i, p)| {
-                // A send fails only once the receiver is gone, i.e. the observer panicked;
-                // that panic is propagated below, so dropping progress messages is harmless.
-                let mut forward = |s: &GenerationStats| {
-                    let _ = tx.send(Message::Generation(i, *s));
-                };
-                let r = optimizer.minimize(p, derive_seed(seed, first + i), &mut forward);
-                let _ = tx.send(Message::Finished(i, r.clone()));
-                r
+        // Largest first, each worker taking the next problem as it gets free (the longest-
+        // processing-time rule): a batch then ends with small problems, not with one large
+        // straggler on one thread while the others idle. Results go back to input order.
+        let mut order: Vec<usize> = (0..problems.len()).collect();
+        order.sort_by(|&a, &b| {
+            problems[b]
+                .work()
+                .total_cmp(&problems[a].work())
+                .then(a.cmp(&b))
+        });
+        let next = AtomicUsize::new(0);
+        let workers = rayon::current_num_threads().min(problems.len());
+        let done: Vec<Vec<(usize, Result<Solution, CalibrateError>)>> = (0..workers)
+            .into_par_iter()
+            .map_with(tx, |tx, _| {
+                let mut mine = Vec::new();
+                loop {
+                    let slot = next.fetch_add(1, Ordering::Relaxed);
+                    let Some(&i) = order.get(slot) else {
+                        return mine;
+                    };
+                    // A send fails only once the receiver is gone, i.e. the observer panicked;
+                    // that panic is propagated below, so dropping progress messages is harmless.
+                    let mut forward = |s: &GenerationStats| {
+                        let _ = tx.send(Message::Generation(i, *s));
+                    };
+                    let r = optimizer.minimize(
+                        &problems[i],
+                        derive_seed(seed, first + i),
+                        &mut forward,
+                    );
+                    let _ = tx.send(Message::Finished(i, r.clone()));
+                    mine.push((i, r));
+                }
             })
-            .collect::<Vec<_>>();
+            .collect();
+        let mut results: Vec<Option<Result<Solution, CalibrateError>>> =
+            (0..problems.len()).map(|_| None).collect();
+        for (i, r) in done.into_iter().flatten() {
+            results[i] = Some(r);
+        }
+        let results: Vec<_> = results
+            .into_iter()
+            .map(|r| r.expect("every problem is taken by one worker"))
+            .collect();
         // Every sender is dropped by now, so the forwarder ends after the last message.
         if let Err(panic) = forwarder.join() {
             std::panic::resume_unwind(panic);

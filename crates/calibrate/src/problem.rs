@@ -25,6 +25,13 @@ pub trait Problem: Sync {
             *c = self.cost(g);
         }
     }
+
+    /// The relative cost of one evaluation (for a fit, the samples of its data): a scheduling
+    /// hint only. A batch ([`crate::minimize_many`]) starts the largest problems first, so
+    /// that no large one is left to run alone at the end; results never depend on it.
+    fn work(&self) -> f64 {
+        1.0
+    }
 }
 
 /// A [`Problem`] made of bounds and a closure, for quick use and tests.

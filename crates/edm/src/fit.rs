@@ -133,6 +133,11 @@ impl calibrate::Problem for EdmFit<'_> {
         &self.bounds
     }
 
+    /// The run's samples: an evaluation simulates every one of them.
+    fn work(&self) -> f64 {
+        self.run.len() as f64
+    }
+
     /// [`EdmFit::rmse_many`] of one genome (`+∞` for an invalid one), so that a cost does not
     /// depend on whether it was evaluated alone or in a batch.
     fn cost(&self, genome: &[f64]) -> f64 {

@@ -233,3 +233,40 @@ fn batch_reports_each_invalid_problem_without_stopping_the_others() {
     assert_eq!(r[2], Err(CalibrateError::NoGenes));
     assert_eq!(count, ok.history.len());
 }
+
+/// A problem with a scheduling hint, so that a batch starts it out of input order.
+struct Weighted<P>(P, f64);
+
+impl<P: Problem> Problem for Weighted<P> {
+    fn bounds(&self) -> &[(f64, f64)] {
+        self.0.bounds()
+    }
+    fn cost(&self, genome: &[f64]) -> f64 {
+        self.0.cost(genome)
+    }
+    fn work(&self) -> f64 {
+        self.1
+    }
+}
+
+#[test]
+fn work_hints_change_the_order_taken_not_the_results() {
+    // Hints rising with the index: the last problem is started first.
+    let problems: Vec<_> = batch()
+        .into_iter()
+        .enumerate()
+        .map(|(i, p)| Weighted(p, i as f64))
+        .collect();
+    let c = config(false);
+    for threads in [1, 2, 3] {
+        let many = in_pool(threads, || minimize_many(&problems, &c, 7, &mut Silent));
+        for (i, (p, r)) in problems.iter().zip(&many).enumerate() {
+            let one = minimize(p, &c, derive_seed(7, i), &mut Silent).unwrap();
+            assert_eq!(
+                bits(r.as_ref().unwrap()),
+                bits(&one),
+                "{threads} threads, problem {i}"
+            );
+        }
+    }
+}
