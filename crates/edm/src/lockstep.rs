@@ -279,7 +279,11 @@ fn rmse_chunk<'a>(fit: &FitRun<'a>, params: &[EdmParams], out: &mut [f64]) {
             } else {
                 io.departing[i]
             };
-            free[i] = if back { 0 } else { free[i] - usize::from(moves) };
+            free[i] = if back {
+                0
+            } else {
+                free[i] - usize::from(moves)
+            };
             hold[i] -= usize::from(held);
             // A lane whose certified stretch ends (or is handed back) tells its engine the
             // departing flag; one not taken by the kernel nor held takes an engine step.
