@@ -224,15 +224,16 @@ fn calibrate_with_cma_es_keeps_to_the_ga_budget() {
 #[test]
 fn a_closed_stdout_ends_quietly_with_the_sigpipe_status() {
     use std::process::Stdio;
-    let mut child = xtask()
+    // The pipe's only reading end is closed before the child starts, so its first line meets a
+    // closed pipe whatever the timing (closing it after the spawn raced the child's writes).
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let out = xtask()
         .args(["edm", "calibrations"])
-        .stdout(Stdio::piped())
+        .stdout(writer)
         .stderr(Stdio::piped())
-        .spawn()
+        .output()
         .unwrap();
-    // Close the only reading end before the child writes: its first line meets a closed pipe.
-    drop(child.stdout.take());
-    let out = child.wait_with_output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(141), "stderr: {err}");
     assert!(err.is_empty(), "nothing on stderr, got: {err}");
