@@ -48,8 +48,8 @@ pub const ADAPT_TARGET: (f64, f64) = (0.10, 0.05);
 /// runs cannot be split in two folds by participant: Gibbs and Candès' value.
 pub const ACI_GAMMA: f64 = metrics::AdaptiveConfigRaw::DEFAULT_GAMMA;
 /// The step sizes the calibration participants choose from (two folds by participant: each
-/// fold's runs get online intervals from the other fold's scores; the `γ` whose coverage is
-/// closest to the nominal levels over the steps, levels and folds wins, ties to the smaller).
+/// fold's runs get online intervals from the other fold's scores; the `γ` with the lowest mean
+/// interval score over the windows, steps, levels and folds wins, ties to the smaller).
 pub const ACI_GAMMAS: [f64; 6] = [0.001, 0.002, 0.005, 0.01, 0.02, 0.05];
 /// Learning rates tried per participant; the held-back end of the first run picks one.
 pub const ADAPT_LRS: [f64; 3] = [1e-4, 3e-4, 1e-3];
@@ -434,8 +434,10 @@ fn fold_parts(
 }
 
 /// The `γ` of [`ACI_GAMMAS`] whose online intervals on each calibration fold, calibrated on the
-/// other, come closest to the nominal coverage (mean absolute deviation over folds, levels and
-/// steps); [`ACI_GAMMA`] when the calibration runs do not make two folds.
+/// other, have the lowest mean interval score (Gneiting and Raftery's proper score of a central
+/// `1 − α` interval `[l, u]`: `u − l + (2/α)·(l − y)⁺ + (2/α)·(y − u)⁺`, which rewards coverage
+/// and narrowness together; coverage alone would always take the largest step, whose intervals
+/// swing widely); [`ACI_GAMMA`] when the calibration runs do not make two folds.
 fn choose_gamma(
     scores: &[f64],
     center: &[f64],
@@ -465,12 +467,18 @@ fn choose_gamma(
                 lead_s,
                 runs,
             };
-            for row in online_rows(&cal, &c, sc.as_deref(), &a, timing, gamma)? {
-                dev += row
-                    .coverage
+            for level in LEVELS {
+                let iv = online_intervals(&cal, &c, sc.as_deref(), &a, timing, gamma, level)?;
+                let alpha = 1.0 - level;
+                dev += iv
+                    .intervals
+                    .lo
                     .iter()
-                    .map(|cv| (cv - row.level).abs())
-                    .sum::<f64>();
+                    .zip(&iv.intervals.hi)
+                    .zip(&a)
+                    .map(|((l, u), y)| u - l + 2.0 / alpha * ((l - y).max(0.0) + (y - u).max(0.0)))
+                    .sum::<f64>()
+                    / a.len() as f64;
             }
         }
         if dev < best.0 {
@@ -478,6 +486,35 @@ fn choose_gamma(
         }
     }
     Ok(best.1)
+}
+
+/// Online intervals at nominal coverage `level` from the calibration `scores`, step size
+/// `gamma`.
+fn online_intervals(
+    scores: &[f64],
+    center: &[f64],
+    scale: Option<&[f64]>,
+    actual: &[f64],
+    timing: Timing<'_>,
+    gamma: f64,
+    level: f64,
+) -> Result<metrics::probabilistic::OnlineIntervals> {
+    let cfg = metrics::AdaptiveConfigRaw {
+        alpha: 1.0 - level,
+        gamma,
+    }
+    .check()?;
+    let f = metrics::probabilistic::OnlineForecasts {
+        center,
+        scale,
+        actual,
+        origin_s: timing.origin_s,
+        lead_s: timing.lead_s,
+        runs: timing.runs,
+    };
+    Ok(metrics::probabilistic::adaptive_intervals(
+        &cfg, scores, &f,
+    )?)
 }
 
 /// Online intervals at every level of [`LEVELS`] from the calibration `scores`, step size
@@ -492,20 +529,7 @@ fn online_rows(
 ) -> Result<Vec<OnlineRow>> {
     let mut rows = Vec::new();
     for level in LEVELS {
-        let cfg = metrics::AdaptiveConfigRaw {
-            alpha: 1.0 - level,
-            gamma,
-        }
-        .check()?;
-        let f = metrics::probabilistic::OnlineForecasts {
-            center,
-            scale,
-            actual,
-            origin_s: timing.origin_s,
-            lead_s: timing.lead_s,
-            runs: timing.runs,
-        };
-        let on = metrics::probabilistic::adaptive_intervals(&cfg, scores, &f)?;
+        let on = online_intervals(scores, center, scale, actual, timing, gamma, level)?;
         let sc = on.intervals.scores(actual)?;
         rows.push(OnlineRow {
             level,
@@ -1201,7 +1225,7 @@ pub fn report_section(
          step-k outcome k s after its forecast), from the nominal level at the run's start. \
          The step size γ of each model and channel is chosen from {ACI_GAMMAS:?} on the \
          calibration participants alone (two folds by participant, each fold's runs given \
-         online intervals from the other's scores; the γ closest to the nominal coverage wins). \
+         online intervals from the other's scores; the γ of the lowest mean interval score wins). \
          Coverage per step, %; in brackets γ, the mean width at the last step, m/s, and the \
          largest share of windows of a step whose radius was held at the largest calibration \
          score, %:\n"
