@@ -118,6 +118,52 @@ pub fn eco_at_price(
     dp.plan(s, time_price_j_per_s)
 }
 
+/// Most predicted delay at a light, s (either sign): beyond a few cycles the window is moot.
+pub const MAX_LIGHT_SHIFT_S: f64 = 600.0;
+
+/// As [`eco_at_price`], with the green windows checked where the *drivers* are predicted to
+/// be: a light is crossed moving only if it is green at the planned arrival `t` (perfect
+/// following never crosses on red) and throughout `[t + shift − m, t + shift + m]`, where
+/// `shift = shift_s[i]` is the predicted delay of the drivers at light `i` behind the plan
+/// and `m` the margin `green_margin_s`. With every shift 0 it is [`eco_at_price`].
+/// `shift_s` has one entry per light, each finite within ±[`MAX_LIGHT_SHIFT_S`].
+pub fn eco_at_price_timed(
+    route: &Route,
+    vehicle: &RoadLoad,
+    params: &AdvisoryParams,
+    time_price_j_per_s: f64,
+    shift_s: &[f64],
+) -> Result<Plan, AdvisoryError> {
+    if !(time_price_j_per_s.is_finite() && time_price_j_per_s >= 0.0) {
+        return Err(AdvisoryError::Param {
+            field: "time_price_j_per_s",
+            value: time_price_j_per_s,
+            reason: "must be finite and ≥ 0",
+        });
+    }
+    if shift_s.len() != route.signals().len() {
+        return Err(AdvisoryError::Param {
+            field: "shift_s",
+            value: shift_s.len() as f64,
+            reason: "must hold one delay per light of the route",
+        });
+    }
+    if let Some(&bad) = shift_s
+        .iter()
+        .find(|v| !(v.is_finite() && v.abs() <= MAX_LIGHT_SHIFT_S))
+    {
+        return Err(AdvisoryError::Param {
+            field: "shift_s",
+            value: bad,
+            reason: "each delay must be finite, within ±600 s",
+        });
+    }
+    let mut dp = Dp::new(route, vehicle, params)?;
+    dp.shift = shift_s.to_vec();
+    let s = dp.solve(time_price_j_per_s)?;
+    dp.plan(s, time_price_j_per_s)
+}
+
 /// One solve's optimum.
 struct Solution {
     /// Knot speeds, m/s.
@@ -163,6 +209,8 @@ struct Dp<'a> {
     parent: Vec<u32>,
     cur: Layer,
     nxt: Layer,
+    /// Predicted drivers' delay at each light behind the plan, s (0: the plan's own time).
+    shift: Vec<f64>,
 }
 
 impl<'a> Dp<'a> {
@@ -211,6 +259,7 @@ impl<'a> Dp<'a> {
             parent: vec![u32::MAX; total],
             cur: Layer::new(ns, kl),
             nxt: Layer::new(ns, kl),
+            shift: vec![0.0; route.signals().len()],
             st,
         })
     }
@@ -239,9 +288,9 @@ impl<'a> Dp<'a> {
             let cap = self.st.cap[k] + 1e-9;
             let jcap = speeds.partition_point(|&v| v <= cap).saturating_sub(1);
             let next = self.st.kind[k + 1];
-            let signal = match next {
-                StageKind::Signal(i) => Some(self.route.signals()[i]),
-                _ => None,
+            let (signal, shift) = match next {
+                StageKind::Signal(i) => (Some(self.route.signals()[i]), self.shift[i]),
+                _ => (None, 0.0),
             };
             let base = (k + 1) * ns * kl;
             for j in 0..=jcap {
@@ -283,7 +332,7 @@ impl<'a> Dp<'a> {
                             e1 += standby * dwell;
                         } else if let Some(sig) = &signal {
                             if j1 > 0 {
-                                if !green_with_margin(sig, t1, margin) {
+                                if !green_with_margin(sig, t1, shift, margin) {
                                     continue;
                                 }
                             } else {
@@ -353,19 +402,20 @@ impl<'a> Dp<'a> {
 /// Step at which a margin window is sampled, s (no light has a phase this short).
 const MARGIN_STEP_S: f64 = 0.5;
 
-/// Whether `sig` is green at `t` and throughout `[t − margin, t + margin]` (sampled every
-/// [`MARGIN_STEP_S`] and at both ends).
+/// Whether `sig` is green at `t` and throughout `[t + shift − margin, t + shift + margin]`
+/// (sampled every [`MARGIN_STEP_S`] and at both ends).
 #[inline]
-fn green_with_margin(sig: &traces::Signal, t: f64, margin: f64) -> bool {
+fn green_with_margin(sig: &traces::Signal, t: f64, shift: f64, margin: f64) -> bool {
     if sig.phase_at(t) != Phase::Green {
         return false;
     }
+    let c = t + shift;
     if margin <= 0.0 {
-        return true;
+        return shift == 0.0 || sig.phase_at(c.max(0.0)) == Phase::Green;
     }
     let steps = (2.0 * margin / MARGIN_STEP_S).ceil() as usize;
     (0..=steps).all(|i| {
-        let s = (t - margin + i as f64 * (2.0 * margin / steps as f64)).max(0.0);
+        let s = (c - margin + i as f64 * (2.0 * margin / steps as f64)).max(0.0);
         sig.phase_at(s) == Phase::Green
     })
 }

@@ -22,12 +22,17 @@ use serde::{Deserialize, Serialize};
 use traces::sanity::{DriveRules, drive_violations};
 use traces::{Advisory, Route, Run};
 
-use crate::{AdvisoryError, AdvisoryParams, AdvisoryParamsRaw, DriverModel, Plan, eco_at_price};
+use crate::{
+    AdvisoryError, AdvisoryParams, AdvisoryParamsRaw, DriverModel, MAX_LIGHT_SHIFT_S, Plan,
+    eco_at_price_timed,
+};
 
 /// Most values per design variable.
 pub const MAX_CANDIDATES: usize = 16;
 /// Most bisection steps on λ per shape.
 pub const MAX_BISECTION: usize = 30;
+/// Most timing rounds.
+pub const MAX_TIMING_ROUNDS: usize = 10;
 /// Highest time price tried, J/s.
 const LAMBDA_MAX: f64 = 1e6;
 
@@ -50,6 +55,12 @@ pub struct DesignRaw {
     /// First time price of the bracket search, J/s (the eco plan's λ at a similar budget is a
     /// good start: the bracket is then found in a step or two).
     pub time_price_start_j_per_s: f64,
+    /// Timing rounds after the grid: the models' mean delay behind the best plan at every
+    /// light is measured, and the best shape is planned again with the green windows checked
+    /// at the delayed time (0: the grid alone).
+    pub timing_rounds: usize,
+    /// Green-window margins tried in the timing rounds, s (around the delayed arrival).
+    pub timed_margin_s: Vec<f64>,
 }
 
 impl Default for DesignRaw {
@@ -61,6 +72,8 @@ impl Default for DesignRaw {
             quantile: None,
             bisection_steps: 3,
             time_price_start_j_per_s: 2000.0,
+            timing_rounds: 2,
+            timed_margin_s: vec![4.0, 8.0],
         }
     }
 }
@@ -79,6 +92,7 @@ impl DesignRaw {
             ("design.accel_mps2", &self.accel_mps2, 0.05, 10.0),
             ("design.decel_mps2", &self.decel_mps2, 0.05, 10.0),
             ("design.green_margin_s", &self.green_margin_s, 0.0, 30.0),
+            ("design.timed_margin_s", &self.timed_margin_s, 0.0, 30.0),
         ] {
             if list.is_empty() || list.len() > MAX_CANDIDATES {
                 return bad(
@@ -104,6 +118,13 @@ impl DesignRaw {
                 "design.time_price_start_j_per_s",
                 l,
                 "must lie in (0, 1e6] J/s",
+            );
+        }
+        if self.timing_rounds > MAX_TIMING_ROUNDS {
+            return bad(
+                "design.timing_rounds",
+                self.timing_rounds as f64,
+                "must be at most 10",
             );
         }
         if self.bisection_steps > MAX_BISECTION {
@@ -291,6 +312,8 @@ pub struct Candidate {
     pub red_crossings: usize,
     /// Whether it is admissible (finished, no red, within the budget).
     pub admissible: bool,
+    /// Search round: 0 the grid, `r ≥ 1` the `r`-th timing round.
+    pub round: usize,
 }
 
 /// The human-aware design's outcome.
@@ -304,6 +327,50 @@ pub struct HumanAware {
     pub prediction: Prediction,
     /// Every point tried, in search order.
     pub candidates: Vec<Candidate>,
+    /// The predicted delays at the lights the chosen plan was planned with, s (all 0 when
+    /// it comes from the grid).
+    pub shift_s: Vec<f64>,
+}
+
+/// The models' delay behind `plan` at every light: the statistic (mean or quantile) of their
+/// crossing times minus the plan's, s, clamped to ±[`MAX_LIGHT_SHIFT_S`]; 0 at a light no
+/// model reaches.
+pub fn light_delays<D>(
+    route: &Route,
+    plan: &Plan,
+    drivers: &[D],
+    quantile: Option<f64>,
+) -> Result<Vec<f64>, AdvisoryError>
+where
+    D: DriverModel + Sync,
+{
+    if drivers.is_empty() {
+        return Err(AdvisoryError::NoDrivers);
+    }
+    let all = drivers
+        .par_iter()
+        .enumerate()
+        .map(|(i, d)| {
+            d.drive(route, &plan.advisory)
+                .map(|run| passages(&run, route))
+                .map_err(|e| AdvisoryError::Driver {
+                    index: i,
+                    message: e.to_string(),
+                })
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(plan
+        .crossings
+        .iter()
+        .map(|c| {
+            let t: Vec<f64> = all.iter().filter_map(|p| p[c.signal].t_s).collect();
+            if t.is_empty() {
+                0.0
+            } else {
+                (statistic(&t, quantile) - c.t_s).clamp(-MAX_LIGHT_SHIFT_S, MAX_LIGHT_SHIFT_S)
+            }
+        })
+        .collect())
 }
 
 /// The advisory whose predicted drives by `drivers` have the lowest energy statistic, with a
@@ -332,9 +399,17 @@ where
     }
     let d = design.raw();
     let q = d.quantile;
-    let mut candidates = Vec::new();
-    let mut best: Option<(f64, Plan, AdvisoryParams, Prediction)> = None;
-    let mut fastest = f64::INFINITY;
+    let mut search = Search {
+        route,
+        vehicle,
+        drivers,
+        budget_s,
+        quantile: q,
+        candidates: Vec::new(),
+        best: None,
+        fastest: f64::INFINITY,
+    };
+    let zero = vec![0.0; route.signals().len()];
     for &a in &d.accel_mps2 {
         for &b in &d.decel_mps2 {
             for &m in &d.green_margin_s {
@@ -345,56 +420,112 @@ where
                     ..*params.raw()
                 }
                 .check()?;
-                let mut try_at = |lambda: f64| -> Result<Option<f64>, AdvisoryError> {
-                    let plan = match eco_at_price(route, vehicle, &p, lambda) {
-                        Ok(plan) => plan,
-                        // A shape that cannot serve the route (a margin no green window
-                        // allows, say) is skipped, not fatal.
-                        Err(AdvisoryError::Infeasible { .. }) => return Ok(None),
-                        Err(e) => return Err(e),
-                    };
-                    let pred = predict(route, vehicle, &plan.advisory, drivers, q)?;
-                    fastest = fastest.min(pred.time_s);
-                    let admissible =
-                        pred.unfinished == 0 && pred.red_crossings == 0 && pred.time_s <= budget_s;
-                    candidates.push(Candidate {
-                        accel_mps2: a,
-                        decel_mps2: b,
-                        green_margin_s: m,
-                        time_price_j_per_s: lambda,
-                        plan_time_s: plan.time_s,
-                        energy_j: pred.energy_j,
-                        time_s: pred.time_s,
-                        red_crossings: pred.red_crossings,
-                        admissible,
-                    });
-                    let t = pred.time_s;
-                    if admissible && best.as_ref().is_none_or(|b| pred.energy_j < b.0) {
-                        best = Some((pred.energy_j, plan, p, pred));
-                    }
-                    Ok(Some(t))
-                };
-                search_lambda(
-                    &mut try_at,
-                    budget_s,
-                    d.time_price_start_j_per_s,
-                    d.bisection_steps,
-                )?;
+                search.shape(&p, &zero, 0, d)?;
             }
         }
     }
-    let Some((_, plan, params, prediction)) = best else {
+    // Timing rounds: plan the best shape again with the lights' windows where the models
+    // are predicted to be (their delay measured on the best plan so far).
+    for round in 1..=d.timing_rounds {
+        let Some(best) = &search.best else { break };
+        let (plan, p) = (best.1.clone(), best.2);
+        let shift = light_delays(route, &plan, drivers, q)?;
+        for &m in &d.timed_margin_s {
+            let p = AdvisoryParamsRaw {
+                green_margin_s: m,
+                ..*p.raw()
+            }
+            .check()?;
+            search.shape(&p, &shift, round, d)?;
+        }
+    }
+    let Some((_, plan, params, prediction, shift_s)) = search.best else {
         return Err(AdvisoryError::NoDesign {
             budget_s,
-            fastest_s: fastest,
+            fastest_s: search.fastest,
         });
     };
     Ok(HumanAware {
         plan,
         params,
         prediction,
-        candidates,
+        candidates: search.candidates,
+        shift_s,
     })
+}
+
+/// The state of one design search: every point tried and the best admissible one.
+struct Search<'a, D> {
+    route: &'a Route,
+    vehicle: &'a RoadLoad,
+    drivers: &'a [D],
+    budget_s: f64,
+    quantile: Option<f64>,
+    candidates: Vec<Candidate>,
+    /// Energy statistic, plan, parameters, prediction, light shifts.
+    best: Option<(f64, Plan, AdvisoryParams, Prediction, Vec<f64>)>,
+    fastest: f64,
+}
+
+impl<D: DriverModel + Sync> Search<'_, D> {
+    /// The λ search for one shape `p` with light shifts `shift`.
+    fn shape(
+        &mut self,
+        p: &AdvisoryParams,
+        shift: &[f64],
+        round: usize,
+        d: &DesignRaw,
+    ) -> Result<(), AdvisoryError> {
+        let mut try_at = |lambda: f64| -> Result<Option<f64>, AdvisoryError> {
+            let plan = match eco_at_price_timed(self.route, self.vehicle, p, lambda, shift) {
+                Ok(plan) => plan,
+                // A shape that cannot serve the route (a margin no green window allows,
+                // say) is skipped, not fatal.
+                Err(AdvisoryError::Infeasible { .. }) => return Ok(None),
+                Err(e) => return Err(e),
+            };
+            let pred = predict(
+                self.route,
+                self.vehicle,
+                &plan.advisory,
+                self.drivers,
+                self.quantile,
+            )?;
+            self.fastest = self.fastest.min(pred.time_s);
+            let admissible =
+                pred.unfinished == 0 && pred.red_crossings == 0 && pred.time_s <= self.budget_s;
+            if std::env::var_os("H17_DEBUG").is_some() {
+                eprintln!(
+                    "r{round} a{} b{} m{} l{lambda:.0} plan {:.1} E {:.4} t {:.1} red {} adm {admissible} shift {:?}",
+                    p.accel_mps2(), p.decel_mps2(), p.green_margin_s(), plan.time_s,
+                    pred.energy_j / 3.6e6, pred.time_s, pred.red_crossings, shift
+                );
+            }
+            self.candidates.push(Candidate {
+                accel_mps2: p.accel_mps2(),
+                decel_mps2: p.decel_mps2(),
+                green_margin_s: p.green_margin_s(),
+                time_price_j_per_s: lambda,
+                plan_time_s: plan.time_s,
+                energy_j: pred.energy_j,
+                time_s: pred.time_s,
+                red_crossings: pred.red_crossings,
+                admissible,
+                round,
+            });
+            let t = pred.time_s;
+            if admissible && self.best.as_ref().is_none_or(|b| pred.energy_j < b.0) {
+                self.best = Some((pred.energy_j, plan, *p, pred, shift.to_vec()));
+            }
+            Ok(Some(t))
+        };
+        search_lambda(
+            &mut try_at,
+            self.budget_s,
+            d.time_price_start_j_per_s,
+            d.bisection_steps,
+        )
+    }
 }
 
 /// λ = 0; if too slow, a bracket from `start` (×4 up while too slow, ÷4 down while fast
@@ -452,4 +583,68 @@ fn search_lambda(
         }
     }
     Ok(())
+}
+
+/// Window before a light's line in which coming to rest counts as a stop at it, m (as
+/// `traces::sanity`'s default sign window).
+pub const LIGHT_STOP_WINDOW_M: f64 = 15.0;
+
+/// How one drive passed one light.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Passage {
+    /// Index of the light in `Route::signals`.
+    pub signal: usize,
+    /// Time the line is crossed (interpolated within the step), s; `None` if never reached.
+    pub t_s: Option<f64>,
+    /// Whether the drive came to rest within [`LIGHT_STOP_WINDOW_M`] before the line.
+    pub stopped: bool,
+    /// Seconds inside the green window at the crossing: the time since green began or until
+    /// it ends, whichever is less; negative outside green (how far from the nearest green), s.
+    pub slack_s: f64,
+}
+
+/// Seconds inside the green window of `sig` at `t` (negative: outside, by how much).
+pub fn green_slack_s(sig: &traces::Signal, t: f64) -> f64 {
+    let c = sig.cycle_s();
+    let tau = (t - sig.offset_s).rem_euclid(c);
+    if tau < sig.green_s {
+        tau.min(sig.green_s - tau)
+    } else {
+        -(tau - sig.green_s).min(c - tau)
+    }
+}
+
+/// Every light's passage by `run` on `route`, in the order of `Route::signals`.
+pub fn passages(run: &Run, route: &Route) -> Vec<Passage> {
+    let c = run.channels();
+    let n = run.len();
+    route
+        .signals()
+        .iter()
+        .enumerate()
+        .map(|(signal, sig)| {
+            let line = sig.x_m;
+            let i = c.x_m.iter().position(|&x| x >= line);
+            let t_s = match i {
+                None => None,
+                Some(0) => Some(c.t_s[0]),
+                Some(i) => {
+                    let (x0, x1) = (c.x_m[i - 1], c.x_m[i]);
+                    let w = if x1 > x0 { (line - x0) / (x1 - x0) } else { 1.0 };
+                    Some(c.t_s[i - 1] + w * (c.t_s[i] - c.t_s[i - 1]))
+                }
+            };
+            let end = i.unwrap_or(n);
+            let stopped = (0..end).any(|j| {
+                line - c.x_m[j] <= LIGHT_STOP_WINDOW_M && c.v_mps[j] <= REST_MPS && j > 0
+            });
+            let slack_s = t_s.map_or(f64::NEG_INFINITY, |t| green_slack_s(sig, t - c.t_s[0]));
+            Passage {
+                signal,
+                t_s: t_s.map(|t| t - c.t_s[0]),
+                stopped,
+                slack_s,
+            }
+        })
+        .collect()
 }

@@ -70,7 +70,7 @@ mod plan;
 mod stages;
 
 pub use driver::DriverModel;
-pub use eco::{MAX_GRID_LABELS, eco, eco_at_price};
+pub use eco::{MAX_GRID_LABELS, MAX_LIGHT_SHIFT_S, eco, eco_at_price, eco_at_price_timed};
 pub use error::AdvisoryError;
 pub use human::{Design, DesignRaw, HumanAware, Prediction, human_aware, predict};
 pub use limit::limit;

@@ -21,7 +21,7 @@
 
 use std::collections::BTreeSet;
 
-use advisory::human::{DriveScore, score, statistic};
+use advisory::human::{DriveScore, passages, score, statistic};
 use advisory::{
     AdvisoryParams, Design, DesignRaw, DriverModel, HumanAware, PerfectFollower, human_aware,
     predict,
@@ -161,6 +161,33 @@ pub struct AdviceRow {
     pub err_rms_mps: f64,
     /// Held-out energy above perfect following, % of perfect following.
     pub gap_pct: f64,
+    /// The designers' stops before a light's line per drive (their prediction of
+    /// `light_stops`).
+    pub designers_light_stops: f64,
+}
+
+/// How the designers and the held-out drivers pass one light under one advisory: does the
+/// designers' prediction of the timing hold?
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LightRow {
+    /// The advisory.
+    pub advisory: String,
+    /// Index of the light in the route's signals.
+    pub signal: usize,
+    /// Perfect following's crossing time, s.
+    pub perfect_t_s: f64,
+    /// The designers' mean crossing time, s.
+    pub designers_t_s: f64,
+    /// Their standard deviation, s.
+    pub designers_sd_s: f64,
+    /// Share of the designers' drives that stop at the light.
+    pub designers_stop_share: f64,
+    /// The held-out drives' mean crossing time, s.
+    pub held_out_t_s: f64,
+    /// Their standard deviation, s.
+    pub held_out_sd_s: f64,
+    /// Share of the held-out drives that stop at the light.
+    pub held_out_stop_share: f64,
 }
 
 /// One held-out participant's mean over the seeds, for the scatter.
@@ -193,6 +220,10 @@ pub struct DesignSummary {
     pub candidates: usize,
     /// Of which admissible.
     pub admissible: usize,
+    /// Predicted delays at the lights the chosen plan was planned with, s (0: from the grid).
+    pub shift_s: Vec<f64>,
+    /// Search round of the chosen point (0: the grid, `r`: the `r`-th timing round).
+    pub round: usize,
 }
 
 /// Every advisory for one vehicle.
@@ -215,6 +246,8 @@ pub struct VehicleAdvice {
     pub recovered_pct: f64,
     /// Per held-out participant and advisory.
     pub points: Vec<HeldOutPoint>,
+    /// Per light, for the eco and the human-aware advisories.
+    pub lights: Vec<LightRow>,
 }
 
 /// The learned model's closed loop from rest on the advisories of the plan's vehicle.
@@ -440,6 +473,7 @@ pub fn run(
         for ((name, _), runs) in shared.iter().zip(&shared_runs) {
             rows.push(row(name, runs, route, rl, &ids, &mut points));
         }
+        let mut lights = Vec::new();
         for (name, a) in [
             ("eco", &eco.advisory),
             ("human-aware", &ha.plan.advisory),
@@ -447,6 +481,9 @@ pub fn run(
         ] {
             let runs = drive_all(a)?;
             rows.push(row(name, &runs, route, rl, &ids, &mut points));
+            if name != "human-aware:paper" {
+                lights.extend(light_rows(name, &runs, route));
+            }
         }
         let get = |n: &str| rows.iter().find(|r| r.advisory == n);
         let recovered_pct = match (get("eco"), get("human-aware")) {
@@ -468,6 +505,7 @@ pub fn run(
             rows,
             recovered_pct,
             points,
+            lights,
         });
         profiles.push(vec![
             ("limit".to_owned(), shared[0].1.clone()),
@@ -525,6 +563,13 @@ fn summary(ha: &HumanAware, budget_s: f64) -> DesignSummary {
         time_price_j_per_s: ha.plan.time_price_j_per_s.unwrap_or(0.0),
         candidates: ha.candidates.len(),
         admissible: ha.candidates.iter().filter(|c| c.admissible).count(),
+        shift_s: ha.shift_s.clone(),
+        round: ha
+            .candidates
+            .iter()
+            .filter(|c| c.admissible)
+            .min_by(|a, b| a.energy_j.total_cmp(&b.energy_j))
+            .map_or(0, |c| c.round),
     }
 }
 
@@ -585,5 +630,47 @@ fn row(
         } else {
             0.0
         },
+        designers_light_stops: mean(&d, &|s| s.light_stops as f64),
     }
+}
+
+/// Mean and standard deviation (population) of `v`; zeros if empty.
+fn mean_sd(v: &[f64]) -> (f64, f64) {
+    if v.is_empty() {
+        return (0.0, 0.0);
+    }
+    let m = v.iter().sum::<f64>() / v.len() as f64;
+    let var = v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / v.len() as f64;
+    (m, var.sqrt())
+}
+
+/// One advisory's per-light rows: perfect following, the designers and the held-out drives.
+fn light_rows(name: &str, runs: &(Run, Vec<Run>, Vec<Run>), route: &Route) -> Vec<LightRow> {
+    let (p, d, h) = runs;
+    let pp = passages(p, route);
+    let dp: Vec<_> = d.iter().map(|r| passages(r, route)).collect();
+    let hp: Vec<_> = h.iter().map(|r| passages(r, route)).collect();
+    let stats = |ps: &[Vec<advisory::human::Passage>], i: usize| {
+        let t: Vec<f64> = ps.iter().filter_map(|p| p[i].t_s).collect();
+        let stops = ps.iter().filter(|p| p[i].stopped).count();
+        let (m, sd) = mean_sd(&t);
+        (m, sd, stops as f64 / ps.len().max(1) as f64)
+    };
+    (0..route.signals().len())
+        .map(|i| {
+            let (dm, dsd, ds) = stats(&dp, i);
+            let (hm, hsd, hs) = stats(&hp, i);
+            LightRow {
+                advisory: name.to_owned(),
+                signal: i,
+                perfect_t_s: pp[i].t_s.unwrap_or(f64::NAN),
+                designers_t_s: dm,
+                designers_sd_s: dsd,
+                designers_stop_share: ds,
+                held_out_t_s: hm,
+                held_out_sd_s: hsd,
+                held_out_stop_share: hs,
+            }
+        })
+        .collect()
 }
