@@ -71,6 +71,14 @@ pub struct EvaluateArgs {
     /// The reduced (quick) study instead of the full one.
     #[arg(long)]
     quick: bool,
+    /// Timing rounds of the human-aware design (the lights' windows planned at the
+    /// designers' measured delay; docs/advisory.md; default: the design's default, 0).
+    #[arg(long)]
+    timing_rounds: Option<usize>,
+    /// Evaluations of the design's knot refinement (CMA-ES over per-section speed scales;
+    /// default: the design's default, 0 = off).
+    #[arg(long)]
+    refine_evaluations: Option<usize>,
     /// Output folder: `advise.md` (the table) and `advise.json` (every number).
     #[arg(long, default_value = "target/advise")]
     out: PathBuf,
@@ -189,14 +197,14 @@ fn evaluate(e: &EvaluateArgs) -> anyhow::Result<()> {
     let learning = pipeline::learning::prepare(&plan, &data)?;
     let calibration = pipeline::calibration::run(&plan, &data, &mut pipeline::Silent)?;
     let t_cal = started.elapsed().as_secs_f64();
-    let advise = pipeline::advise::run(
-        &plan,
-        &data,
-        &learning,
-        &calibration,
-        None,
-        &advisory::Design::default(),
-    )?;
+    let d = DesignRaw::default();
+    let design = DesignRaw {
+        timing_rounds: e.timing_rounds.unwrap_or(d.timing_rounds),
+        refine_evaluations: e.refine_evaluations.unwrap_or(d.refine_evaluations),
+        ..d
+    }
+    .check()?;
+    let advise = pipeline::advise::run(&plan, &data, &learning, &calibration, None, &design)?;
     let t_adv = started.elapsed().as_secs_f64() - t_cal;
     let mut md = String::new();
     pipeline::report::advise_section(&mut md, &advise.results);

@@ -74,6 +74,9 @@ pub enum AdvisoryError {
         /// Fastest predicted time statistic met in the search, s.
         fastest_s: f64,
     },
+    /// The refinement's optimiser refused its settings (`calibrate`'s error, as text).
+    #[error("the knot refinement's optimiser failed: {0}")]
+    Optimizer(String),
     /// An advisory, route or run refused by `traces`.
     #[error(transparent)]
     Trace(#[from] TraceError),

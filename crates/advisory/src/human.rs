@@ -33,6 +33,11 @@ pub const MAX_CANDIDATES: usize = 16;
 pub const MAX_BISECTION: usize = 30;
 /// Most timing rounds.
 pub const MAX_TIMING_ROUNDS: usize = 10;
+/// Most evaluations of the knot refinement.
+pub const MAX_REFINE_EVALUATIONS: usize = 10_000;
+/// Cost of a refinement point that is not admissible, J, plus its violations (below): above
+/// any drive's energy, so that every admissible point beats every inadmissible one.
+const INFEASIBLE_J: f64 = 1e12;
 /// Highest time price tried, J/s.
 const LAMBDA_MAX: f64 = 1e6;
 
@@ -61,6 +66,14 @@ pub struct DesignRaw {
     pub timing_rounds: usize,
     /// Green-window margins tried in the timing rounds, s (around the delayed arrival).
     pub timed_margin_s: Vec<f64>,
+    /// Evaluations of the knot refinement (CMA-ES over one speed scale per section between
+    /// stop lines, from the best plan; 0: no refinement).
+    pub refine_evaluations: usize,
+    /// Largest relative change of a section's speeds in the refinement: scales lie in
+    /// `[1 − r, 1 + r]`.
+    pub refine_range: f64,
+    /// Seed of the refinement's CMA-ES.
+    pub refine_seed: u64,
 }
 
 impl Default for DesignRaw {
@@ -72,8 +85,11 @@ impl Default for DesignRaw {
             quantile: None,
             bisection_steps: 3,
             time_price_start_j_per_s: 2000.0,
-            timing_rounds: 2,
+            timing_rounds: 0,
             timed_margin_s: vec![4.0, 8.0],
+            refine_evaluations: 0,
+            refine_range: 0.15,
+            refine_seed: 17,
         }
     }
 }
@@ -119,6 +135,17 @@ impl DesignRaw {
                 l,
                 "must lie in (0, 1e6] J/s",
             );
+        }
+        if self.refine_evaluations > MAX_REFINE_EVALUATIONS {
+            return bad(
+                "design.refine_evaluations",
+                self.refine_evaluations as f64,
+                "must be at most 10000",
+            );
+        }
+        let r = self.refine_range;
+        if !(r.is_finite() && r > 0.0 && r <= 0.5) {
+            return bad("design.refine_range", r, "must lie in (0, 0.5]");
         }
         if self.timing_rounds > MAX_TIMING_ROUNDS {
             return bad(
@@ -330,6 +357,9 @@ pub struct HumanAware {
     /// The predicted delays at the lights the chosen plan was planned with, s (all 0 when
     /// it comes from the grid).
     pub shift_s: Vec<f64>,
+    /// The sections' speed scales of the refinement when it improved the plan (empty
+    /// otherwise; [`crate::knots::section_ends`]).
+    pub scales: Vec<f64>,
 }
 
 /// The models' delay behind `plan` at every light: the statistic (mean or quantile) of their
@@ -439,6 +469,42 @@ where
             search.shape(&p, &shift, round, d)?;
         }
     }
+    let mut scales = Vec::new();
+    if d.refine_evaluations > 0
+        && let Some(best) = &search.best
+    {
+        let (base, p, shift) = (best.1.clone(), best.2, best.4.clone());
+        let round = d.timing_rounds + 1;
+        if let Some((genome, plan, pred)) = refine(
+            route,
+            vehicle,
+            &p,
+            &base,
+            drivers,
+            budget_s,
+            q,
+            d,
+        )? {
+            let admissible =
+                pred.unfinished == 0 && pred.red_crossings == 0 && pred.time_s <= budget_s;
+            search.candidates.push(Candidate {
+                accel_mps2: p.accel_mps2(),
+                decel_mps2: p.decel_mps2(),
+                green_margin_s: p.green_margin_s(),
+                time_price_j_per_s: base.time_price_j_per_s.unwrap_or(0.0),
+                plan_time_s: plan.time_s,
+                energy_j: pred.energy_j,
+                time_s: pred.time_s,
+                red_crossings: pred.red_crossings,
+                admissible,
+                round,
+            });
+            if admissible && search.best.as_ref().is_none_or(|b| pred.energy_j < b.0) {
+                search.best = Some((pred.energy_j, plan, p, pred, shift));
+                scales = genome;
+            }
+        }
+    }
     let Some((_, plan, params, prediction, shift_s)) = search.best else {
         return Err(AdvisoryError::NoDesign {
             budget_s,
@@ -451,7 +517,87 @@ where
         prediction,
         candidates: search.candidates,
         shift_s,
+        scales,
     })
+}
+
+/// The knot refinement: CMA-ES over one speed scale per section of `base`
+/// ([`crate::knots::scale_sections`]) on the models' energy statistic, an inadmissible point
+/// costing [`INFEASIBLE_J`] plus its violations (so the search is led back to admissible
+/// points: red crossings and unfinished drives first, then seconds over the budget). Starts
+/// at the identity (the base plan). Returns the best genome, its plan and prediction (`None`
+/// when no point but the base was valid).
+#[allow(clippy::too_many_arguments)]
+fn refine<D>(
+    route: &Route,
+    vehicle: &RoadLoad,
+    p: &AdvisoryParams,
+    base: &Plan,
+    drivers: &[D],
+    budget_s: f64,
+    q: Option<f64>,
+    d: &DesignRaw,
+) -> Result<Option<(Vec<f64>, Plan, Prediction)>, AdvisoryError>
+where
+    D: DriverModel + Sync,
+{
+    let n = crate::knots::section_ends(route).len();
+    let r = d.refine_range;
+    let failure: std::sync::Mutex<Option<AdvisoryError>> = std::sync::Mutex::new(None);
+    let cost = |g: &[f64]| -> f64 {
+        let plan = match crate::knots::scale_sections(route, vehicle, p, base, g) {
+            Ok(plan) => plan,
+            Err(AdvisoryError::Infeasible { .. }) => return f64::INFINITY,
+            Err(e) => {
+                if let Ok(mut f) = failure.lock() {
+                    f.get_or_insert(e);
+                }
+                return f64::INFINITY;
+            }
+        };
+        match predict(route, vehicle, &plan.advisory, drivers, q) {
+            Ok(pred) => refine_cost(&pred, budget_s),
+            Err(e) => {
+                if let Ok(mut f) = failure.lock() {
+                    f.get_or_insert(e);
+                }
+                f64::INFINITY
+            }
+        }
+    };
+    let problem = calibrate::FnProblem::new(vec![(1.0 - r, 1.0 + r); n], cost);
+    let config = calibrate::CmaesConfigRaw {
+        sigma0: 0.3,
+        max_evaluations: d.refine_evaluations,
+        initial: vec![vec![1.0; n]],
+        ..calibrate::CmaesConfigRaw::default()
+    }
+    .check()
+    .map_err(|e| AdvisoryError::Optimizer(e.to_string()))?;
+    let sol = calibrate::minimize_cmaes(&problem, &config, d.refine_seed, &mut calibrate::Silent)
+        .map_err(|e| AdvisoryError::Optimizer(e.to_string()))?;
+    if let Some(e) = failure.into_inner().ok().flatten() {
+        return Err(e);
+    }
+    if !sol.cost.is_finite() {
+        return Ok(None);
+    }
+    let plan = crate::knots::scale_sections(route, vehicle, p, base, &sol.genome)?;
+    let pred = predict(route, vehicle, &plan.advisory, drivers, q)?;
+    Ok(Some((sol.genome, plan, pred)))
+}
+
+/// The refinement's cost of a prediction: the energy statistic when admissible, else
+/// [`INFEASIBLE_J`] plus 10⁹ J per red crossing or unfinished drive and 10⁶ J per second over
+/// the budget.
+fn refine_cost(pred: &Prediction, budget_s: f64) -> f64 {
+    let bad = (pred.red_crossings + pred.unfinished) as f64;
+    let over = (pred.time_s - budget_s).max(0.0);
+    if bad == 0.0 && over == 0.0 {
+        pred.energy_j
+    } else {
+        INFEASIBLE_J + 1e9 * bad + 1e6 * over + pred.energy_j
+    }
 }
 
 /// The state of one design search: every point tried and the best admissible one.
@@ -494,13 +640,6 @@ impl<D: DriverModel + Sync> Search<'_, D> {
             self.fastest = self.fastest.min(pred.time_s);
             let admissible =
                 pred.unfinished == 0 && pred.red_crossings == 0 && pred.time_s <= self.budget_s;
-            if std::env::var_os("H17_DEBUG").is_some() {
-                eprintln!(
-                    "r{round} a{} b{} m{} l{lambda:.0} plan {:.1} E {:.4} t {:.1} red {} adm {admissible} shift {:?}",
-                    p.accel_mps2(), p.decel_mps2(), p.green_margin_s(), plan.time_s,
-                    pred.energy_j / 3.6e6, pred.time_s, pred.red_crossings, shift
-                );
-            }
             self.candidates.push(Candidate {
                 accel_mps2: p.accel_mps2(),
                 decel_mps2: p.decel_mps2(),

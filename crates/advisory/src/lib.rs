@@ -63,6 +63,7 @@ mod driver;
 mod eco;
 mod error;
 pub mod human;
+pub mod knots;
 mod limit;
 mod params;
 mod perfect;

@@ -222,8 +222,11 @@ pub struct DesignSummary {
     pub admissible: usize,
     /// Predicted delays at the lights the chosen plan was planned with, s (0: from the grid).
     pub shift_s: Vec<f64>,
-    /// Search round of the chosen point (0: the grid, `r`: the `r`-th timing round).
+    /// Search round of the chosen point (0: the grid, `r`: the `r`-th timing round, one more
+    /// than the timing rounds: the knot refinement).
     pub round: usize,
+    /// The sections' speed scales of the knot refinement, when it was chosen.
+    pub scales: Vec<f64>,
 }
 
 /// Every advisory for one vehicle.
@@ -248,6 +251,73 @@ pub struct VehicleAdvice {
     pub points: Vec<HeldOutPoint>,
     /// Per light, for the eco and the human-aware advisories.
     pub lights: Vec<LightRow>,
+    /// Do the designers predict the held-out drivers' response? Over the advisories.
+    pub prediction: PredictionCheck,
+}
+
+/// How well the designers' prediction tracks the held-out drives across the advisories
+/// (Pearson correlations over the rows; 0 when undefined).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PredictionCheck {
+    /// Of the energies (kWh/100 km), designers vs held-out.
+    pub energy_corr: f64,
+    /// Of perfect following's energy vs held-out (the baseline a model must beat).
+    pub perfect_energy_corr: f64,
+    /// Of the human loss (energy above perfect following), designers vs held-out.
+    pub gap_corr: f64,
+    /// Of the travel times, designers vs held-out.
+    pub time_corr: f64,
+    /// Mean absolute error of the designers' energy against the held-out one, kWh/100 km.
+    pub energy_mae: f64,
+    /// Mean absolute error of the designers' time against the held-out one, s.
+    pub time_mae_s: f64,
+}
+
+/// Pearson correlation of `a` and `b`; 0 when either is constant or they are shorter than 2.
+fn pearson(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    if n < 2 {
+        return 0.0;
+    }
+    let (ma, mb) = (
+        a[..n].iter().sum::<f64>() / n as f64,
+        b[..n].iter().sum::<f64>() / n as f64,
+    );
+    let (mut sab, mut saa, mut sbb) = (0.0, 0.0, 0.0);
+    for i in 0..n {
+        let (da, db) = (a[i] - ma, b[i] - mb);
+        sab += da * db;
+        saa += da * da;
+        sbb += db * db;
+    }
+    if saa <= 0.0 || sbb <= 0.0 {
+        0.0
+    } else {
+        sab / (saa * sbb).sqrt()
+    }
+}
+
+/// The prediction check over `rows`.
+fn prediction_check(rows: &[AdviceRow]) -> PredictionCheck {
+    let col = |f: &dyn Fn(&AdviceRow) -> f64| rows.iter().map(f).collect::<Vec<f64>>();
+    let d = col(&|r| r.designers_kwh_per_100km);
+    let h = col(&|r| r.held_out_kwh_per_100km);
+    let p = col(&|r| r.perfect_kwh_per_100km);
+    let dg = col(&|r| r.designers_kwh_per_100km - r.perfect_kwh_per_100km);
+    let hg = col(&|r| r.held_out_kwh_per_100km - r.perfect_kwh_per_100km);
+    let dt = col(&|r| r.designers_time_s);
+    let ht = col(&|r| r.held_out_time_s);
+    let mae = |a: &[f64], b: &[f64]| {
+        a.iter().zip(b).map(|(x, y)| (x - y).abs()).sum::<f64>() / a.len().max(1) as f64
+    };
+    PredictionCheck {
+        energy_corr: pearson(&d, &h),
+        perfect_energy_corr: pearson(&p, &h),
+        gap_corr: pearson(&dg, &hg),
+        time_corr: pearson(&dt, &ht),
+        energy_mae: mae(&d, &h),
+        time_mae_s: mae(&dt, &ht),
+    }
 }
 
 /// The learned model's closed loop from rest on the advisories of the plan's vehicle.
@@ -497,6 +567,7 @@ pub fn run(
             }
             _ => 0.0,
         };
+        let prediction = prediction_check(&rows);
         out.push(VehicleAdvice {
             vehicle: veh.vehicle().to_owned(),
             eco_budget_s: paper_perfect.time_s,
@@ -506,6 +577,7 @@ pub fn run(
             recovered_pct,
             points,
             lights,
+            prediction,
         });
         profiles.push(vec![
             ("limit".to_owned(), shared[0].1.clone()),
@@ -564,6 +636,7 @@ fn summary(ha: &HumanAware, budget_s: f64) -> DesignSummary {
         candidates: ha.candidates.len(),
         admissible: ha.candidates.iter().filter(|c| c.admissible).count(),
         shift_s: ha.shift_s.clone(),
+        scales: ha.scales.clone(),
         round: ha
             .candidates
             .iter()

@@ -555,6 +555,58 @@ pub fn advise_section(s: &mut String, a: &crate::advise::AdviseResults) {
                 }
             );
         }
+        let p = &v.prediction;
+        let _ = writeln!(
+            s,
+            "Do the designers predict the held-out drives? Over the {} advisories: energy \
+             correlation {} (perfect following alone: {}), mean absolute error {} kWh/100 km; \
+             human loss (energy above perfect following) correlation {}; time correlation {}, \
+             mean absolute error {} s. Per light (crossing time mean ± sd, s; share of drives \
+             stopping at it):\n",
+            v.rows.len(),
+            fmt_num(p.energy_corr, 2),
+            fmt_num(p.perfect_energy_corr, 2),
+            fmt_num(p.energy_mae, 2),
+            fmt_num(p.gap_corr, 2),
+            fmt_num(p.time_corr, 2),
+            fmt_num(p.time_mae_s, 1),
+        );
+        let rows = v
+            .lights
+            .iter()
+            .map(|l| {
+                vec![
+                    l.advisory.clone(),
+                    l.signal.to_string(),
+                    fmt_num(l.perfect_t_s, 1),
+                    format!(
+                        "{} ± {}",
+                        fmt_num(l.designers_t_s, 1),
+                        fmt_num(l.designers_sd_s, 1)
+                    ),
+                    fmt_num(l.designers_stop_share, 2),
+                    format!(
+                        "{} ± {}",
+                        fmt_num(l.held_out_t_s, 1),
+                        fmt_num(l.held_out_sd_s, 1)
+                    ),
+                    fmt_num(l.held_out_stop_share, 2),
+                ]
+            })
+            .collect();
+        *s += &table(
+            &[
+                "advisory",
+                "light",
+                "perfect s",
+                "designers s",
+                "designers stop",
+                "held-out s",
+                "held-out stop",
+            ],
+            rows,
+        );
+        s.push('\n');
     }
     if !a.lstm.is_empty() {
         let rows = a
