@@ -79,6 +79,10 @@ pub struct EvaluateArgs {
     /// default: the design's default, 0 = off).
     #[arg(long)]
     refine_evaluations: Option<usize>,
+    /// Noise draws per designer (their EDM with its residual noise on its training run added
+    /// to the advisory; 0: the deterministic EDMs, the stage's default).
+    #[arg(long, default_value_t = pipeline::advise::DESIGN_NOISE_SEEDS)]
+    designer_noise_seeds: u64,
     /// Output folder: `advise.md` (the table) and `advise.json` (every number).
     #[arg(long, default_value = "target/advise")]
     out: PathBuf,
@@ -167,6 +171,7 @@ fn drivers(list: &str) -> anyhow::Result<Vec<EdmDriver>> {
             .map(|c| EdmDriver {
                 id: c.name.to_owned(),
                 params: c.params,
+                noise: None,
             })
             .collect());
     }
@@ -180,6 +185,7 @@ fn drivers(list: &str) -> anyhow::Result<Vec<EdmDriver>> {
             Ok(EdmDriver {
                 id: c.name.to_owned(),
                 params: c.params,
+                noise: None,
             })
         })
         .collect()
@@ -204,7 +210,15 @@ fn evaluate(e: &EvaluateArgs) -> anyhow::Result<()> {
         ..d
     }
     .check()?;
-    let advise = pipeline::advise::run(&plan, &data, &learning, &calibration, None, &design)?;
+    let advise = pipeline::advise::run_with(
+        &plan,
+        &data,
+        &learning,
+        &calibration,
+        None,
+        &design,
+        e.designer_noise_seeds,
+    )?;
     let t_adv = started.elapsed().as_secs_f64() - t_cal;
     let mut md = String::new();
     pipeline::report::advise_section(&mut md, &advise.results);

@@ -475,16 +475,9 @@ where
     {
         let (base, p, shift) = (best.1.clone(), best.2, best.4.clone());
         let round = d.timing_rounds + 1;
-        if let Some((genome, plan, pred)) = refine(
-            route,
-            vehicle,
-            &p,
-            &base,
-            drivers,
-            budget_s,
-            q,
-            d,
-        )? {
+        if let Some((genome, plan, pred)) =
+            refine(route, vehicle, &p, &base, drivers, budget_s, q, d)?
+        {
             let admissible =
                 pred.unfinished == 0 && pred.red_crossings == 0 && pred.time_s <= budget_s;
             search.candidates.push(Candidate {
@@ -769,14 +762,17 @@ pub fn passages(run: &Run, route: &Route) -> Vec<Passage> {
                 Some(0) => Some(c.t_s[0]),
                 Some(i) => {
                     let (x0, x1) = (c.x_m[i - 1], c.x_m[i]);
-                    let w = if x1 > x0 { (line - x0) / (x1 - x0) } else { 1.0 };
+                    let w = if x1 > x0 {
+                        (line - x0) / (x1 - x0)
+                    } else {
+                        1.0
+                    };
                     Some(c.t_s[i - 1] + w * (c.t_s[i] - c.t_s[i - 1]))
                 }
             };
             let end = i.unwrap_or(n);
-            let stopped = (0..end).any(|j| {
-                line - c.x_m[j] <= LIGHT_STOP_WINDOW_M && c.v_mps[j] <= REST_MPS && j > 0
-            });
+            let stopped = (0..end)
+                .any(|j| line - c.x_m[j] <= LIGHT_STOP_WINDOW_M && c.v_mps[j] <= REST_MPS && j > 0);
             let slack_s = t_s.map_or(f64::NEG_INFINITY, |t| green_slack_s(sig, t - c.t_s[0]));
             Passage {
                 signal,

@@ -50,6 +50,11 @@ pub const CONVENTIONAL_VEHICLE: &str = "2012-ford-fusion";
 pub const ELECTRIC_VEHICLE: &str = "2020-chevrolet-bolt-ev-thrml";
 /// Seeds per held-out participant and advisory.
 pub const SEEDS: u64 = 3;
+/// Noise draws per designer by default: 0, the deterministic EDMs. With `n > 0`
+/// ([`run_with`]) each training participant's EDM drives with its residual noise
+/// ([`residual_noise`]) added to the advisory, `n` draws each (docs/advisory.md: measured,
+/// it does not predict the held-out drivers' loss better, so it is off).
+pub const DESIGN_NOISE_SEEDS: u64 = 0;
 /// Step of the drives, s (the study's 10 Hz).
 const DT_S: f64 = 0.1;
 /// Longest drive, s.
@@ -62,11 +67,145 @@ pub struct EdmDriver {
     pub id: String,
     /// The parameters.
     pub params: EdmParams,
+    /// Residual noise added to the advisory it is shown, with the seed of its draw (`None`:
+    /// the deterministic EDM).
+    pub noise: Option<(Noise, u64)>,
+}
+
+/// The part of a driver's speed its fitted EDM does not explain, as a zero-mean
+/// Ornstein–Uhlenbeck process over position: what a noisy designer adds to the advisory.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Noise {
+    /// Standard deviation, m/s.
+    pub sd_mps: f64,
+    /// Correlation length, m.
+    pub length_m: f64,
+}
+
+/// Spacing of the residual grid the noise is estimated on, m.
+const NOISE_GRID_M: f64 = 10.0;
+/// Residual samples below this speed (recorded or EDM) are left out: stops, whose timing is
+/// not noise, m/s.
+const NOISE_MIN_MPS: f64 = 3.0;
+
+/// Speed at position `x` of a drive (`xs` nondecreasing), linear between samples.
+fn speed_at(xs: &[f64], vs: &[f64], x: f64) -> Option<f64> {
+    let i = xs.partition_point(|&p| p < x);
+    if i == 0 || i >= xs.len() {
+        return None;
+    }
+    let (x0, x1) = (xs[i - 1], xs[i]);
+    let w = if x1 > x0 { (x - x0) / (x1 - x0) } else { 1.0 };
+    Some(vs[i - 1] + w * (vs[i] - vs[i - 1]))
+}
+
+/// The residual noise of `params` on a recorded run: the recorded speed minus the EDM's (in
+/// closed loop under the run's advisory) at the same position, every [`NOISE_GRID_M`] where
+/// both move at [`NOISE_MIN_MPS`] or more; its standard deviation about its mean, and the
+/// correlation length from the lag-one autocorrelation ρ, `−Δx / ln ρ` (clamped to 10–2000 m).
+pub fn residual_noise(
+    route: &Route,
+    run: &Run,
+    advisory: &Advisory,
+    params: &EdmParams,
+) -> std::result::Result<Noise, edm::EdmError> {
+    let sim = EdmDriver {
+        id: run.run_id().to_owned(),
+        params: *params,
+        noise: None,
+    }
+    .drive(route, advisory)?;
+    let (rc, sc) = (run.channels(), sim.channels());
+    let end = rc.x_m[run.len() - 1].min(sc.x_m[sim.len() - 1]);
+    let mut r: Vec<Option<f64>> = Vec::new();
+    let mut x = NOISE_GRID_M;
+    while x < end {
+        let a = speed_at(&rc.x_m, &rc.v_mps, x);
+        let b = speed_at(&sc.x_m, &sc.v_mps, x);
+        r.push(match (a, b) {
+            (Some(a), Some(b)) if a >= NOISE_MIN_MPS && b >= NOISE_MIN_MPS => Some(a - b),
+            _ => None,
+        });
+        x += NOISE_GRID_M;
+    }
+    let kept: Vec<f64> = r.iter().flatten().copied().collect();
+    if kept.len() < 3 {
+        return Ok(Noise {
+            sd_mps: 0.0,
+            length_m: NOISE_GRID_M,
+        });
+    }
+    let m = kept.iter().sum::<f64>() / kept.len() as f64;
+    let var = kept.iter().map(|v| (v - m) * (v - m)).sum::<f64>() / kept.len() as f64;
+    let (mut num, mut den) = (0.0, 0.0);
+    for w in r.windows(2) {
+        if let (Some(a), Some(b)) = (w[0], w[1]) {
+            num += (a - m) * (b - m);
+            den += (a - m) * (a - m);
+        }
+    }
+    let rho = if den > 0.0 { num / den } else { 0.0 };
+    let length_m = if rho <= 0.0 {
+        NOISE_GRID_M
+    } else if rho >= 1.0 {
+        2000.0
+    } else {
+        (-NOISE_GRID_M / rho.ln()).clamp(NOISE_GRID_M, 2000.0)
+    };
+    Ok(Noise {
+        sd_mps: var.sqrt(),
+        length_m,
+    })
+}
+
+/// `advisory` with an Ornstein–Uhlenbeck draw of `noise` (over position, seeded) added to
+/// every knot that advises motion, kept at ≥ 30 % of the knot's speed; a time advisory is
+/// returned as is.
+fn noisy_advisory(
+    advisory: &Advisory,
+    noise: &Noise,
+    seed: u64,
+) -> std::result::Result<Advisory, traces::TraceError> {
+    if advisory.basis() != traces::AdvisoryBasis::Position || noise.sd_mps <= 0.0 {
+        return Ok(advisory.clone());
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let (x, v) = (advisory.knots(), advisory.speeds());
+    let mut eta = noise.sd_mps * normal(&mut rng);
+    let mut out = Vec::with_capacity(v.len());
+    for k in 0..v.len() {
+        if k > 0 {
+            let rho = (-(x[k] - x[k - 1]) / noise.length_m).exp();
+            eta = rho * eta + noise.sd_mps * (1.0 - rho * rho).sqrt() * normal(&mut rng);
+        }
+        out.push(if v[k] > 0.0 {
+            (v[k] + eta).max(0.3 * v[k])
+        } else {
+            0.0
+        });
+    }
+    Advisory::new(traces::AdvisoryBasis::Position, x.to_vec(), out)
+}
+
+/// A standard normal draw (Box–Muller on two uniforms).
+fn normal(rng: &mut ChaCha8Rng) -> f64 {
+    use rand::Rng;
+    let u1: f64 = 1.0 - rng.random::<f64>();
+    let u2: f64 = rng.random::<f64>();
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
 }
 
 impl DriverModel for EdmDriver {
     type Error = edm::EdmError;
     fn drive(&self, route: &Route, advisory: &Advisory) -> std::result::Result<Run, Self::Error> {
+        let noisy;
+        let advisory = match &self.noise {
+            Some((noise, seed)) => {
+                noisy = noisy_advisory(advisory, noise, *seed)?;
+                &noisy
+            }
+            None => advisory,
+        };
         let opts = SimOptions {
             dt_s: DT_S,
             max_duration_s: MAX_DRIVE_S,
@@ -391,7 +530,8 @@ fn drive_seed(plan_seed: u64, p: usize, s: u64) -> u64 {
         .wrapping_add(0xAD15_0000 + ((p as u64) << 8) + s)
 }
 
-/// Runs the stage (module documentation).
+/// Runs the stage (module documentation) with [`DESIGN_NOISE_SEEDS`] noise draws per
+/// designer.
 pub fn run(
     plan: &Plan,
     data: &StudyData,
@@ -399,6 +539,28 @@ pub fn run(
     calibration: &Calibration,
     lstm: Option<&lstmed::Lstmed>,
     design: &Design,
+) -> Result<Advise> {
+    run_with(
+        plan,
+        data,
+        learning,
+        calibration,
+        lstm,
+        design,
+        DESIGN_NOISE_SEEDS,
+    )
+}
+
+/// As [`run`], with `noise_seeds` draws of every designer's residual noise
+/// ([`residual_noise`]) instead of the deterministic EDMs (0: the EDMs as fitted).
+pub fn run_with(
+    plan: &Plan,
+    data: &StudyData,
+    learning: &Learning,
+    calibration: &Calibration,
+    lstm: Option<&lstmed::Lstmed>,
+    design: &Design,
+    noise_seeds: u64,
 ) -> Result<Advise> {
     let route = &data.route;
     let test: BTreeSet<&str> = learning.test_ids().into_iter().collect();
@@ -411,7 +573,7 @@ pub fn run(
     // One run per training participant (the first kept): every participant counts once, and
     // the design's cost is halved.
     let mut seen_drivers = BTreeSet::new();
-    let designers: Vec<EdmDriver> = data
+    let designers = data
         .runs
         .iter()
         .filter(|r| !held.contains(r.run.driver_id()))
@@ -425,12 +587,33 @@ pub fn run(
                     run_id: r.id().to_owned(),
                     what: "calibration to the advisory",
                 })?;
-            Ok(EdmDriver {
-                id: r.id().to_owned(),
-                params: fit.params,
-            })
+            Ok((r, fit.params))
         })
-        .collect::<Result<_>>()?;
+        .collect::<Result<Vec<_>>>()?;
+    let designers: Vec<EdmDriver> = designers
+        .into_iter()
+        .enumerate()
+        .map(|(i, (r, params))| {
+            if noise_seeds == 0 {
+                return Ok(vec![EdmDriver {
+                    id: r.id().to_owned(),
+                    params,
+                    noise: None,
+                }]);
+            }
+            let noise = residual_noise(route, &r.run, &r.advisory, &params)?;
+            Ok((0..noise_seeds)
+                .map(|s| EdmDriver {
+                    id: r.id().to_owned(),
+                    params,
+                    noise: Some((noise, drive_seed(plan.seed() ^ 0x5EED, i, s))),
+                })
+                .collect())
+        })
+        .collect::<Result<Vec<Vec<_>>>>()?
+        .into_iter()
+        .flatten()
+        .collect();
     if designers.is_empty() {
         return Err(empty("every participant is held out: no designer"));
     }
@@ -460,6 +643,7 @@ pub fn run(
                     calibration.advisory.of(r.id()).map(|f| EdmDriver {
                         id: r.id().to_owned(),
                         params: f.params,
+                        noise: None,
                     })
                 })
                 .collect(),
@@ -614,7 +798,11 @@ pub fn run(
     Ok(Advise {
         results: AdviseResults {
             held_out,
-            designers: designers.iter().map(|d| d.id.clone()).collect(),
+            designers: {
+                let mut ids: Vec<String> = designers.iter().map(|d| d.id.clone()).collect();
+                ids.dedup();
+                ids
+            },
             seeds: match evaluators {
                 Evaluators::Study(_) => SEEDS,
                 Evaluators::Edm(_) => 1,

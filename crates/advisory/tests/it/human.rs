@@ -100,6 +100,7 @@ fn eco_shape() -> advisory::Design {
         quantile: None,
         bisection_steps: 12,
         time_price_start_j_per_s: 2000.0,
+        ..DesignRaw::default()
     }
     .check()
     .unwrap()
@@ -209,6 +210,7 @@ fn a_late_driver_never_runs_a_red_with_the_design() {
             quantile: None,
             bisection_steps: 6,
             time_price_start_j_per_s: 500.0,
+            ..DesignRaw::default()
         }
         .check()
         .unwrap(),
@@ -243,6 +245,11 @@ fn deterministic_whatever_the_thread_count() {
         quantile: Some(0.8),
         bisection_steps: 4,
         time_price_start_j_per_s: 2000.0,
+        timing_rounds: 1,
+        timed_margin_s: vec![3.0],
+        refine_evaluations: 24,
+        refine_range: 0.1,
+        refine_seed: 5,
     }
     .check()
     .unwrap();
@@ -305,7 +312,42 @@ fn bad_inputs_are_errors_naming_the_field() {
         }
         other => panic!("{other:?}"),
     }
-    let cases: [(DesignRaw, &str); 7] = [
+    let cases: [(DesignRaw, &str); 12] = [
+        (
+            DesignRaw {
+                timing_rounds: 11,
+                ..DesignRaw::default()
+            },
+            "design.timing_rounds",
+        ),
+        (
+            DesignRaw {
+                timed_margin_s: vec![f64::NAN],
+                ..DesignRaw::default()
+            },
+            "design.timed_margin_s",
+        ),
+        (
+            DesignRaw {
+                refine_evaluations: 10_001,
+                ..DesignRaw::default()
+            },
+            "design.refine_evaluations",
+        ),
+        (
+            DesignRaw {
+                refine_range: 0.0,
+                ..DesignRaw::default()
+            },
+            "design.refine_range",
+        ),
+        (
+            DesignRaw {
+                refine_range: 0.6,
+                ..DesignRaw::default()
+            },
+            "design.refine_range",
+        ),
         (
             DesignRaw {
                 time_price_start_j_per_s: 0.0,

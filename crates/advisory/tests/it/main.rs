@@ -8,4 +8,5 @@ mod bad_input;
 mod convergence;
 mod eco;
 mod human;
+mod knots;
 mod limit;
