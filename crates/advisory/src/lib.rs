@@ -14,7 +14,9 @@
 //! - [`human_aware`]: the human-aware design, generic over [`DriverModel`]: the eco DP's time
 //!   price, comfort bounds and green-window margin chosen so that the drives a set of driver
 //!   models predict are cheapest (mean or a quantile) within a travel-time budget and without
-//!   a red crossing ([`human`]).
+//!   a red crossing ([`human`]); optionally timing rounds (the lights planned where the models
+//!   are predicted to be, [`eco_at_price_timed`]) and a CMA-ES refinement of per-section speed
+//!   scales ([`knots`]).
 //!
 //! Both makers return a [`Plan`]: a position-basis [`traces::Advisory`] with a knot at every
 //! stage, and what perfect following predicts (time, store energy, the lights' crossings).

@@ -386,6 +386,9 @@ pub struct VehicleAdvice {
     /// Held-out energy the human-aware advisory recovers of the human loss under the eco
     /// profile: `(E_h(eco) − E_h(ha)) / (E_h(eco) − E_perfect(eco))`, %.
     pub recovered_pct: f64,
+    /// Standard error of `recovered_pct` from the paired held-out drives (same participant
+    /// and seed under both advisories), %.
+    pub recovered_se_pct: f64,
     /// Per held-out participant and advisory.
     pub points: Vec<HeldOutPoint>,
     /// Per light, for the eco and the human-aware advisories.
@@ -728,6 +731,8 @@ pub fn run_with(
             rows.push(row(name, runs, route, rl, &ids, &mut points));
         }
         let mut lights = Vec::new();
+        // Held-out kWh/100 km per drive of eco and human-aware, for the paired error.
+        let mut per_drive: Vec<Vec<f64>> = Vec::new();
         for (name, a) in [
             ("eco", &eco.advisory),
             ("human-aware", &ha.plan.advisory),
@@ -737,6 +742,12 @@ pub fn run_with(
             rows.push(row(name, &runs, route, rl, &ids, &mut points));
             if name != "human-aware:paper" {
                 lights.extend(light_rows(name, &runs, route));
+                per_drive.push(
+                    runs.2
+                        .iter()
+                        .map(|r| per_km(&score(r, route, rl)))
+                        .collect(),
+                );
             }
         }
         let get = |n: &str| rows.iter().find(|r| r.advisory == n);
@@ -751,6 +762,23 @@ pub fn run_with(
             }
             _ => 0.0,
         };
+        // Standard error of the recovered share: the held-out drives are paired (the same
+        // participant and seed drive both advisories).
+        let recovered_se_pct = match (get("eco"), per_drive.as_slice()) {
+            (Some(e), [a, b]) if a.len() > 1 => {
+                let d: Vec<f64> = a.iter().zip(b).map(|(x, y)| x - y).collect();
+                let (_, sd) = mean_sd(&d);
+                let loss = e.held_out_kwh_per_100km - e.perfect_kwh_per_100km;
+                let se =
+                    sd * (d.len() as f64 / (d.len() - 1) as f64).sqrt() / (d.len() as f64).sqrt();
+                if loss.abs() > 0.0 {
+                    100.0 * se / loss.abs()
+                } else {
+                    0.0
+                }
+            }
+            _ => 0.0,
+        };
         let prediction = prediction_check(&rows);
         out.push(VehicleAdvice {
             vehicle: veh.vehicle().to_owned(),
@@ -759,6 +787,7 @@ pub fn run_with(
             design_paper: summary(&ha_paper, designers_paper.time_s),
             rows,
             recovered_pct,
+            recovered_se_pct,
             points,
             lights,
             prediction,

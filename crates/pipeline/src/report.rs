@@ -544,10 +544,12 @@ pub fn advise_section(s: &mut String, a: &crate::advise::AdviseResults) {
                 .collect();
             let _ = writeln!(
                 s,
-                "\nHuman-aware recovers {} % of the held-out drivers' loss against perfect \
-                 following of the eco profile. Advisories at equal or longer held-out time with \
-                 no more energy than the human-aware one: {}.\n",
+                "\nHuman-aware recovers {} % (paired standard error {} %) of the held-out \
+                 drivers' loss against perfect following of the eco profile. Advisories at \
+                 equal or longer held-out time with no more energy than the human-aware one: \
+                 {}.\n",
                 fmt_num(v.recovered_pct, 1),
+                fmt_num(v.recovered_se_pct, 1),
                 if beaten.is_empty() {
                     "none".to_owned()
                 } else {
