@@ -100,8 +100,8 @@ fn speed_at(xs: &[f64], vs: &[f64], x: f64) -> Option<f64> {
 }
 
 /// The residual noise of `params` on a recorded run: the recorded speed minus the EDM's (in
-/// closed loop under the run's advisory) at the same position, every [`NOISE_GRID_M`] where
-/// both move at [`NOISE_MIN_MPS`] or more; its standard deviation about its mean, and the
+/// closed loop under the run's advisory) at the same position, every 10 m where
+/// both move at 3 m/s or more; its standard deviation about its mean, and the
 /// correlation length from the lag-one autocorrelation ρ, `−Δx / ln ρ` (clamped to 10–2000 m).
 pub fn residual_noise(
     route: &Route,
