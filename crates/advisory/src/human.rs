@@ -13,8 +13,16 @@
 //! the admissible design with the lowest energy statistic wins (ties to the first). The
 //! statistic is the mean over the models or, for a robust advisory, a chosen quantile.
 //!
-//! Deterministic when the models are: the grid is walked in a fixed order and the drives are
-//! collected in the order of the models, whatever the thread count.
+//! Two optional searches follow the grid (both off by default; `docs/advisory.md`, "Widened
+//! design variables"): *timing rounds*, which measure the models' delay behind the best plan
+//! at every light ([`light_delays`]) and plan the best shape again with the lights' green
+//! windows checked at the delayed time ([`crate::eco_at_price_timed`]); and a *knot
+//! refinement*, CMA-ES over one speed scale per section between stop lines
+//! ([`crate::knots::scale_sections`]) on the same statistic, inadmissible points penalised.
+//!
+//! Deterministic when the models are: the grid is walked in a fixed order, the drives are
+//! collected in the order of the models and the refinement's CMA-ES is seeded, whatever the
+//! thread count.
 
 use energy::RoadLoad;
 use rayon::prelude::*;
@@ -731,7 +739,8 @@ pub struct Passage {
     /// Whether the drive came to rest within [`LIGHT_STOP_WINDOW_M`] before the line.
     pub stopped: bool,
     /// Seconds inside the green window at the crossing: the time since green began or until
-    /// it ends, whichever is less; negative outside green (how far from the nearest green), s.
+    /// it ends, whichever is less; negative outside green (how far from the nearest green), s;
+    /// −∞ when the line is never reached.
     pub slack_s: f64,
 }
 
