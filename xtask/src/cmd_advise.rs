@@ -71,6 +71,18 @@ pub struct EvaluateArgs {
     /// The reduced (quick) study instead of the full one.
     #[arg(long)]
     quick: bool,
+    /// Timing rounds of the human-aware design (the lights' windows planned at the
+    /// designers' measured delay; docs/advisory.md; default: the design's default, 0).
+    #[arg(long)]
+    timing_rounds: Option<usize>,
+    /// Evaluations of the design's knot refinement (CMA-ES over per-section speed scales;
+    /// default: the design's default, 0 = off).
+    #[arg(long)]
+    refine_evaluations: Option<usize>,
+    /// Noise draws per designer (their EDM with its residual noise on its training run added
+    /// to the advisory; 0: the deterministic EDMs, the stage's default).
+    #[arg(long, default_value_t = pipeline::advise::DESIGN_NOISE_SEEDS)]
+    designer_noise_seeds: u64,
     /// Output folder: `advise.md` (the table) and `advise.json` (every number).
     #[arg(long, default_value = "target/advise")]
     out: PathBuf,
@@ -159,6 +171,7 @@ fn drivers(list: &str) -> anyhow::Result<Vec<EdmDriver>> {
             .map(|c| EdmDriver {
                 id: c.name.to_owned(),
                 params: c.params,
+                noise: None,
             })
             .collect());
     }
@@ -172,6 +185,7 @@ fn drivers(list: &str) -> anyhow::Result<Vec<EdmDriver>> {
             Ok(EdmDriver {
                 id: c.name.to_owned(),
                 params: c.params,
+                noise: None,
             })
         })
         .collect()
@@ -189,13 +203,21 @@ fn evaluate(e: &EvaluateArgs) -> anyhow::Result<()> {
     let learning = pipeline::learning::prepare(&plan, &data)?;
     let calibration = pipeline::calibration::run(&plan, &data, &mut pipeline::Silent)?;
     let t_cal = started.elapsed().as_secs_f64();
-    let advise = pipeline::advise::run(
+    let d = DesignRaw::default();
+    let design = DesignRaw {
+        timing_rounds: e.timing_rounds.unwrap_or(d.timing_rounds),
+        refine_evaluations: e.refine_evaluations.unwrap_or(d.refine_evaluations),
+        ..d
+    }
+    .check()?;
+    let advise = pipeline::advise::run_with(
         &plan,
         &data,
         &learning,
         &calibration,
         None,
-        &advisory::Design::default(),
+        &design,
+        e.designer_noise_seeds,
     )?;
     let t_adv = started.elapsed().as_secs_f64() - t_cal;
     let mut md = String::new();

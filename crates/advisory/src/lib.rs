@@ -14,7 +14,9 @@
 //! - [`human_aware`]: the human-aware design, generic over [`DriverModel`]: the eco DP's time
 //!   price, comfort bounds and green-window margin chosen so that the drives a set of driver
 //!   models predict are cheapest (mean or a quantile) within a travel-time budget and without
-//!   a red crossing ([`human`]).
+//!   a red crossing ([`human`]); optionally timing rounds (the lights planned where the models
+//!   are predicted to be, [`eco_at_price_timed`]) and a CMA-ES refinement of per-section speed
+//!   scales ([`knots`]).
 //!
 //! Both makers return a [`Plan`]: a position-basis [`traces::Advisory`] with a knot at every
 //! stage, and what perfect following predicts (time, store energy, the lights' crossings).
@@ -63,6 +65,7 @@ mod driver;
 mod eco;
 mod error;
 pub mod human;
+pub mod knots;
 mod limit;
 mod params;
 mod perfect;
@@ -70,7 +73,7 @@ mod plan;
 mod stages;
 
 pub use driver::DriverModel;
-pub use eco::{MAX_GRID_LABELS, eco, eco_at_price};
+pub use eco::{MAX_GRID_LABELS, MAX_LIGHT_SHIFT_S, eco, eco_at_price, eco_at_price_timed};
 pub use error::AdvisoryError;
 pub use human::{Design, DesignRaw, HumanAware, Prediction, human_aware, predict};
 pub use limit::limit;

@@ -21,7 +21,7 @@
 
 use std::collections::BTreeSet;
 
-use advisory::human::{DriveScore, score, statistic};
+use advisory::human::{DriveScore, passages, score, statistic};
 use advisory::{
     AdvisoryParams, Design, DesignRaw, DriverModel, HumanAware, PerfectFollower, human_aware,
     predict,
@@ -50,6 +50,11 @@ pub const CONVENTIONAL_VEHICLE: &str = "2012-ford-fusion";
 pub const ELECTRIC_VEHICLE: &str = "2020-chevrolet-bolt-ev-thrml";
 /// Seeds per held-out participant and advisory.
 pub const SEEDS: u64 = 3;
+/// Noise draws per designer by default: 0, the deterministic EDMs. With `n > 0`
+/// ([`run_with`]) each training participant's EDM drives with its residual noise
+/// ([`residual_noise`]) added to the advisory, `n` draws each (docs/advisory.md: measured,
+/// it does not predict the held-out drivers' loss better, so it is off).
+pub const DESIGN_NOISE_SEEDS: u64 = 0;
 /// Step of the drives, s (the study's 10 Hz).
 const DT_S: f64 = 0.1;
 /// Longest drive, s.
@@ -62,11 +67,145 @@ pub struct EdmDriver {
     pub id: String,
     /// The parameters.
     pub params: EdmParams,
+    /// Residual noise added to the advisory it is shown, with the seed of its draw (`None`:
+    /// the deterministic EDM).
+    pub noise: Option<(Noise, u64)>,
+}
+
+/// The part of a driver's speed its fitted EDM does not explain, as a zero-mean
+/// Ornstein–Uhlenbeck process over position: what a noisy designer adds to the advisory.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Noise {
+    /// Standard deviation, m/s.
+    pub sd_mps: f64,
+    /// Correlation length, m.
+    pub length_m: f64,
+}
+
+/// Spacing of the residual grid the noise is estimated on, m.
+const NOISE_GRID_M: f64 = 10.0;
+/// Residual samples below this speed (recorded or EDM) are left out: stops, whose timing is
+/// not noise, m/s.
+const NOISE_MIN_MPS: f64 = 3.0;
+
+/// Speed at position `x` of a drive (`xs` nondecreasing), linear between samples.
+fn speed_at(xs: &[f64], vs: &[f64], x: f64) -> Option<f64> {
+    let i = xs.partition_point(|&p| p < x);
+    if i == 0 || i >= xs.len() {
+        return None;
+    }
+    let (x0, x1) = (xs[i - 1], xs[i]);
+    let w = if x1 > x0 { (x - x0) / (x1 - x0) } else { 1.0 };
+    Some(vs[i - 1] + w * (vs[i] - vs[i - 1]))
+}
+
+/// The residual noise of `params` on a recorded run: the recorded speed minus the EDM's (in
+/// closed loop under the run's advisory) at the same position, every 10 m where
+/// both move at 3 m/s or more; its standard deviation about its mean, and the
+/// correlation length from the lag-one autocorrelation ρ, `−Δx / ln ρ` (clamped to 10–2000 m).
+pub fn residual_noise(
+    route: &Route,
+    run: &Run,
+    advisory: &Advisory,
+    params: &EdmParams,
+) -> std::result::Result<Noise, edm::EdmError> {
+    let sim = EdmDriver {
+        id: run.run_id().to_owned(),
+        params: *params,
+        noise: None,
+    }
+    .drive(route, advisory)?;
+    let (rc, sc) = (run.channels(), sim.channels());
+    let end = rc.x_m[run.len() - 1].min(sc.x_m[sim.len() - 1]);
+    let mut r: Vec<Option<f64>> = Vec::new();
+    let mut x = NOISE_GRID_M;
+    while x < end {
+        let a = speed_at(&rc.x_m, &rc.v_mps, x);
+        let b = speed_at(&sc.x_m, &sc.v_mps, x);
+        r.push(match (a, b) {
+            (Some(a), Some(b)) if a >= NOISE_MIN_MPS && b >= NOISE_MIN_MPS => Some(a - b),
+            _ => None,
+        });
+        x += NOISE_GRID_M;
+    }
+    let kept: Vec<f64> = r.iter().flatten().copied().collect();
+    if kept.len() < 3 {
+        return Ok(Noise {
+            sd_mps: 0.0,
+            length_m: NOISE_GRID_M,
+        });
+    }
+    let m = kept.iter().sum::<f64>() / kept.len() as f64;
+    let var = kept.iter().map(|v| (v - m) * (v - m)).sum::<f64>() / kept.len() as f64;
+    let (mut num, mut den) = (0.0, 0.0);
+    for w in r.windows(2) {
+        if let (Some(a), Some(b)) = (w[0], w[1]) {
+            num += (a - m) * (b - m);
+            den += (a - m) * (a - m);
+        }
+    }
+    let rho = if den > 0.0 { num / den } else { 0.0 };
+    let length_m = if rho <= 0.0 {
+        NOISE_GRID_M
+    } else if rho >= 1.0 {
+        2000.0
+    } else {
+        (-NOISE_GRID_M / rho.ln()).clamp(NOISE_GRID_M, 2000.0)
+    };
+    Ok(Noise {
+        sd_mps: var.sqrt(),
+        length_m,
+    })
+}
+
+/// `advisory` with an Ornstein–Uhlenbeck draw of `noise` (over position, seeded) added to
+/// every knot that advises motion, kept at ≥ 30 % of the knot's speed; a time advisory is
+/// returned as is.
+fn noisy_advisory(
+    advisory: &Advisory,
+    noise: &Noise,
+    seed: u64,
+) -> std::result::Result<Advisory, traces::TraceError> {
+    if advisory.basis() != traces::AdvisoryBasis::Position || noise.sd_mps <= 0.0 {
+        return Ok(advisory.clone());
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let (x, v) = (advisory.knots(), advisory.speeds());
+    let mut eta = noise.sd_mps * normal(&mut rng);
+    let mut out = Vec::with_capacity(v.len());
+    for k in 0..v.len() {
+        if k > 0 {
+            let rho = (-(x[k] - x[k - 1]) / noise.length_m).exp();
+            eta = rho * eta + noise.sd_mps * (1.0 - rho * rho).sqrt() * normal(&mut rng);
+        }
+        out.push(if v[k] > 0.0 {
+            (v[k] + eta).max(0.3 * v[k])
+        } else {
+            0.0
+        });
+    }
+    Advisory::new(traces::AdvisoryBasis::Position, x.to_vec(), out)
+}
+
+/// A standard normal draw (Box–Muller on two uniforms).
+fn normal(rng: &mut ChaCha8Rng) -> f64 {
+    use rand::Rng;
+    let u1: f64 = 1.0 - rng.random::<f64>();
+    let u2: f64 = rng.random::<f64>();
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
 }
 
 impl DriverModel for EdmDriver {
     type Error = edm::EdmError;
     fn drive(&self, route: &Route, advisory: &Advisory) -> std::result::Result<Run, Self::Error> {
+        let noisy;
+        let advisory = match &self.noise {
+            Some((noise, seed)) => {
+                noisy = noisy_advisory(advisory, noise, *seed)?;
+                &noisy
+            }
+            None => advisory,
+        };
         let opts = SimOptions {
             dt_s: DT_S,
             max_duration_s: MAX_DRIVE_S,
@@ -161,6 +300,33 @@ pub struct AdviceRow {
     pub err_rms_mps: f64,
     /// Held-out energy above perfect following, % of perfect following.
     pub gap_pct: f64,
+    /// The designers' stops before a light's line per drive (their prediction of
+    /// `light_stops`).
+    pub designers_light_stops: f64,
+}
+
+/// How the designers and the held-out drivers pass one light under one advisory: does the
+/// designers' prediction of the timing hold?
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LightRow {
+    /// The advisory.
+    pub advisory: String,
+    /// Index of the light in the route's signals.
+    pub signal: usize,
+    /// Perfect following's crossing time, s.
+    pub perfect_t_s: f64,
+    /// The designers' mean crossing time, s.
+    pub designers_t_s: f64,
+    /// Their standard deviation, s.
+    pub designers_sd_s: f64,
+    /// Share of the designers' drives that stop at the light.
+    pub designers_stop_share: f64,
+    /// The held-out drives' mean crossing time, s.
+    pub held_out_t_s: f64,
+    /// Their standard deviation, s.
+    pub held_out_sd_s: f64,
+    /// Share of the held-out drives that stop at the light.
+    pub held_out_stop_share: f64,
 }
 
 /// One held-out participant's mean over the seeds, for the scatter.
@@ -193,6 +359,13 @@ pub struct DesignSummary {
     pub candidates: usize,
     /// Of which admissible.
     pub admissible: usize,
+    /// Predicted delays at the lights the chosen plan was planned with, s (0: from the grid).
+    pub shift_s: Vec<f64>,
+    /// Search round of the chosen point (0: the grid, `r`: the `r`-th timing round, one more
+    /// than the timing rounds: the knot refinement).
+    pub round: usize,
+    /// The sections' speed scales of the knot refinement, when it was chosen.
+    pub scales: Vec<f64>,
 }
 
 /// Every advisory for one vehicle.
@@ -213,8 +386,80 @@ pub struct VehicleAdvice {
     /// Held-out energy the human-aware advisory recovers of the human loss under the eco
     /// profile: `(E_h(eco) − E_h(ha)) / (E_h(eco) − E_perfect(eco))`, %.
     pub recovered_pct: f64,
+    /// Standard error of `recovered_pct` from the paired held-out drives (same participant
+    /// and seed under both advisories), %.
+    pub recovered_se_pct: f64,
     /// Per held-out participant and advisory.
     pub points: Vec<HeldOutPoint>,
+    /// Per light, for the eco and the human-aware advisories.
+    pub lights: Vec<LightRow>,
+    /// Do the designers predict the held-out drivers' response? Over the advisories.
+    pub prediction: PredictionCheck,
+}
+
+/// How well the designers' prediction tracks the held-out drives across the advisories
+/// (Pearson correlations over the rows; 0 when undefined).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PredictionCheck {
+    /// Of the energies (kWh/100 km), designers vs held-out.
+    pub energy_corr: f64,
+    /// Of perfect following's energy vs held-out (the baseline a model must beat).
+    pub perfect_energy_corr: f64,
+    /// Of the human loss (energy above perfect following), designers vs held-out.
+    pub gap_corr: f64,
+    /// Of the travel times, designers vs held-out.
+    pub time_corr: f64,
+    /// Mean absolute error of the designers' energy against the held-out one, kWh/100 km.
+    pub energy_mae: f64,
+    /// Mean absolute error of the designers' time against the held-out one, s.
+    pub time_mae_s: f64,
+}
+
+/// Pearson correlation of `a` and `b`; 0 when either is constant or they are shorter than 2.
+fn pearson(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    if n < 2 {
+        return 0.0;
+    }
+    let (ma, mb) = (
+        a[..n].iter().sum::<f64>() / n as f64,
+        b[..n].iter().sum::<f64>() / n as f64,
+    );
+    let (mut sab, mut saa, mut sbb) = (0.0, 0.0, 0.0);
+    for i in 0..n {
+        let (da, db) = (a[i] - ma, b[i] - mb);
+        sab += da * db;
+        saa += da * da;
+        sbb += db * db;
+    }
+    if saa <= 0.0 || sbb <= 0.0 {
+        0.0
+    } else {
+        sab / (saa * sbb).sqrt()
+    }
+}
+
+/// The prediction check over `rows`.
+fn prediction_check(rows: &[AdviceRow]) -> PredictionCheck {
+    let col = |f: &dyn Fn(&AdviceRow) -> f64| rows.iter().map(f).collect::<Vec<f64>>();
+    let d = col(&|r| r.designers_kwh_per_100km);
+    let h = col(&|r| r.held_out_kwh_per_100km);
+    let p = col(&|r| r.perfect_kwh_per_100km);
+    let dg = col(&|r| r.designers_kwh_per_100km - r.perfect_kwh_per_100km);
+    let hg = col(&|r| r.held_out_kwh_per_100km - r.perfect_kwh_per_100km);
+    let dt = col(&|r| r.designers_time_s);
+    let ht = col(&|r| r.held_out_time_s);
+    let mae = |a: &[f64], b: &[f64]| {
+        a.iter().zip(b).map(|(x, y)| (x - y).abs()).sum::<f64>() / a.len().max(1) as f64
+    };
+    PredictionCheck {
+        energy_corr: pearson(&d, &h),
+        perfect_energy_corr: pearson(&p, &h),
+        gap_corr: pearson(&dg, &hg),
+        time_corr: pearson(&dt, &ht),
+        energy_mae: mae(&d, &h),
+        time_mae_s: mae(&dt, &ht),
+    }
 }
 
 /// The learned model's closed loop from rest on the advisories of the plan's vehicle.
@@ -288,7 +533,8 @@ fn drive_seed(plan_seed: u64, p: usize, s: u64) -> u64 {
         .wrapping_add(0xAD15_0000 + ((p as u64) << 8) + s)
 }
 
-/// Runs the stage (module documentation).
+/// Runs the stage (module documentation) with [`DESIGN_NOISE_SEEDS`] noise draws per
+/// designer.
 pub fn run(
     plan: &Plan,
     data: &StudyData,
@@ -296,6 +542,28 @@ pub fn run(
     calibration: &Calibration,
     lstm: Option<&lstmed::Lstmed>,
     design: &Design,
+) -> Result<Advise> {
+    run_with(
+        plan,
+        data,
+        learning,
+        calibration,
+        lstm,
+        design,
+        DESIGN_NOISE_SEEDS,
+    )
+}
+
+/// As [`run`], with `noise_seeds` draws of every designer's residual noise
+/// ([`residual_noise`]) instead of the deterministic EDMs (0: the EDMs as fitted).
+pub fn run_with(
+    plan: &Plan,
+    data: &StudyData,
+    learning: &Learning,
+    calibration: &Calibration,
+    lstm: Option<&lstmed::Lstmed>,
+    design: &Design,
+    noise_seeds: u64,
 ) -> Result<Advise> {
     let route = &data.route;
     let test: BTreeSet<&str> = learning.test_ids().into_iter().collect();
@@ -308,7 +576,7 @@ pub fn run(
     // One run per training participant (the first kept): every participant counts once, and
     // the design's cost is halved.
     let mut seen_drivers = BTreeSet::new();
-    let designers: Vec<EdmDriver> = data
+    let designers = data
         .runs
         .iter()
         .filter(|r| !held.contains(r.run.driver_id()))
@@ -322,12 +590,33 @@ pub fn run(
                     run_id: r.id().to_owned(),
                     what: "calibration to the advisory",
                 })?;
-            Ok(EdmDriver {
-                id: r.id().to_owned(),
-                params: fit.params,
-            })
+            Ok((r, fit.params))
         })
-        .collect::<Result<_>>()?;
+        .collect::<Result<Vec<_>>>()?;
+    let designers: Vec<EdmDriver> = designers
+        .into_iter()
+        .enumerate()
+        .map(|(i, (r, params))| {
+            if noise_seeds == 0 {
+                return Ok(vec![EdmDriver {
+                    id: r.id().to_owned(),
+                    params,
+                    noise: None,
+                }]);
+            }
+            let noise = residual_noise(route, &r.run, &r.advisory, &params)?;
+            Ok((0..noise_seeds)
+                .map(|s| EdmDriver {
+                    id: r.id().to_owned(),
+                    params,
+                    noise: Some((noise, drive_seed(plan.seed() ^ 0x5EED, i, s))),
+                })
+                .collect())
+        })
+        .collect::<Result<Vec<Vec<_>>>>()?
+        .into_iter()
+        .flatten()
+        .collect();
     if designers.is_empty() {
         return Err(empty("every participant is held out: no designer"));
     }
@@ -357,6 +646,7 @@ pub fn run(
                     calibration.advisory.of(r.id()).map(|f| EdmDriver {
                         id: r.id().to_owned(),
                         params: f.params,
+                        noise: None,
                     })
                 })
                 .collect(),
@@ -440,6 +730,9 @@ pub fn run(
         for ((name, _), runs) in shared.iter().zip(&shared_runs) {
             rows.push(row(name, runs, route, rl, &ids, &mut points));
         }
+        let mut lights = Vec::new();
+        // Held-out kWh/100 km per drive of eco and human-aware, for the paired error.
+        let mut per_drive: Vec<Vec<f64>> = Vec::new();
         for (name, a) in [
             ("eco", &eco.advisory),
             ("human-aware", &ha.plan.advisory),
@@ -447,6 +740,15 @@ pub fn run(
         ] {
             let runs = drive_all(a)?;
             rows.push(row(name, &runs, route, rl, &ids, &mut points));
+            if name != "human-aware:paper" {
+                lights.extend(light_rows(name, &runs, route));
+                per_drive.push(
+                    runs.2
+                        .iter()
+                        .map(|r| per_km(&score(r, route, rl)))
+                        .collect(),
+                );
+            }
         }
         let get = |n: &str| rows.iter().find(|r| r.advisory == n);
         let recovered_pct = match (get("eco"), get("human-aware")) {
@@ -460,6 +762,24 @@ pub fn run(
             }
             _ => 0.0,
         };
+        // Standard error of the recovered share: the held-out drives are paired (the same
+        // participant and seed drive both advisories).
+        let recovered_se_pct = match (get("eco"), per_drive.as_slice()) {
+            (Some(e), [a, b]) if a.len() > 1 => {
+                let d: Vec<f64> = a.iter().zip(b).map(|(x, y)| x - y).collect();
+                let (_, sd) = mean_sd(&d);
+                let loss = e.held_out_kwh_per_100km - e.perfect_kwh_per_100km;
+                let se =
+                    sd * (d.len() as f64 / (d.len() - 1) as f64).sqrt() / (d.len() as f64).sqrt();
+                if loss.abs() > 0.0 {
+                    100.0 * se / loss.abs()
+                } else {
+                    0.0
+                }
+            }
+            _ => 0.0,
+        };
+        let prediction = prediction_check(&rows);
         out.push(VehicleAdvice {
             vehicle: veh.vehicle().to_owned(),
             eco_budget_s: paper_perfect.time_s,
@@ -467,7 +787,10 @@ pub fn run(
             design_paper: summary(&ha_paper, designers_paper.time_s),
             rows,
             recovered_pct,
+            recovered_se_pct,
             points,
+            lights,
+            prediction,
         });
         profiles.push(vec![
             ("limit".to_owned(), shared[0].1.clone()),
@@ -504,7 +827,11 @@ pub fn run(
     Ok(Advise {
         results: AdviseResults {
             held_out,
-            designers: designers.iter().map(|d| d.id.clone()).collect(),
+            designers: {
+                let mut ids: Vec<String> = designers.iter().map(|d| d.id.clone()).collect();
+                ids.dedup();
+                ids
+            },
             seeds: match evaluators {
                 Evaluators::Study(_) => SEEDS,
                 Evaluators::Edm(_) => 1,
@@ -525,6 +852,14 @@ fn summary(ha: &HumanAware, budget_s: f64) -> DesignSummary {
         time_price_j_per_s: ha.plan.time_price_j_per_s.unwrap_or(0.0),
         candidates: ha.candidates.len(),
         admissible: ha.candidates.iter().filter(|c| c.admissible).count(),
+        shift_s: ha.shift_s.clone(),
+        scales: ha.scales.clone(),
+        round: ha
+            .candidates
+            .iter()
+            .filter(|c| c.admissible)
+            .min_by(|a, b| a.energy_j.total_cmp(&b.energy_j))
+            .map_or(0, |c| c.round),
     }
 }
 
@@ -585,5 +920,47 @@ fn row(
         } else {
             0.0
         },
+        designers_light_stops: mean(&d, &|s| s.light_stops as f64),
     }
+}
+
+/// Mean and standard deviation (population) of `v`; zeros if empty.
+fn mean_sd(v: &[f64]) -> (f64, f64) {
+    if v.is_empty() {
+        return (0.0, 0.0);
+    }
+    let m = v.iter().sum::<f64>() / v.len() as f64;
+    let var = v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / v.len() as f64;
+    (m, var.sqrt())
+}
+
+/// One advisory's per-light rows: perfect following, the designers and the held-out drives.
+fn light_rows(name: &str, runs: &(Run, Vec<Run>, Vec<Run>), route: &Route) -> Vec<LightRow> {
+    let (p, d, h) = runs;
+    let pp = passages(p, route);
+    let dp: Vec<_> = d.iter().map(|r| passages(r, route)).collect();
+    let hp: Vec<_> = h.iter().map(|r| passages(r, route)).collect();
+    let stats = |ps: &[Vec<advisory::human::Passage>], i: usize| {
+        let t: Vec<f64> = ps.iter().filter_map(|p| p[i].t_s).collect();
+        let stops = ps.iter().filter(|p| p[i].stopped).count();
+        let (m, sd) = mean_sd(&t);
+        (m, sd, stops as f64 / ps.len().max(1) as f64)
+    };
+    (0..route.signals().len())
+        .map(|i| {
+            let (dm, dsd, ds) = stats(&dp, i);
+            let (hm, hsd, hs) = stats(&hp, i);
+            LightRow {
+                advisory: name.to_owned(),
+                signal: i,
+                perfect_t_s: pp[i].t_s.unwrap_or(f64::NAN),
+                designers_t_s: dm,
+                designers_sd_s: dsd,
+                designers_stop_share: ds,
+                held_out_t_s: hm,
+                held_out_sd_s: hsd,
+                held_out_stop_share: hs,
+            }
+        })
+        .collect()
 }
