@@ -4,7 +4,33 @@
 
 use crate::common;
 
+use std::path::Path;
+use std::process::Output;
+
 use common::{fixture, xtask};
+
+/// `lstmed adapt --model MODEL --data DATA --out OUT` with `extra` flags.
+fn adapt(model: &Path, data: &Path, out: &Path, extra: &[&str]) -> Output {
+    xtask()
+        .args(["lstmed", "adapt", "--model"])
+        .arg(model)
+        .arg("--data")
+        .arg(data)
+        .arg("--out")
+        .arg(out)
+        .args(extra)
+        .output()
+        .unwrap()
+}
+
+/// Asserts that a command succeeded, showing its standard error otherwise.
+fn assert_ok(out: &Output) {
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
 
 #[test]
 fn probabilistic_train_predict_and_adapt_refusals() {
@@ -31,11 +57,7 @@ fn probabilistic_train_predict_and_adapt_refusals() {
         .arg(&model)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out);
     let m = lstmed::Lstmed::load(&model).unwrap();
     let head = m.prob_head().expect("a head");
     assert_eq!(head.kind, lstmed::HeadKind::Quantile);
@@ -53,11 +75,7 @@ fn probabilistic_train_predict_and_adapt_refusals() {
         .arg(&table)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out);
     let text = std::fs::read_to_string(&table).unwrap();
     let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
     for c in [
@@ -106,15 +124,7 @@ fn probabilistic_train_predict_and_adapt_refusals() {
     let one = dir.path().join("one.csv");
     dataset::write_runs(&one, &runs[..1]).unwrap();
     let before = std::fs::read(model.join(lstmed::io::PROB_FILE)).unwrap();
-    let out = xtask()
-        .args(["lstmed", "adapt", "--model"])
-        .arg(&model)
-        .arg("--data")
-        .arg(&one)
-        .arg("--out")
-        .arg(&adapted)
-        .output()
-        .unwrap();
+    let out = adapt(&model, &one, &adapted, &[]);
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("ends before the held-back part"), "{err}");
@@ -132,28 +142,12 @@ fn probabilistic_train_predict_and_adapt_refusals() {
         .arg(&st)
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert_ok(&out);
     let drives = dataset::read_runs(st.join("study.parquet"), &Default::default()).unwrap();
     let long = dir.path().join("long.csv");
     dataset::write_runs(&long, &drives[..1]).unwrap();
-    let out = xtask()
-        .args(["lstmed", "adapt", "--model"])
-        .arg(&model)
-        .arg("--data")
-        .arg(&long)
-        .arg("--out")
-        .arg(&adapted)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let out = adapt(&model, &long, &adapted, &[]);
+    assert_ok(&out);
     let a = lstmed::Lstmed::load(&adapted).unwrap();
     assert_eq!(a.prob_head(), m.prob_head());
     // The architecture is the population's; the training settings recorded are the fine-tuning's.
@@ -166,20 +160,8 @@ fn probabilistic_train_predict_and_adapt_refusals() {
         before
     );
     // Adapting into an existing model directory replaces it whole.
-    let out = xtask()
-        .args(["lstmed", "adapt", "--model"])
-        .arg(&model)
-        .arg("--data")
-        .arg(&long)
-        .args(["--lr", "1e-3", "--out"])
-        .arg(&adapted)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let out = adapt(&model, &long, &adapted, &["--lr", "1e-3"]);
+    assert_ok(&out);
     assert!(lstmed::Lstmed::load(&adapted).is_ok());
 
     // Out-of-range flags are refused before any file is read.
