@@ -166,7 +166,6 @@ pub fn physical(
     horizon: usize,
 ) -> Result<RunForecasts> {
     let c1 = case.run_1hz.channels();
-    let c = case.run.channels();
     let mut ctx = PredictContext {
         route,
         advisory: case.advisory,
@@ -184,20 +183,7 @@ pub fn physical(
                 case.accel
                     .value(prev, c1.t_s[o.index], c1.v_mps[o.index], c1.a_mps2[o.index]),
             );
-        let start = State {
-            t_s: c1.t_s[o.index],
-            x_m: c1.x_m[o.index],
-            v_mps: c1.v_mps[o.index],
-        };
-        let end = ((start.t_s - c.t_s[0]) / case.run.dt_s()).round() as usize;
-        let begin = end.saturating_sub((PREDICTOR_HISTORY_S / case.run.dt_s()) as usize);
-        let history: Vec<State> = (begin..end.min(c.t_s.len()))
-            .map(|i| State {
-                t_s: c.t_s[i],
-                x_m: c.x_m[i],
-                v_mps: c.v_mps[i],
-            })
-            .collect();
+        let (start, history) = origin_state(case, o);
         let v = p
             .predict(&ctx, &start, &history, horizon * per, FINE_DT_S)
             .map_err(|source| PipelineError::Forecast {
@@ -224,6 +210,28 @@ pub fn physical(
     Ok(out)
 }
 
+/// The recorded state at origin `o` (from the model-rate run) and the recorded states of the
+/// [`PREDICTOR_HISTORY_S`] before it (at the recorded rate), which the physical predictors
+/// and the hybrid restart from.
+fn origin_state(case: &TestCase<'_>, o: Origin) -> (State, Vec<State>) {
+    let (c1, c) = (case.run_1hz.channels(), case.run.channels());
+    let start = State {
+        t_s: c1.t_s[o.index],
+        x_m: c1.x_m[o.index],
+        v_mps: c1.v_mps[o.index],
+    };
+    let end = ((start.t_s - c.t_s[0]) / case.run.dt_s()).round() as usize;
+    let begin = end.saturating_sub((PREDICTOR_HISTORY_S / case.run.dt_s()) as usize);
+    let history = (begin..end.min(c.t_s.len()))
+        .map(|i| State {
+            t_s: c.t_s[i],
+            x_m: c.x_m[i],
+            v_mps: c.v_mps[i],
+        })
+        .collect();
+    (start, history)
+}
+
 /// A hybrid's forecasts (`hybrid::forecast`) from the LSTM's origins: the backbone with
 /// `params` restarted from the recorded state at each origin (at rest since when the recorded
 /// history says, as the EDM's forecasts), integrated at [`FINE_DT_S`], its residual pulling
@@ -236,26 +244,12 @@ pub fn hybrid(
     cfg: &hybrid::HybridConfig,
 ) -> Result<RunForecasts> {
     let c1 = case.run_1hz.channels();
-    let c = case.run.channels();
     let dt_model = case.run_1hz.dt_s();
     let per = (dt_model / FINE_DT_S).round() as usize;
     let horizon = lstm.horizon;
     let mut out = RunForecasts::new(case.id, horizon);
     for (i, &o) in lstm.origins.iter().enumerate() {
-        let start = State {
-            t_s: c1.t_s[o.index],
-            x_m: c1.x_m[o.index],
-            v_mps: c1.v_mps[o.index],
-        };
-        let end = ((start.t_s - c.t_s[0]) / case.run.dt_s()).round() as usize;
-        let begin = end.saturating_sub((PREDICTOR_HISTORY_S / case.run.dt_s()) as usize);
-        let history: Vec<State> = (begin..end.min(c.t_s.len()))
-            .map(|i| State {
-                t_s: c.t_s[i],
-                x_m: c.x_m[i],
-                v_mps: c.v_mps[i],
-            })
-            .collect();
+        let (start, history) = origin_state(case, o);
         let st = edm::Start {
             state: start,
             rest_since_s: edm::rest_since(&start, &history),
