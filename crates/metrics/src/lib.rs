@@ -43,8 +43,9 @@ pub use distribution::{BinSpec, Bins, Histogram, Summary};
 pub use error::MetricsError;
 pub use figure::{Figure, FigureSize};
 pub use probabilistic::{
-    AdaptiveConfig, AdaptiveConfigRaw, ConformalMode, ConformalRadii, IntervalScores, PerStep,
-    QuantileLevels, crps_gaussian, crps_quantiles, interval_scores, pinball_loss,
+    AdaptiveConfig, AdaptiveConfigRaw, ConformalMode, ConformalRadii, DtAciConfig, DtAciConfigRaw,
+    IntervalScores, PerStep, QuantileLevels, crps_gaussian, crps_quantiles, interval_scores,
+    pinball_loss,
 };
 pub use table::{
     Align, MarkdownTable, PAPER_TABLE1, PaperTable1Row, Table1Row, fmt_num, paper_table1_markdown,

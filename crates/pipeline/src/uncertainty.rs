@@ -49,7 +49,7 @@ pub const ADAPT_TARGET: (f64, f64) = (0.10, 0.05);
 pub const ACI_GAMMA: f64 = metrics::AdaptiveConfigRaw::DEFAULT_GAMMA;
 /// The step sizes the calibration participants choose from (two folds by participant: each
 /// fold's runs get online intervals from the other fold's scores; the `γ` with the lowest mean
-/// interval score over the windows, steps, levels and folds wins, ties to the smaller).
+/// interval score over the windows, steps and folds wins for each level, ties to the smaller).
 pub const ACI_GAMMAS: [f64; 6] = [0.001, 0.002, 0.005, 0.01, 0.02, 0.05];
 /// Learning rates tried per participant; the held-back end of the first run picks one.
 pub const ADAPT_LRS: [f64; 3] = [1e-4, 3e-4, 1e-3];
@@ -114,6 +114,9 @@ pub struct ChannelScores {
     /// Online intervals at 50 % and 90 % per step: the split-conformal scores of the
     /// calibration runs, each test run's working level updated as its outcomes become known.
     pub online: Vec<OnlineRow>,
+    /// The same with DtACI (experts over a grid of step sizes, weighted online; no `γ` chosen
+    /// beforehand); `gamma` is the weight-averaged step size over windows and steps.
+    pub dtaci: Vec<OnlineRow>,
     /// CRPS per step, m/s.
     pub crps: Vec<f64>,
     /// CRPS averaged over the horizon, m/s.
@@ -433,11 +436,13 @@ fn fold_parts(
     (own, other, origin, runs)
 }
 
-/// The `γ` of [`ACI_GAMMAS`] whose online intervals on each calibration fold, calibrated on the
-/// other, have the lowest mean interval score (Gneiting and Raftery's proper score of a central
-/// `1 − α` interval `[l, u]`: `u − l + (2/α)·(l − y)⁺ + (2/α)·(y − u)⁺`, which rewards coverage
-/// and narrowness together; coverage alone would always take the largest step, whose intervals
-/// swing widely); [`ACI_GAMMA`] when the calibration runs do not make two folds.
+/// Per level of [`LEVELS`], the `γ` of [`ACI_GAMMAS`] whose online intervals on each
+/// calibration fold, calibrated on the other, have the lowest mean interval score (Gneiting and
+/// Raftery's proper score of a central `1 − α` interval `[l, u]`:
+/// `u − l + (2/α)·(l − y)⁺ + (2/α)·(y − u)⁺`, which rewards coverage and narrowness together;
+/// coverage alone would always take the largest step, whose intervals swing widely);
+/// [`ACI_GAMMA`] when the calibration runs do not make two folds. Each level chooses alone: a
+/// fast level costs little at 50 %, where it never nears 0, and saturates at 90 %.
 fn choose_gamma(
     scores: &[f64],
     center: &[f64],
@@ -445,19 +450,19 @@ fn choose_gamma(
     actual: &[f64],
     folds: &CalFolds,
     lead_s: &[f64],
-) -> Result<f64> {
+) -> Result<[f64; 2]> {
     let h = lead_s.len();
     let parts: Vec<_> = (0..2).map(|f| fold_parts(folds, f, h)).collect();
     if parts
         .iter()
         .any(|(own, other, _, _)| own.is_empty() || other.is_empty())
     {
-        return Ok(ACI_GAMMA);
+        return Ok([ACI_GAMMA; 2]);
     }
     let pick = |v: &[f64], idx: &[usize]| -> Vec<f64> { idx.iter().map(|&i| v[i]).collect() };
-    let mut best = (f64::INFINITY, ACI_GAMMA);
+    let mut best = [(f64::INFINITY, ACI_GAMMA); 2];
     for gamma in ACI_GAMMAS {
-        let mut dev = 0.0;
+        let mut dev = [0.0; 2];
         for (own, other, origin, runs) in &parts {
             let cal = pick(scores, other);
             let (c, a) = (pick(center, own), pick(actual, own));
@@ -467,10 +472,10 @@ fn choose_gamma(
                 lead_s,
                 runs,
             };
-            for level in LEVELS {
+            for (j, level) in LEVELS.into_iter().enumerate() {
                 let iv = online_intervals(&cal, &c, sc.as_deref(), &a, timing, gamma, level)?;
                 let alpha = 1.0 - level;
-                dev += iv
+                dev[j] += iv
                     .intervals
                     .lo
                     .iter()
@@ -481,11 +486,13 @@ fn choose_gamma(
                     / a.len() as f64;
             }
         }
-        if dev < best.0 {
-            best = (dev, gamma);
+        for (b, d) in best.iter_mut().zip(dev) {
+            if d < b.0 {
+                *b = (d, gamma);
+            }
         }
     }
-    Ok(best.1)
+    Ok(best.map(|b| b.1))
 }
 
 /// Online intervals at nominal coverage `level` from the calibration `scores`, step size
@@ -517,18 +524,18 @@ fn online_intervals(
     )?)
 }
 
-/// Online intervals at every level of [`LEVELS`] from the calibration `scores`, step size
-/// `gamma`.
+/// Online intervals at every level of [`LEVELS`] from the calibration `scores`, step sizes
+/// `gammas` (one per level).
 fn online_rows(
     scores: &[f64],
     center: &[f64],
     scale: Option<&[f64]>,
     actual: &[f64],
     timing: Timing<'_>,
-    gamma: f64,
+    gammas: [f64; 2],
 ) -> Result<Vec<OnlineRow>> {
     let mut rows = Vec::new();
-    for level in LEVELS {
+    for (level, gamma) in LEVELS.into_iter().zip(gammas) {
         let on = online_intervals(scores, center, scale, actual, timing, gamma, level)?;
         let sc = on.intervals.scores(actual)?;
         rows.push(OnlineRow {
@@ -537,6 +544,39 @@ fn online_rows(
             coverage: sc.steps.iter().map(|s| s.coverage).collect(),
             width: sc.steps.iter().map(|s| s.mean_width).collect(),
             saturated: on.saturated,
+        });
+    }
+    Ok(rows)
+}
+
+/// DtACI's online intervals (the reference implementation's settings) at every level of
+/// [`LEVELS`] from the calibration `scores`.
+fn dtaci_rows(
+    scores: &[f64],
+    center: &[f64],
+    scale: Option<&[f64]>,
+    actual: &[f64],
+    timing: Timing<'_>,
+) -> Result<Vec<OnlineRow>> {
+    let f = metrics::probabilistic::OnlineForecasts {
+        center,
+        scale,
+        actual,
+        origin_s: timing.origin_s,
+        lead_s: timing.lead_s,
+        runs: timing.runs,
+    };
+    let mut rows = Vec::new();
+    for level in LEVELS {
+        let cfg = metrics::DtAciConfigRaw::with_alpha(1.0 - level).check()?;
+        let on = metrics::probabilistic::dtaci_intervals(&cfg, scores, &f)?;
+        let sc = on.online.intervals.scores(actual)?;
+        rows.push(OnlineRow {
+            level,
+            gamma: on.mean_gamma.iter().sum::<f64>() / on.mean_gamma.len().max(1) as f64,
+            coverage: sc.steps.iter().map(|s| s.coverage).collect(),
+            width: sc.steps.iter().map(|s| s.mean_width).collect(),
+            saturated: on.online.saturated,
         });
     }
     Ok(rows)
@@ -554,7 +594,7 @@ fn channel_scores(
     actual: &[f64],
     crps: PerStep<metrics::probabilistic::MeanScore>,
     timing: Timing<'_>,
-    gamma: f64,
+    gammas: [f64; 2],
 ) -> Result<ChannelScores> {
     let horizon = timing.lead_s.len();
     let mut intervals = Vec::new();
@@ -576,7 +616,8 @@ fn channel_scores(
     let crps_steps: Vec<f64> = crps.steps.iter().map(|s| s.mean).collect();
     Ok(ChannelScores {
         intervals,
-        online: online_rows(scores, center, scale, actual, timing, gamma)?,
+        online: online_rows(scores, center, scale, actual, timing, gammas)?,
+        dtaci: dtaci_rows(scores, center, scale, actual, timing)?,
         crps_mean: crps_steps.iter().sum::<f64>() / crps_steps.len() as f64,
         crps: crps_steps,
         rmse: metrics::rmse_per_step(point, actual, horizon)?,
@@ -601,7 +642,7 @@ fn lstm_channel(
     let h = test.horizon;
     let (cc, cs) = (channel(&cal.center, o), channel(&cal.scale, o));
     let scores = metrics::probabilistic::scaled_scores(&cc, &cs, cal_actual)?;
-    let gamma = choose_gamma(&scores, &cc, Some(&cs), cal_actual, folds, timing.lead_s)?;
+    let gammas = choose_gamma(&scores, &cc, Some(&cs), cal_actual, folds, timing.lead_s)?;
     let radii = calibrate_rows(&scores, h)?;
     let (tc, ts, tp) = (
         channel(&test.center, o),
@@ -639,7 +680,7 @@ fn lstm_channel(
             test_actual,
             crps,
             timing,
-            gamma,
+            gammas,
         )?,
         radii,
     ))
@@ -665,9 +706,9 @@ fn baseline_channel(
     let rms: Vec<f64> = ms.iter().map(|m| (m / n).sqrt().max(1e-6)).collect();
     let sigma: Vec<f64> = (0..pred.len()).map(|i| rms[i % h]).collect();
     let crps = metrics::probabilistic::crps_gaussian_per_step(pred, &sigma, actual, h)?;
-    let gamma = choose_gamma(&scores, cal_pred, None, cal_actual, folds, timing.lead_s)?;
+    let gammas = choose_gamma(&scores, cal_pred, None, cal_actual, folds, timing.lead_s)?;
     channel_scores(
-        &radii, &scores, pred, pred, None, actual, crps, timing, gamma,
+        &radii, &scores, pred, pred, None, actual, crps, timing, gammas,
     )
 }
 
@@ -864,6 +905,35 @@ fn band_series(
     Ok(s)
 }
 
+/// Rows of an online-interval table: per model, channel and level, the coverage per step, with
+/// `γ` (formatted by `gamma`), the last step's mean width and the largest saturated share.
+fn online_table_rows<'a>(
+    models: &'a [(String, &'a ModelScores)],
+    rows_of: impl Fn(&'a ChannelScores) -> &'a [OnlineRow],
+    gamma: impl Fn(f64) -> String,
+) -> Vec<Vec<String>> {
+    let mut rows = Vec::new();
+    for (name, m) in models {
+        for (ch, c) in [("speed", &m.v), ("error", &m.err)] {
+            for row in rows_of(c) {
+                let mut r = vec![
+                    name.clone(),
+                    format!(
+                        "{ch} {:.0} % (γ {}, {}, {})",
+                        100.0 * row.level,
+                        gamma(row.gamma),
+                        row.width.last().map_or_else(String::new, |&w| num(w)),
+                        pct(row.saturated.iter().copied().fold(0.0, f64::max))
+                    ),
+                ];
+                r.extend(row.coverage.iter().map(|&c| pct(c)));
+                rows.push(r);
+            }
+        }
+    }
+    rows
+}
+
 /// The target "cover `lo`–`hi` at every step" of one row of per-step coverages.
 fn coverage_target(what: &str, coverage: &[f64], (lo, hi): (f64, f64)) -> Target {
     let (min, max) = coverage
@@ -902,6 +972,16 @@ fn uncertainty_targets(lstm: &ModelScores, edm: Option<&ModelScores>) -> Vec<Tar
                     "{name}: {:.0} % online intervals (ACI, γ = {})",
                     100.0 * row.level,
                     row.gamma
+                ),
+                &row.coverage,
+                (lo, hi),
+            ));
+        }
+        for (row, (lo, hi)) in ch.dtaci.iter().zip(COVERAGE_TARGETS) {
+            t.push(coverage_target(
+                &format!(
+                    "{name}: {:.0} % online intervals (DtACI)",
+                    100.0 * row.level
                 ),
                 &row.coverage,
                 (lo, hi),
@@ -1225,31 +1305,31 @@ pub fn report_section(
          step-k outcome k s after its forecast), from the nominal level at the run's start. \
          The step size γ of each model and channel is chosen from {ACI_GAMMAS:?} on the \
          calibration participants alone (two folds by participant, each fold's runs given \
-         online intervals from the other's scores; the γ of the lowest mean interval score wins). \
+         online intervals from the other's scores; for each level the γ of the lowest mean interval \
+         score wins). \
          Coverage per step, %; in brackets γ, the mean width at the last step, m/s, and the \
          largest share of windows of a step whose radius was held at the largest calibration \
          score, %:\n"
     );
-    let mut rows = Vec::new();
-    for (name, m) in &models {
-        for (ch, c) in [("speed", &m.v), ("error", &m.err)] {
-            for row in &c.online {
-                let mut r = vec![
-                    name.clone(),
-                    format!(
-                        "{ch} {:.0} % (γ {}, {}, {})",
-                        100.0 * row.level,
-                        row.gamma,
-                        row.width.last().map_or_else(String::new, |&w| num(w)),
-                        pct(row.saturated.iter().copied().fold(0.0, f64::max))
-                    ),
-                ];
-                r.extend(row.coverage.iter().map(|&c| pct(c)));
-                rows.push(r);
-            }
-        }
-    }
-    s.push_str(&table(&step_cols("interval"), rows));
+    s.push_str(&table(
+        &step_cols("interval"),
+        online_table_rows(&models, |c| &c.online, |g| format!("{g}")),
+    ));
+    let _ = writeln!(
+        s,
+        "\nOnline intervals by DtACI (Gibbs and Candès 2024): one ACI expert per step size of \
+         {:?}, the issued level their weighted mean, the weights moved by each expert's pinball \
+         loss as outcomes become known (η {}, σ {}, the reference implementation's); nothing \
+         is chosen on the calibration participants. In brackets the weight-averaged γ, the mean \
+         width at the last step, m/s, and the largest saturated share, %:\n",
+        metrics::DtAciConfigRaw::DEFAULT_GAMMAS,
+        metrics::DtAciConfigRaw::DEFAULT_ETA,
+        metrics::DtAciConfigRaw::DEFAULT_SIGMA,
+    );
+    s.push_str(&table(
+        &step_cols("interval"),
+        online_table_rows(&models, |c| &c.dtaci, |g| format!("{g:.3}")),
+    ));
     let _ = writeln!(
         s,
         "\nCRPS per step, m/s (each model's distribution recalibrated on the calibration runs; \
@@ -1361,11 +1441,11 @@ mod tests {
         // too little or too much, and only a fast-moving level corrects it within 400 windows.
         let (center, actual, folds) = two_runs(400, [1.0, 3.0]);
         let g = choose_gamma(&actual, &center, None, &actual, &folds, &[1.0]).unwrap();
-        assert!(g >= 0.01, "γ = {g}");
+        assert!(g.iter().all(|&g| g >= 0.01), "γ = {g:?}");
         // The same errors in both folds: every γ covers alike, and ties go to the smallest.
         let (center, actual, folds) = two_runs(400, [1.0, 1.0]);
         let g = choose_gamma(&actual, &center, None, &actual, &folds, &[1.0]).unwrap();
-        assert!(g <= ACI_GAMMA, "γ = {g}");
+        assert!(g.iter().all(|&g| g <= ACI_GAMMA), "γ = {g:?}");
     }
 
     #[test]
@@ -1373,6 +1453,6 @@ mod tests {
         let (center, actual, mut folds) = two_runs(50, [1.0, 3.0]);
         folds.fold = vec![0, 0];
         let g = choose_gamma(&actual, &center, None, &actual, &folds, &[1.0]).unwrap();
-        assert_eq!(g, ACI_GAMMA);
+        assert_eq!(g, [ACI_GAMMA; 2]);
     }
 }

@@ -94,9 +94,12 @@ fn csv_and_parquet_agree() {
 
 /// Writes the fixture runs as CSV, lets `edit` change the text lines (line 0 is the header,
 /// line `r` is data row `r`), and reads the result.
-fn read_edited(edit: impl FnOnce(&mut Vec<String>)) -> (PathBuf, Result<Vec<Run>, DatasetError>) {
-    let dir = tempfile::tempdir().unwrap().keep();
-    let p = dir.join("bad.csv");
+/// The temporary directory comes back too: the file lives as long as it does.
+fn read_edited(
+    edit: impl FnOnce(&mut Vec<String>),
+) -> (tempfile::TempDir, PathBuf, Result<Vec<Run>, DatasetError>) {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("bad.csv");
     write_runs(&p, &runs()).unwrap();
     let mut lines: Vec<String> = std::fs::read_to_string(&p)
         .unwrap()
@@ -106,7 +109,7 @@ fn read_edited(edit: impl FnOnce(&mut Vec<String>)) -> (PathBuf, Result<Vec<Run>
     edit(&mut lines);
     std::fs::write(&p, lines.join("\n") + "\n").unwrap();
     let r = read_runs(&p, &opts());
-    (p, r)
+    (dir, p, r)
 }
 
 fn col_index(lines: &[String], name: &str) -> usize {
@@ -190,7 +193,7 @@ fn empty_file() {
 
 #[test]
 fn missing_column() {
-    let (p, r) = read_edited(|l| {
+    let (_dir, p, r) = read_edited(|l| {
         let k = col_index(l, "v_mps");
         for line in l.iter_mut() {
             let mut c: Vec<&str> = line.split(',').collect();
@@ -214,7 +217,7 @@ fn missing_column() {
 
 #[test]
 fn derivable_columns_without_route_name_the_route() {
-    let (_, r) = read_edited(|l| {
+    let (_dir, _, r) = read_edited(|l| {
         let k = col_index(l, "v_limit_mps");
         for line in l.iter_mut() {
             let mut c: Vec<&str> = line.split(',').collect();
@@ -235,7 +238,7 @@ fn derivable_columns_without_route_name_the_route() {
 
 #[test]
 fn wrong_type_cell_in_csv() {
-    let (p, r) = read_edited(|l| set_cell(l, 250, "v_mps", "fast"));
+    let (_dir, p, r) = read_edited(|l| set_cell(l, 250, "v_mps", "fast"));
     let e = r.unwrap_err();
     assert!(
         matches!(
@@ -287,7 +290,7 @@ fn wrong_type_column_in_parquet() {
 #[test]
 fn nan_and_infinity() {
     for bad in ["NaN", "inf", "-inf"] {
-        let (p, r) = read_edited(|l| set_cell(l, 900, "a_mps2", bad));
+        let (_dir, p, r) = read_edited(|l| set_cell(l, 900, "a_mps2", bad));
         let (msg, src) = invalid(r);
         assert!(
             matches!(
@@ -307,7 +310,7 @@ fn nan_and_infinity() {
 
 #[test]
 fn negative_speed() {
-    let (p, r) = read_edited(|l| {
+    let (_dir, p, r) = read_edited(|l| {
         set_cell(l, 20, "v_mps", "-0.5");
         let v_ref: f64 = get_cell(l, 20, "v_ref_mps").parse().unwrap();
         set_cell(l, 20, "err_mps", &(-0.5 - v_ref).to_string());
@@ -329,7 +332,7 @@ fn negative_speed() {
 
 #[test]
 fn time_not_increasing() {
-    let (p, r) = read_edited(|l| set_cell(l, 1400, "t_s", "1.0"));
+    let (_dir, p, r) = read_edited(|l| set_cell(l, 1400, "t_s", "1.0"));
     let (msg, src) = invalid(r);
     assert!(
         matches!(src, TraceError::TimeNotIncreasing { row: 1400, .. }),
@@ -341,7 +344,7 @@ fn time_not_increasing() {
 #[test]
 fn uneven_step() {
     // 0.1 s steps; a sample 0.03 s late is beyond the 2 % tolerance.
-    let (p, r) = read_edited(|l| {
+    let (_dir, p, r) = read_edited(|l| {
         let t: f64 = get_cell(l, 300, "t_s").parse().unwrap();
         set_cell(l, 300, "t_s", &(t + 0.03).to_string());
     });
@@ -355,7 +358,7 @@ fn uneven_step() {
 
 #[test]
 fn duplicate_sample() {
-    let (p, r) = read_edited(|l| {
+    let (_dir, p, r) = read_edited(|l| {
         let row = l[500].clone();
         l.insert(501, row);
     });
@@ -370,7 +373,7 @@ fn duplicate_sample() {
 #[test]
 fn run_too_short() {
     // Keep only 100 rows (10 s) of the first run.
-    let (p, r) = read_edited(|l| {
+    let (_dir, p, r) = read_edited(|l| {
         l.truncate(101);
     });
     let (msg, src) = invalid(r);
@@ -386,7 +389,7 @@ fn run_too_short() {
 
 #[test]
 fn error_column_inconsistent() {
-    let (p, r) = read_edited(|l| set_cell(l, 42, "err_mps", "0.75"));
+    let (_dir, p, r) = read_edited(|l| set_cell(l, 42, "err_mps", "0.75"));
     let (msg, src) = invalid(r);
     assert!(
         matches!(src, TraceError::ErrorInconsistent { row: 42, .. }),
@@ -397,7 +400,7 @@ fn error_column_inconsistent() {
 
 #[test]
 fn bad_phase_code_and_light_mismatch() {
-    let (p, r) = read_edited(|l| set_cell(l, 10, "tl_phase", "7"));
+    let (_dir, p, r) = read_edited(|l| set_cell(l, 10, "tl_phase", "7"));
     let (msg, src) = invalid(r);
     assert!(
         matches!(
@@ -411,7 +414,7 @@ fn bad_phase_code_and_light_mismatch() {
         "{src:?}"
     );
     assert_names(&msg, &p, "p01-r1", 10, "tl_phase");
-    let (p, r) = read_edited(|l| set_cell(l, 11, "d_tl_m", ""));
+    let (_dir, p, r) = read_edited(|l| set_cell(l, 11, "d_tl_m", ""));
     let (msg, src) = invalid(r);
     assert!(
         matches!(src, TraceError::LightMismatch { row: 11, .. }),
@@ -422,7 +425,7 @@ fn bad_phase_code_and_light_mismatch() {
 
 #[test]
 fn missing_cell_and_split_run() {
-    let (p, r) = read_edited(|l| set_cell(l, 77, "v_ref_mps", ""));
+    let (_dir, p, r) = read_edited(|l| set_cell(l, 77, "v_ref_mps", ""));
     let e = r.unwrap_err();
     assert!(
         matches!(
@@ -437,7 +440,7 @@ fn missing_cell_and_split_run() {
     );
     assert_names(&e.to_string(), &p, "p01-r1", 77, "v_ref_mps");
     // Move a row of the first run to the end of the file.
-    let (_, r) = read_edited(|l| {
+    let (_dir, _, r) = read_edited(|l| {
         let row = l.remove(5);
         l.push(row);
     });
@@ -621,7 +624,7 @@ fn failed_write_leaves_old_file_and_no_temporary() {
 
 #[test]
 fn duplicated_column_is_refused_in_csv() {
-    let (p, r) = read_edited(|l| {
+    let (_dir, p, r) = read_edited(|l| {
         l[0].push_str(",v_mps");
         for line in l.iter_mut().skip(1) {
             line.push_str(",99");
@@ -637,8 +640,8 @@ fn duplicated_column_is_refused_in_csv() {
 
 #[test]
 fn quoted_header_names_and_a_bom_read_as_plain_names() {
-    let (_, plain) = read_edited(|_| {});
-    let (_, quoted) = read_edited(|l| {
+    let (_dir, _, plain) = read_edited(|_| {});
+    let (_dir2, _, quoted) = read_edited(|l| {
         let names: Vec<String> = l[0].split(',').map(|n| format!("\"{n}\"")).collect();
         l[0] = format!("\u{feff}{}", names.join(","));
     });

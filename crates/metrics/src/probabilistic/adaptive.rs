@@ -118,7 +118,7 @@ pub struct OnlineIntervals {
 
 /// The radius of working level `a` among one step's `sorted` calibration scores, and whether it
 /// saturated.
-fn radius(sorted: &[f64], a: f64) -> (f64, bool) {
+pub(super) fn radius(sorted: &[f64], a: f64) -> (f64, bool) {
     if a >= 1.0 {
         return (0.0, false);
     }
@@ -144,6 +144,53 @@ pub fn adaptive_intervals(
     calibration: &[f64],
     f: &OnlineForecasts<'_>,
 ) -> Result<OnlineIntervals, MetricsError> {
+    let horizon = f.lead_s.len();
+    let n = check_online(calibration, f)?;
+    let sorted = sorted_columns(calibration, horizon);
+    let (target, gamma) = (cfg.alpha(), cfg.gamma());
+    let scale = |i: usize| f.scale.map_or(1.0, |s| s[i]);
+    let mut lo = vec![0.0; f.center.len()];
+    let mut hi = vec![0.0; f.center.len()];
+    let mut saturated = vec![0usize; horizon];
+    let mut alpha_sum = vec![0.0f64; horizon];
+    let mut start = 0;
+    for &len in f.runs {
+        for (k, column) in sorted.iter().enumerate() {
+            let mut a = target;
+            // The next window of this run whose step-k outcome has not been fed back yet.
+            let mut next = start;
+            for w in start..start + len {
+                while next < w && f.origin_s[next] + f.lead_s[k] <= f.origin_s[w] {
+                    let i = next * horizon + k;
+                    let miss = f.actual[i] < lo[i] || f.actual[i] > hi[i];
+                    a += gamma * (target - f64::from(u8::from(miss)));
+                    next += 1;
+                }
+                let (r, sat) = radius(column, a);
+                let i = w * horizon + k;
+                let half = r * scale(i);
+                lo[i] = f.center[i] - half;
+                hi[i] = f.center[i] + half;
+                saturated[k] += usize::from(sat);
+                alpha_sum[k] += a;
+            }
+        }
+        start += len;
+    }
+    let share = |c: usize| c as f64 / n as f64;
+    Ok(OnlineIntervals {
+        intervals: Intervals::new(lo, hi, horizon)?,
+        saturated: saturated.into_iter().map(share).collect(),
+        mean_alpha: alpha_sum.into_iter().map(|s| s / n as f64).collect(),
+    })
+}
+
+/// Checks `f` and its `calibration` scores as [`adaptive_intervals`] documents; returns the
+/// number of windows.
+pub(super) fn check_online(
+    calibration: &[f64],
+    f: &OnlineForecasts<'_>,
+) -> Result<usize, MetricsError> {
     let horizon = f.lead_s.len();
     if calibration.is_empty() {
         return Err(MetricsError::empty("calibration scores"));
@@ -184,8 +231,12 @@ pub fn adaptive_intervals(
         }
         start += len;
     }
+    Ok(n)
+}
 
-    let sorted: Vec<Vec<f64>> = (0..horizon)
+/// Each step's calibration scores, sorted ascending.
+pub(super) fn sorted_columns(calibration: &[f64], horizon: usize) -> Vec<Vec<f64>> {
+    (0..horizon)
         .map(|k| {
             let mut c: Vec<f64> = calibration
                 .iter()
@@ -196,41 +247,5 @@ pub fn adaptive_intervals(
             c.sort_by(f64::total_cmp);
             c
         })
-        .collect();
-    let (target, gamma) = (cfg.alpha(), cfg.gamma());
-    let scale = |i: usize| f.scale.map_or(1.0, |s| s[i]);
-    let mut lo = vec![0.0; f.center.len()];
-    let mut hi = vec![0.0; f.center.len()];
-    let mut saturated = vec![0usize; horizon];
-    let mut alpha_sum = vec![0.0f64; horizon];
-    let mut start = 0;
-    for &len in f.runs {
-        for (k, column) in sorted.iter().enumerate() {
-            let mut a = target;
-            // The next window of this run whose step-k outcome has not been fed back yet.
-            let mut next = start;
-            for w in start..start + len {
-                while next < w && f.origin_s[next] + f.lead_s[k] <= f.origin_s[w] {
-                    let i = next * horizon + k;
-                    let miss = f.actual[i] < lo[i] || f.actual[i] > hi[i];
-                    a += gamma * (target - f64::from(u8::from(miss)));
-                    next += 1;
-                }
-                let (r, sat) = radius(column, a);
-                let i = w * horizon + k;
-                let half = r * scale(i);
-                lo[i] = f.center[i] - half;
-                hi[i] = f.center[i] + half;
-                saturated[k] += usize::from(sat);
-                alpha_sum[k] += a;
-            }
-        }
-        start += len;
-    }
-    let share = |c: usize| c as f64 / n as f64;
-    Ok(OnlineIntervals {
-        intervals: Intervals::new(lo, hi, horizon)?,
-        saturated: saturated.into_iter().map(share).collect(),
-        mean_alpha: alpha_sum.into_iter().map(|s| s / n as f64).collect(),
-    })
+        .collect()
 }

@@ -10,7 +10,8 @@
 //!   nonconformity scores, per step ([`ConformalMode::Marginal`]) or jointly over all steps with
 //!   the Bonferroni correction of CF-RNN ([`ConformalMode::Joint`]), and the intervals they give;
 //! - adaptive conformal inference ([`adaptive`]): intervals that recalibrate online on the run
-//!   they forecast, as outcomes become known (Gibbs and Candès 2021);
+//!   they forecast, as outcomes become known (Gibbs and Candès 2021), and its version that
+//!   weighs several step sizes online ([`dtaci`], Gibbs and Candès 2024);
 //! - the error function and the standard normal distribution ([`normal`]), after W. J. Cody.
 //!
 //! Formulas and the procedure are in `docs/metrics.md`, section "Probabilistic forecasts".
@@ -34,6 +35,7 @@
 
 pub mod adaptive;
 pub mod conformal;
+pub mod dtaci;
 pub mod normal;
 pub mod scores;
 
@@ -44,6 +46,7 @@ pub use conformal::{
     ConformalMode, ConformalRadii, Intervals, abs_scores, conformal_quantile, conformal_rank,
     scaled_scores,
 };
+pub use dtaci::{DtAciConfig, DtAciConfigRaw, DtAciIntervals, dtaci_intervals};
 pub use normal::{erf, erfc, normal_cdf, normal_pdf};
 pub use scores::{
     IntervalScores, MeanScore, PerStep, QuantileLevels, crps_gaussian, crps_gaussian_per_step,

@@ -2,6 +2,7 @@
 //! (one link and one set of generic instantiations instead of one per file).
 
 mod adaptive;
+mod dtaci;
 mod figures;
 mod probabilistic;
 mod properties;
