@@ -381,6 +381,25 @@ struct Timing<'a> {
     runs: &'a [usize],
 }
 
+impl<'a> Timing<'a> {
+    /// The online-interval inputs of forecasts `center` (scaled by `scale`) of `actual`.
+    fn forecasts(
+        self,
+        center: &'a [f64],
+        scale: Option<&'a [f64]>,
+        actual: &'a [f64],
+    ) -> metrics::probabilistic::OnlineForecasts<'a> {
+        metrics::probabilistic::OnlineForecasts {
+            center,
+            scale,
+            actual,
+            origin_s: self.origin_s,
+            lead_s: self.lead_s,
+            runs: self.runs,
+        }
+    }
+}
+
 /// The calibration runs' windows for choosing `γ`: origin times, windows per run and each
 /// run's fold (by participant, alternating in sorted order).
 #[derive(Debug, Clone)]
@@ -511,14 +530,7 @@ fn online_intervals(
         gamma,
     }
     .check()?;
-    let f = metrics::probabilistic::OnlineForecasts {
-        center,
-        scale,
-        actual,
-        origin_s: timing.origin_s,
-        lead_s: timing.lead_s,
-        runs: timing.runs,
-    };
+    let f = timing.forecasts(center, scale, actual);
     Ok(metrics::probabilistic::adaptive_intervals(
         &cfg, scores, &f,
     )?)
@@ -558,14 +570,7 @@ fn dtaci_rows(
     actual: &[f64],
     timing: Timing<'_>,
 ) -> Result<Vec<OnlineRow>> {
-    let f = metrics::probabilistic::OnlineForecasts {
-        center,
-        scale,
-        actual,
-        origin_s: timing.origin_s,
-        lead_s: timing.lead_s,
-        runs: timing.runs,
-    };
+    let f = timing.forecasts(center, scale, actual);
     let mut rows = Vec::new();
     for level in LEVELS {
         let cfg = metrics::DtAciConfigRaw::with_alpha(1.0 - level).check()?;
@@ -1421,11 +1426,12 @@ mod tests {
     use super::*;
 
     /// Two runs of `n` one-step windows, one per driver (fold 0 then fold 1), centre 0, whose
-    /// absolute errors cycle through `(i % 10 + 0.5) / 10` times the run's scale.
+    /// absolute errors are the golden-ratio sequence `frac(0.5 + i·0.618…)` (evenly spread over
+    /// [0, 1) in any stretch, all distinct) times the run's scale.
     fn two_runs(n: usize, scales: [f64; 2]) -> (Vec<f64>, Vec<f64>, CalFolds) {
         let mut actual = Vec::new();
         for s in scales {
-            actual.extend((0..n).map(|i| s * ((i % 10) as f64 + 0.5) / 10.0));
+            actual.extend((0..n).map(|i| s * (0.5 + i as f64 * 0.618_033_988_749_895).fract()));
         }
         let folds = CalFolds {
             origin_s: (0..2 * n).map(|i| (i % n) as f64).collect(),
@@ -1437,9 +1443,10 @@ mod tests {
 
     #[test]
     fn a_drift_between_drivers_asks_for_a_larger_step() {
-        // Errors three times larger in one fold: split intervals from the other fold cover far
-        // too little or too much, and only a fast-moving level corrects it within 400 windows.
-        let (center, actual, folds) = two_runs(400, [1.0, 3.0]);
+        // Errors 1.5 times larger in one fold: split intervals from the other fold cover far
+        // too little or too much, and only a fast-moving level corrects it within 400 windows,
+        // at either level.
+        let (center, actual, folds) = two_runs(400, [1.0, 1.5]);
         let g = choose_gamma(&actual, &center, None, &actual, &folds, &[1.0]).unwrap();
         assert!(g.iter().all(|&g| g >= 0.01), "γ = {g:?}");
         // The same errors in both folds: every γ covers alike, and ties go to the smallest.

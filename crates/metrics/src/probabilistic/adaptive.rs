@@ -148,7 +148,6 @@ pub fn adaptive_intervals(
     let n = check_online(calibration, f)?;
     let sorted = sorted_columns(calibration, horizon);
     let (target, gamma) = (cfg.alpha(), cfg.gamma());
-    let scale = |i: usize| f.scale.map_or(1.0, |s| s[i]);
     let mut lo = vec![0.0; f.center.len()];
     let mut hi = vec![0.0; f.center.len()];
     let mut saturated = vec![0usize; horizon];
@@ -166,11 +165,7 @@ pub fn adaptive_intervals(
                     a += gamma * (target - f64::from(u8::from(miss)));
                     next += 1;
                 }
-                let (r, sat) = radius(column, a);
-                let i = w * horizon + k;
-                let half = r * scale(i);
-                lo[i] = f.center[i] - half;
-                hi[i] = f.center[i] + half;
+                let sat = issue(column, a, f, w * horizon + k, (&mut lo, &mut hi));
                 saturated[k] += usize::from(sat);
                 alpha_sum[k] += a;
             }
@@ -183,6 +178,22 @@ pub fn adaptive_intervals(
         saturated: saturated.into_iter().map(share).collect(),
         mean_alpha: alpha_sum.into_iter().map(|s| s / n as f64).collect(),
     })
+}
+
+/// Writes element `i`'s interval at working level `a` among one step's `sorted` calibration
+/// scores into `lo`, `hi`; returns whether it saturated.
+pub(super) fn issue(
+    sorted: &[f64],
+    a: f64,
+    f: &OnlineForecasts<'_>,
+    i: usize,
+    (lo, hi): (&mut [f64], &mut [f64]),
+) -> bool {
+    let (r, sat) = radius(sorted, a);
+    let half = r * f.scale.map_or(1.0, |s| s[i]);
+    lo[i] = f.center[i] - half;
+    hi[i] = f.center[i] + half;
+    sat
 }
 
 /// Checks `f` and its `calibration` scores as [`adaptive_intervals`] documents; returns the

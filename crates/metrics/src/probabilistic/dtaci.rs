@@ -19,7 +19,9 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::adaptive::{OnlineForecasts, OnlineIntervals, check_online, radius, sorted_columns};
+use super::adaptive::{
+    OnlineForecasts, OnlineIntervals, check_online, issue, radius, sorted_columns,
+};
 use super::conformal::{Intervals, check_alpha};
 use crate::MetricsError;
 
@@ -199,11 +201,7 @@ pub fn dtaci_intervals(
                 let a: f64 = weight.iter().zip(&level).map(|(p, l)| p * l).sum();
                 let g: f64 = weight.iter().zip(gammas).map(|(p, g)| p * g).sum();
                 issued[(w - start) * experts..(w - start + 1) * experts].copy_from_slice(&level);
-                let (r, sat) = radius(column, a);
-                let i = w * horizon + k;
-                let half = r * scale(i);
-                lo[i] = f.center[i] - half;
-                hi[i] = f.center[i] + half;
+                let sat = issue(column, a, f, w * horizon + k, (&mut lo, &mut hi));
                 saturated[k] += usize::from(sat);
                 alpha_sum[k] += a;
                 gamma_sum[k] += g;

@@ -424,6 +424,15 @@ fn the_uncertainty_stage_scores_online_intervals_and_the_adaptation_ceiling() {
         for ch in [&m.v, &m.err] {
             let levels: Vec<f64> = ch.online.iter().map(|r| r.level).collect();
             assert_eq!(levels, pipeline::uncertainty::LEVELS);
+            let dt_levels: Vec<f64> = ch.dtaci.iter().map(|r| r.level).collect();
+            assert_eq!(dt_levels, pipeline::uncertainty::LEVELS);
+            for r in &ch.dtaci {
+                // A weighted mean of the grid's step sizes.
+                let g = metrics::DtAciConfigRaw::DEFAULT_GAMMAS;
+                assert!(r.gamma >= g[0] && r.gamma <= g[g.len() - 1], "{r:?}");
+                assert!(r.coverage.iter().all(|c| (0.0..=1.0).contains(c)), "{r:?}");
+                assert_eq!((r.width.len(), r.saturated.len()), (5, 5));
+            }
             for r in &ch.online {
                 // One calibration participant: no two folds to choose γ on, the default.
                 assert_eq!(r.gamma, pipeline::uncertainty::ACI_GAMMA);
@@ -436,15 +445,15 @@ fn the_uncertainty_stage_scores_online_intervals_and_the_adaptation_ceiling() {
             }
         }
     }
-    // Per channel: split-conformal and online at 50 % and 90 %; then CRPS per channel.
-    assert_eq!(u.targets.len(), 2 * 4 + 2);
-    assert_eq!(
+    // Per channel: split-conformal, ACI and DtACI at 50 % and 90 %; then CRPS per channel.
+    assert_eq!(u.targets.len(), 2 * 6 + 2);
+    let online = |what: &str| {
         u.targets
             .iter()
-            .filter(|t| t.name.contains("online"))
-            .count(),
-        4
-    );
+            .filter(|t| t.name.contains("online") && t.name.contains(what))
+            .count()
+    };
+    assert_eq!((online("ACI,"), online("DtACI")), (4, 4));
     let a = o.results.adaptation.as_ref().expect("adaptation results");
     assert!(!a.participants.is_empty());
     let mean: f64 = a
