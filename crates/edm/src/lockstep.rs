@@ -49,74 +49,17 @@ pub(crate) struct FitRun<'a> {
     pub(crate) run: &'a Run,
 }
 
-/// Lanes per block of the kernel: one AVX-512 vector of `f64`. Every per-lane loop of a time
-/// step runs over one block at a time with a fixed trip count, so the compiler keeps a block's
-/// values in registers from the first evaluation of the law to the bookkeeping, and a chunk of
-/// `n` genomes costs `⌈n/W⌉` blocks (no scalar remainder loop).
-const W: usize = 8;
-/// Blocks in a chunk of [`LANES`].
-const NB: usize = LANES / W;
-
-/// A value per lane of a block.
-type F = [f64; W];
-/// A flag per lane of a block.
-type B = [bool; W];
-
-/// The free law's constants for the lanes of a block (padding lanes hold a copy of the last
-/// genome).
+/// The free law's constants for every lane (padding lanes hold a copy of lane 0).
 #[derive(Clone, Copy)]
-struct LawBlock {
-    a: F,
-    b: F,
-    theta0: F,
-    delta: F,
-    launch: F,
+struct LawLanes {
+    a: [f64; LANES],
+    b: [f64; LANES],
+    theta0: [f64; LANES],
+    delta: [f64; LANES],
+    launch: [f64; LANES],
     /// `1/b` and the rest point's margin before the stop line, for the stop law.
-    inv_b: F,
-    margin: F,
-}
-
-/// The state of the lanes of a block between time steps.
-#[derive(Clone, Copy)]
-struct LaneBlock {
-    x: F,
-    v: F,
-    departing: B,
-    /// Lanes braking for a stop line, and the line (`+∞` for the others).
-    stopping: B,
-    line: F,
-    /// Kernel steps certified ahead, and held steps (at rest at a stop, see
-    /// `Engine::hold_steps`).
-    free: [usize; W],
-    hold: [usize; W],
-    /// Lanes past their last sample (padding lanes from the start).
-    done: B,
-    /// Sum of squared errors so far.
-    sum: F,
-    /// The advisory segment each lane looked up last, and a copy of it (see
-    /// [`reference_block`]).
-    seg: Cursor,
-}
-
-/// Each lane's advisory segment: its index and a copy of its `[start, end, speed, slope]`,
-/// so that a lookup that stays in it reads no table.
-#[derive(Clone, Copy)]
-struct Cursor {
-    j: [usize; W],
-    lo: F,
-    hi: F,
-    v: F,
-    m: F,
-}
-
-/// The lanes of a flag, as the bits of a mask.
-#[inline(always)]
-fn bits(m: &B) -> u64 {
-    let mut r = 0u64;
-    for (j, &b) in m.iter().enumerate() {
-        r |= u64::from(b) << j;
-    }
-    r
+    inv_b: [f64; LANES],
+    margin: [f64; LANES],
 }
 
 /// The ratio whose power the free law of [`crate::law::EdmLaw`] takes at `(v, v_r)`, as its
@@ -213,7 +156,7 @@ pub(crate) fn rmse_many(fit: &FitRun<'_>, params: &[EdmParams], out: &mut [f64])
 
 /// [`rmse_many`] for at most [`LANES`] parameter sets: compiled for AVX-512 and AVX2 as well as
 /// the baseline and picked at run time (the `multiversion` crate), so that the kernel
-/// ([`heun_block`], inlined) and the per-lane bookkeeping around it vectorise alike.
+/// ([`free_step`], inlined) and the per-lane bookkeeping around it vectorise alike.
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512dq+avx512vl", "x86_64+avx2+fma",))]
 fn rmse_chunk<'a>(fit: &FitRun<'a>, params: &[EdmParams], out: &mut [f64]) {
     let n = params.len();
@@ -221,7 +164,6 @@ fn rmse_chunk<'a>(fit: &FitRun<'a>, params: &[EdmParams], out: &mut [f64]) {
     if n == 0 {
         return;
     }
-    let nb = n.div_ceil(W);
     let c = fit.run.channels();
     let rec = &c.v_mps[..];
     let len = rec.len();
@@ -235,128 +177,127 @@ fn rmse_chunk<'a>(fit: &FitRun<'a>, params: &[EdmParams], out: &mut [f64]) {
 
     let reference = AdvisoryRef::with_slopes(fit.advisory, fit.slopes);
     let table = Table::new(fit.advisory, fit.slopes);
+    let mut seg = [0usize; LANES];
     let mut engines = Vec::with_capacity(n);
-    let mut st = [LaneBlock {
-        x: [start.state.x_m; W],
-        v: [0.0; W],
-        departing: [false; W],
-        stopping: [false; W],
-        line: [f64::INFINITY; W],
-        free: [0; W],
-        hold: [0; W],
-        done: [true; W],
-        sum: [0.0; W],
-        seg: Cursor {
-            j: [0; W],
-            lo: [f64::NAN; W],
-            hi: [f64::NAN; W],
-            v: [0.0; W],
-            m: [0.0; W],
-        },
-    }; NB];
+    let mut io = FreeIo {
+        active: [false; LANES],
+        x: [0.0; LANES],
+        v: [0.0; LANES],
+        departing: [false; LANES],
+        stopping: [false; LANES],
+        line: [f64::INFINITY; LANES],
+        x1: [0.0; LANES],
+        v1: [0.0; LANES],
+        departing1: [false; LANES],
+        ok: [false; LANES],
+    };
     for (i, p) in params.iter().enumerate() {
         let (eng, v0) = Engine::new(fit.route, EdmLaw::fast(p), reference.clone(), None, &start);
         engines.push(eng);
-        let (b, j) = (i / W, i % W);
-        (st[b].v[j], st[b].done[j]) = (v0, false);
+        (io.x[i], io.v[i]) = (start.state.x_m, v0);
     }
-    // Padding lanes drive like the last genome but are done from the start.
-    for i in n..nb * W {
-        st[i / W].v[i % W] = st[(n - 1) / W].v[(n - 1) % W];
-    }
-    let lane = |b: usize, j: usize| &params[(b * W + j).min(n - 1)];
-    let law: [LawBlock; NB] = std::array::from_fn(|b| LawBlock {
-        a: std::array::from_fn(|j| lane(b, j).a()),
-        b: std::array::from_fn(|j| lane(b, j).b()),
-        theta0: std::array::from_fn(|j| lane(b, j).theta0()),
-        delta: std::array::from_fn(|j| lane(b, j).delta()),
-        launch: std::array::from_fn(|j| lane(b, j).launch_mps()),
-        inv_b: std::array::from_fn(|j| 1.0 / lane(b, j).b()),
-        margin: std::array::from_fn(|j| lane(b, j).stop_margin_m()),
-    });
-    // An advisory over time is the same for every lane: looked up once a step.
-    let mut time_cursor = [0usize; 2];
-    let mut step = StepOut {
-        x1: [[0.0; W]; NB],
-        v1: [[0.0; W]; NB],
-        departing1: [[false; W]; NB],
-        ok: [[false; W]; NB],
+    let lane = |i: usize| &params[i.min(n - 1)];
+    let law = LawLanes {
+        a: std::array::from_fn(|i| lane(i).a()),
+        b: std::array::from_fn(|i| lane(i).b()),
+        theta0: std::array::from_fn(|i| lane(i).theta0()),
+        delta: std::array::from_fn(|i| lane(i).delta()),
+        launch: std::array::from_fn(|i| lane(i).launch_mps()),
+        inv_b: std::array::from_fn(|i| 1.0 / lane(i).b()),
+        margin: std::array::from_fn(|i| lane(i).stop_margin_m()),
     };
 
-    // The lanes that need their engine (a certification, an engine step, the end of a
-    // certified stretch) are picked out as bits and visited one by one; everything else of a
-    // time step is one pass over the blocks.
-    let mut need: u64 = if n == 64 { u64::MAX } else { (1u64 << n) - 1 };
+    let mut sum = [0.0f64; LANES];
+    let mut free = [0usize; LANES];
+    // Held steps certified ahead (at rest at a stop, see `Engine::hold_steps`).
+    let mut hold = [0usize; LANES];
+    let mut done = [false; LANES];
+    // The per-lane bookkeeping of a time step is mask arithmetic over all lanes; the lanes
+    // that need their engine (a certification, an engine step, the end of a certified
+    // stretch) are picked out as bits and visited one by one.
     for k in 0..len {
         let t = t0 + k as f64 * dt;
         let last = k + 1 == len;
         #[cfg(test)]
         let clock = std::time::Instant::now();
+        let mut need = 0u64;
+        for i in 0..n {
+            need |= u64::from(!done[i] & (free[i] == 0) & (hold[i] == 0)) << i;
+        }
         for i in Bits(need) {
-            let (b, j) = (i / W, i % W);
-            let s = &mut st[b];
-            let eng = &mut engines[i];
-            s.free[j] = eng.free_steps(t, s.x[j], s.v[j], dt, MAX_FREE_STEPS);
-            (s.stopping[j], s.line[j]) = (false, f64::INFINITY);
-            if s.free[j] == 0 && s.v[j] > 0.0 {
-                let (m, line) = eng.stop_steps(t, s.x[j], s.v[j], dt, MAX_FREE_STEPS);
+            free[i] = engines[i].free_steps(t, io.x[i], io.v[i], dt, MAX_FREE_STEPS);
+            (io.stopping[i], io.line[i]) = (false, f64::INFINITY);
+            if free[i] == 0 && io.v[i] > 0.0 {
+                let (m, line) = engines[i].stop_steps(t, io.x[i], io.v[i], dt, MAX_FREE_STEPS);
                 if m > 0 {
-                    (s.free[j], s.stopping[j], s.line[j]) = (m, true, line);
+                    (free[i], io.stopping[i], io.line[i]) = (m, true, line);
                 }
             }
-            if s.free[j] > 0 {
-                s.departing[j] = eng.departing();
-                eng.clear_rest();
-            } else if s.v[j] <= 0.0 {
-                s.hold[j] = eng.hold_steps(t, s.x[j], dt, MAX_FREE_STEPS);
+            if free[i] > 0 {
+                io.departing[i] = engines[i].departing();
+                engines[i].clear_rest();
+            } else if io.v[i] <= 0.0 {
+                hold[i] = engines[i].hold_steps(t, io.x[i], dt, MAX_FREE_STEPS);
             }
+        }
+        let mut any_free = false;
+        for i in 0..n {
+            io.active[i] = !done[i] & (free[i] > 0);
+            any_free |= io.active[i];
         }
         #[cfg(test)]
         let clock = profile::lap(clock, |c| &mut c.certify_ns);
-        let by_time = (!table.by_x).then(|| {
-            (
-                table.at(t, &mut time_cursor[0]),
-                table.at(t + dt, &mut time_cursor[1]),
-            )
-        });
+        if any_free {
+            free_step(&law, &table, &mut seg, &mut io, t, dt, n);
+        }
         // Kernel steps taken, handed back (the step would come to rest: the engine takes it
         // from the state before), held; the engine's lanes.
         let rec_k = rec[k];
         let sampled = k > 0;
-        let (mut tell_bits, mut eng_bits) = (0u64, 0u64);
-        need = 0;
+        let mut engine = 0u64;
+        let (mut tell, mut eng) = ([false; LANES], [false; LANES]);
         #[cfg(test)]
         let mut counts = [0u64; 4];
-        let mut active = [[false; W]; NB];
-        let mut any_active = 0u64;
-        for (a, s) in active[..nb].iter_mut().zip(&st) {
-            for j in 0..W {
-                a[j] = !s.done[j] & (s.free[j] > 0);
-            }
-            any_active |= bits(a);
-        }
-        if any_active != 0 {
-            heun_blocks(&law, &table, &mut st, &active, nb, dt, by_time, &mut step);
-        } else {
-            step.ok = [[false; W]; NB];
-        }
-        for (b, s) in st[..nb].iter_mut().enumerate() {
-            let (active, x1, v1) = (&active[b], &step.x1[b], &step.v1[b]);
-            let (departing1, ok) = (&step.departing1[b], &step.ok[b]);
-            let m = settle(s, active, (x1, v1, departing1, ok), last, sampled, rec_k);
+        for i in 0..n {
+            let active = io.active[i];
+            let took = active & (last | io.ok[i]);
+            let back = active & !took;
+            let held = !done[i] & !active & (hold[i] > 0);
+            let e = io.v[i] - rec_k;
+            sum[i] += if (took | held) & sampled { e * e } else { 0.0 };
+            let moves = took & !last;
+            io.x[i] = if moves { io.x1[i] } else { io.x[i] };
+            io.v[i] = if moves {
+                io.v1[i]
+            } else if held {
+                0.0
+            } else {
+                io.v[i]
+            };
+            io.departing[i] = if moves {
+                io.departing1[i]
+            } else {
+                io.departing[i]
+            };
+            free[i] = if back {
+                0
+            } else {
+                free[i] - usize::from(moves)
+            };
+            hold[i] -= usize::from(held);
+            // A lane whose certified stretch ends (or is handed back) tells its engine the
+            // departing flag; one not taken by the kernel nor held takes an engine step.
+            tell[i] = (moves & (free[i] == 0)) | back;
+            eng[i] = !done[i] & !took & !held;
+            done[i] |= (took | held) & last;
+            engine |= u64::from(tell[i] | eng[i]) << i;
             #[cfg(test)]
             {
-                let c = |f: &B| u64::from(bits(f).count_ones());
-                let stop: B = std::array::from_fn(|j| m.took[j] & s.stopping[j]);
-                counts[0] += c(&m.took);
-                counts[1] += c(&stop);
-                counts[2] += c(&m.held);
-                counts[3] += c(&m.back);
+                counts[0] += u64::from(took);
+                counts[1] += u64::from(took & io.stopping[i]);
+                counts[2] += u64::from(held);
+                counts[3] += u64::from(back);
             }
-            let (tell, eng, needs) = (m.tell, m.eng, m.needs);
-            tell_bits |= bits(&tell) << (b * W);
-            eng_bits |= bits(&eng) << (b * W);
-            need |= bits(&needs) << (b * W);
         }
         #[cfg(test)]
         profile::add(|c| {
@@ -367,109 +308,29 @@ fn rmse_chunk<'a>(fit: &FitRun<'a>, params: &[EdmParams], out: &mut [f64]) {
         });
         #[cfg(test)]
         let clock = profile::lap(clock, |c| &mut c.free_ns);
-        for i in Bits(tell_bits | eng_bits) {
-            let (b, j) = (i / W, i % W);
-            let s = &mut st[b];
-            if tell_bits >> i & 1 == 1 {
-                engines[i].set_departing(s.departing[j]);
+        for i in Bits(engine) {
+            if tell[i] {
+                engines[i].set_departing(io.departing[i]);
             }
-            if eng_bits >> i & 1 == 0 {
+            if !eng[i] {
                 continue;
             }
             #[cfg(test)]
-            profile::add(|c| c.engine[engines[i].engine_step_kind(t, s.v[j])] += 1);
-            let mut sink = SqErr { rec, sum: s.sum[j] };
-            match engines[i].step(k, t, s.x[j], s.v[j], dt, &mut sink) {
-                Some(next) => (s.x[j], s.v[j]) = next,
-                None => {
-                    s.done[j] = true;
-                    need &= !(1u64 << i);
-                }
+            profile::add(|c| c.engine[engines[i].engine_step_kind(t, io.v[i])] += 1);
+            let mut sink = SqErr { rec, sum: sum[i] };
+            match engines[i].step(k, t, io.x[i], io.v[i], dt, &mut sink) {
+                Some(next) => (io.x[i], io.v[i]) = next,
+                None => done[i] = true,
             }
-            s.sum[j] = sink.sum;
+            sum[i] = sink.sum;
         }
         #[cfg(test)]
         profile::lap(clock, |c| &mut c.engine_ns);
     }
     let samples = len.saturating_sub(1).max(1) as f64;
-    for (i, o) in out.iter_mut().enumerate() {
-        *o = (st[i / W].sum[i % W] / samples).sqrt();
+    for (o, s) in out.iter_mut().zip(&sum) {
+        *o = (s / samples).sqrt();
     }
-}
-
-/// What a time step's bookkeeping decided for the lanes of a block.
-struct Settled {
-    /// Lanes whose certified stretch ends (or is handed back): their engine is told the
-    /// departing flag.
-    tell: B,
-    /// Lanes that take an engine step.
-    eng: B,
-    /// Lanes that need a certification at the next step.
-    needs: B,
-    /// Kernel steps taken, held steps, kernel steps handed back (the profile's counts).
-    took: B,
-    held: B,
-    back: B,
-}
-
-/// The bookkeeping of a time step for a block, after its kernel step `(x1, v1, departing1,
-/// ok)`: kernel steps taken, handed back (the step would come to rest: the engine takes it
-/// from the state before) or held; the squared error of the sample at the step's start; the
-/// lanes for their engines. Mask arithmetic only, on a copy, so that it vectorises.
-#[inline(always)]
-fn settle(
-    s: &mut LaneBlock,
-    active: &B,
-    (x1, v1, departing1, ok): (&F, &F, &B, &B),
-    last: bool,
-    sampled: bool,
-    rec_k: f64,
-) -> Settled {
-    let (x, v, departing, free, hold, done, sum) =
-        (s.x, s.v, s.departing, s.free, s.hold, s.done, s.sum);
-    let (mut nx, mut nv, mut nd, mut nfree) = ([0.0; W], [0.0; W], [false; W], [0usize; W]);
-    let (mut nhold, mut ndone, mut nsum) = ([0usize; W], [false; W], [0.0; W]);
-    let mut m = Settled {
-        tell: [false; W],
-        eng: [false; W],
-        needs: [false; W],
-        took: [false; W],
-        held: [false; W],
-        back: [false; W],
-    };
-    for j in 0..W {
-        let took = active[j] & (last | ok[j]);
-        let back = active[j] & !took;
-        let held = !done[j] & !active[j] & (hold[j] > 0);
-        let e = v[j] - rec_k;
-        nsum[j] = sum[j] + if (took | held) & sampled { e * e } else { 0.0 };
-        let moves = took & !last;
-        nx[j] = if moves { x1[j] } else { x[j] };
-        nv[j] = if moves {
-            v1[j]
-        } else if held {
-            0.0
-        } else {
-            v[j]
-        };
-        nd[j] = if moves { departing1[j] } else { departing[j] };
-        nfree[j] = if back {
-            0
-        } else {
-            free[j] - usize::from(moves)
-        };
-        nhold[j] = hold[j] - usize::from(held);
-        // A lane whose certified stretch ends (or is handed back) tells its engine the
-        // departing flag; one not taken by the kernel nor held takes an engine step.
-        m.tell[j] = (moves & (nfree[j] == 0)) | back;
-        m.eng[j] = !done[j] & !took & !held;
-        ndone[j] = done[j] | ((took | held) & last);
-        m.needs[j] = !ndone[j] & (nfree[j] == 0) & (nhold[j] == 0);
-        (m.took[j], m.held[j], m.back[j]) = (took, held, back);
-    }
-    (s.x, s.v, s.departing, s.free) = (nx, nv, nd, nfree);
-    (s.hold, s.done, s.sum) = (nhold, ndone, nsum);
-    m
 }
 
 /// The indices of the set bits of a mask, lowest first.
@@ -576,67 +437,33 @@ impl Table {
         let segs = &self.segs[..self.count];
         (segs.partition_point(|g| g[1] <= s)).min(self.count - 1)
     }
-
-    /// The reference at `s` as [`reference_block`] computes it for a lane, from a cursor kept
-    /// between calls (for an advisory over time, where every lane reads the same `s`).
-    #[inline(always)]
-    fn at(&self, s: f64, cursor: &mut usize) -> f64 {
-        if s <= self.first.0 {
-            return self.first.1;
-        }
-        if s >= self.last.0 {
-            return self.last.1;
-        }
-        let mut j = (*cursor).min(self.count - 1);
-        for _ in 0..2 {
-            j = if s >= self.segs[j][1] {
-                (j + 1).min(self.count - 1)
-            } else {
-                j
-            };
-        }
-        if !(self.segs[j][0] <= s && s < self.segs[j][1]) {
-            j = self.segment(s);
-        }
-        *cursor = j;
-        let [lo, _, v, m] = self.segs[j];
-        v + m * (s - lo)
-    }
 }
 
-/// Segments in the window [`reference_block`] reads without bounds checks (a power of two).
+/// Segments in the window [`reference_lanes`] reads without bounds checks (a power of two).
 const PAGE: usize = 4096;
 
-/// The reference of every active lane of a block at `s` (position), as [`AdvisoryRef`]
-/// computes it: held before the first and after the last knot, else `v + m·(s − k[j])` on the
-/// segment `j` holding `s`. A lane still inside the segment of its cursor reads it from the
-/// cursor's copy, so a block whose lanes all stay (the usual case for the first evaluation of
-/// a step: its position is that of the previous step's second) reads no table. Otherwise each
-/// lane moves its segment like the scalar cursor does, by up to two segments forward or one
-/// back with selects only, read from a fixed-size page of the table (indices masked, so no
-/// bounds check stands in the way of gathers) starting at the half page of the block's
-/// rearmost active lane; a lane outside the page, or that moved farther, is looked up again.
+/// The reference of every active lane at `s` (position or time), as [`AdvisoryRef`] computes
+/// it: held before the first and after the last knot, else `v + m·(s − k[j])` on the segment
+/// `j` holding `s`. Each lane keeps its segment like the cursor does, moved by up to two
+/// segments forward or one back with selects only, read from a fixed-size page of the table
+/// (indices masked, so no bounds check stands in the way of gathers) starting at the half page
+/// of the rearmost active lane; a lane outside the page, or that moved farther, is looked up
+/// again.
 #[inline(always)]
-fn reference_block(table: &Table, cur: &mut Cursor, active: &B, s: &F) -> F {
-    let mut out = [0.0; W];
-    let mut stays = [false; W];
-    for j in 0..W {
-        let si = s[j];
-        let before = si <= table.first.0;
-        let after = si >= table.last.0;
-        let r = cur.v[j] + cur.m[j] * (si - cur.lo[j]);
-        let r = if after { table.last.1 } else { r };
-        out[j] = if before { table.first.1 } else { r };
-        let inside = (cur.lo[j] <= si) & (si < cur.hi[j]);
-        stays[j] = !active[j] | before | after | inside;
-    }
-    if bits(&stays) == (1u64 << W) - 1 {
-        return out;
-    }
+fn reference_lanes(
+    table: &Table,
+    seg: &mut [usize; LANES],
+    active: &[bool; LANES],
+    s: &[f64; LANES],
+    out: &mut [f64; LANES],
+    n: usize,
+) {
     let top = table.count - 1;
     let mut rear = top;
-    for j in 0..W {
-        rear = if active[j] { rear.min(cur.j[j]) } else { rear };
+    for i in 0..n {
+        if active[i] {
+            rear = rear.min(seg[i]);
+        }
     }
     let base = rear / (PAGE / 2) * (PAGE / 2);
     let page: &[[f64; 4]; PAGE] = table.segs[base..base + PAGE]
@@ -644,10 +471,11 @@ fn reference_block(table: &Table, cur: &mut Cursor, active: &B, s: &F) -> F {
         .expect("the table is padded");
     // Highest index inside the page that is a real segment.
     let top_w = (top - base).min(PAGE - 1);
-    let mut miss = [false; W];
-    for j in 0..W {
-        let si = s[j];
-        let j0 = cur.j[j].min(top);
+    let mut miss = [false; LANES];
+    let mut any_miss = false;
+    for i in 0..n {
+        let si = s[i];
+        let j0 = seg[i].min(top);
         let in_page = j0.wrapping_sub(base) <= top_w;
         let w0 = j0.wrapping_sub(base) & (PAGE - 1);
         // The moves from one round of gathers (segment w0 and the next one's end), not a
@@ -659,205 +487,140 @@ fn reference_block(table: &Table, cur: &mut Cursor, active: &B, s: &F) -> F {
             .wrapping_sub(usize::from(si < lo0))
             .min(top_w);
         let [lo, hi, v, m] = page[w & (PAGE - 1)];
+        let j = base + w;
         let inside = in_page & (lo <= si) & (si < hi);
+        let before = si <= table.first.0;
+        let after = si >= table.last.0;
         let r = v + m * (si - lo);
-        // Lanes that stayed keep their value and cursor; only active lanes move (an idle one
-        // keeps a place to start from).
-        let moved = !stays[j] & inside;
-        out[j] = if moved { r } else { out[j] };
-        cur.j[j] = if moved { base + w } else { cur.j[j] };
-        cur.lo[j] = if moved { lo } else { cur.lo[j] };
-        cur.hi[j] = if moved { hi } else { cur.hi[j] };
-        cur.v[j] = if moved { v } else { cur.v[j] };
-        cur.m[j] = if moved { m } else { cur.m[j] };
-        miss[j] = !stays[j] & !inside;
+        let r = if after { table.last.1 } else { r };
+        out[i] = if before { table.first.1 } else { r };
+        // Only active lanes move their segment (an idle one keeps a place to start from).
+        seg[i] = if active[i] { j } else { seg[i] };
+        miss[i] = active[i] & !(before | after | inside);
+        any_miss |= miss[i];
     }
-    if bits(&miss) != 0 {
-        for j in 0..W {
-            if miss[j] {
-                if s[j].is_nan() {
-                    out[j] = f64::NAN;
+    if any_miss {
+        for i in 0..n {
+            if miss[i] {
+                if s[i].is_nan() {
+                    out[i] = f64::NAN;
                     continue;
                 }
-                let i = table.segment(s[j]);
-                let [lo, hi, v, m] = table.segs[i];
-                (cur.j[j], cur.lo[j], cur.hi[j], cur.v[j], cur.m[j]) = (i, lo, hi, v, m);
-                out[j] = v + m * (s[j] - lo);
+                let j = table.segment(s[i]);
+                seg[i] = j;
+                let [lo, _, v, m] = table.segs[j];
+                out[i] = v + m * (s[i] - lo);
             }
         }
     }
-    out
 }
 
-/// The end of a kernel step for every lane: `(x1, v1)`, the departing flag over it, and
-/// whether it stayed clear of rest.
-struct StepOut {
-    x1: [F; NB],
-    v1: [F; NB],
-    departing1: [B; NB],
-    ok: [B; NB],
+/// One free step's inputs and results for every lane.
+struct FreeIo {
+    /// Lanes taking a free step (the others compute values nobody reads).
+    active: [bool; LANES],
+    x: [f64; LANES],
+    v: [f64; LANES],
+    departing: [bool; LANES],
+    /// Lanes braking for a stop line, and the line (`+∞` for the others).
+    stopping: [bool; LANES],
+    line: [f64; LANES],
+    /// End of the step, the departing flag over it, and whether it stayed clear of rest.
+    x1: [f64; LANES],
+    v1: [f64; LANES],
+    departing1: [bool; LANES],
+    ok: [bool; LANES],
 }
 
-/// A kernel Heun step of length `h` for the first `nb` blocks (the inactive lanes compute
-/// values nobody reads): both evaluations of the free law, or the stop law for a lane braking
-/// for its line, and both reference lookups (given as `(at t, at t + h)` for an advisory over
-/// time), inlined into each target's [`rmse_chunk`]. Each stage is one loop over the blocks
-/// with a fixed-width loop over a block's lanes inside, which vectorises, and whose blocks are
-/// independent of each other, so the processor overlaps their long chains (the power's
-/// polynomials, the divisions) instead of waiting on one block's. The bits are the same on
-/// every path (no fused operations, see [`crate::fastmath`]).
+/// A free Heun step from time `t` for the first `n` lanes: both evaluations of the free law
+/// and both reference lookups, inlined into each target's [`rmse_chunk`], every loop simple
+/// enough to vectorise. The bits are the same on every path (no fused operations, see
+/// [`crate::fastmath`]).
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn heun_blocks(
-    law: &[LawBlock; NB],
+fn free_step(
+    law: &LawLanes,
     table: &Table,
-    st: &mut [LaneBlock; NB],
-    active: &[B; NB],
-    nb: usize,
+    seg: &mut [usize; LANES],
+    io: &mut FreeIo,
+    t: f64,
     h: f64,
-    by_time: Option<(f64, f64)>,
-    out: &mut StepOut,
+    n: usize,
 ) {
-    let nb = nb.min(NB);
+    let n = n.min(LANES);
     let by_x = table.by_x;
-    let mut vr = [[0.0; W]; NB];
-    for b in 0..nb {
-        vr[b] = match by_time {
-            Some((r, _)) => [r; W],
-            None => reference_block(table, &mut st[b].seg, &active[b], &st[b].x),
-        };
+    let (x, v) = (&io.x, &io.v);
+    let mut s = [0.0; LANES];
+    let mut vr = [0.0; LANES];
+    for i in 0..n {
+        s[i] = if by_x { x[i] } else { t };
     }
-    // The power in a loop of its own: its long chain of dependent operations overlaps across
-    // the blocks only when nothing else lengthens the loop's body.
-    let (mut num, mut den, mut raised) = ([[1.0; W]; NB], [[1.0; W]; NB], [[0.0; W]; NB]);
-    let mut p = [[1.0; W]; NB];
-    for b in 0..nb {
-        let d = departing_over(&law[b], &st[b].departing, &vr[b], by_x);
-        out.departing1[b] = d;
-        (num[b], den[b], raised[b]) = ratios(&law[b], &st[b].v, &vr[b], &d);
+    reference_lanes(table, seg, &io.active, &s, &mut vr, n);
+    let (mut num, mut den) = ([1.0; LANES], [1.0; LANES]);
+    let (mut raised, mut p) = ([0.0; LANES], [1.0; LANES]);
+    for i in 0..n {
+        // The update's departing rule: released once the advisory asks for the launch speed.
+        let d = io.departing[i] & !(by_x & (vr[i] - law.theta0[i] >= law.launch[i]));
+        io.departing1[i] = d;
+        (num[i], den[i], raised[i]) = free_ratio(law.theta0[i], law.launch[i], v[i], vr[i], d);
     }
-    for b in 0..nb {
-        p[b] = powers(&law[b], &num[b], &den[b]);
+    for i in 0..n {
+        p[i] = crate::fastmath::pow_ratio(num[i], den[i], law.delta[i]);
     }
-    let (mut f0, mut vp, mut xp) = ([[0.0; W]; NB], [[0.0; W]; NB], [[0.0; W]; NB]);
-    let mut free0 = [[true; W]; NB];
-    for b in 0..nb {
-        (f0[b], free0[b], vp[b], xp[b]) = predictor(&law[b], &st[b], &raised[b], &p[b], h);
-    }
-    for b in 0..nb {
-        vr[b] = match by_time {
-            Some((_, r)) => [r; W],
-            None => reference_block(table, &mut st[b].seg, &active[b], &xp[b]),
-        };
-    }
-    for b in 0..nb {
-        (num[b], den[b], raised[b]) = ratios(&law[b], &vp[b], &vr[b], &out.departing1[b]);
-    }
-    for b in 0..nb {
-        p[b] = powers(&law[b], &num[b], &den[b]);
-    }
-    for b in 0..nb {
-        let pred = (&f0[b], &free0[b], &vp[b], &xp[b]);
-        (out.x1[b], out.v1[b], out.ok[b]) =
-            corrector(&law[b], &st[b], (&raised[b], &p[b]), pred, h);
-    }
-}
-
-/// The update's departing rule for a block: released once the advisory asks for the launch
-/// speed.
-#[inline(always)]
-fn departing_over(law: &LawBlock, departing: &B, vr: &F, by_x: bool) -> B {
-    std::array::from_fn(|j| departing[j] & !(by_x & (vr[j] - law.theta0[j] >= law.launch[j])))
-}
-
-/// [`free_ratio`] for the lanes of a block at speeds `v` and references `vr`.
-#[inline(always)]
-fn ratios(law: &LawBlock, v: &F, vr: &F, departing: &B) -> (F, F, F) {
-    let (mut num, mut den, mut raised) = ([1.0; W], [1.0; W], [0.0; W]);
-    for j in 0..W {
-        (num[j], den[j], raised[j]) =
-            free_ratio(law.theta0[j], law.launch[j], v[j], vr[j], departing[j]);
-    }
-    (num, den, raised)
-}
-
-/// The powers `(num/den)^δ` of a block ([`crate::fastmath::pow_ratio`]).
-#[inline(always)]
-fn powers(law: &LawBlock, num: &F, den: &F) -> F {
-    let mut p = [1.0; W];
-    for j in 0..W {
-        p[j] = crate::fastmath::pow_ratio(num[j], den[j], law.delta[j]);
-    }
-    p
-}
-
-/// The first evaluation of Heun's method for a block, given its powers: the acceleration,
-/// whether the free law decided it, and the predicted speed and position.
-#[inline(always)]
-fn predictor(law: &LawBlock, s: &LaneBlock, raised: &F, p: &F, h: f64) -> (F, B, F, F) {
-    let (x, v) = (&s.x, &s.v);
-    let (mut f0, mut vp, mut xp) = ([0.0; W], [0.0; W], [0.0; W]);
-    let mut free0 = [true; W];
-    for j in 0..W {
-        let f = free_accel(law.a[j], law.b[j], law.theta0[j], v[j], raised[j], p[j]).0;
-        (f0[j], free0[j]) = stop_accel(
-            law.b[j],
-            law.inv_b[j],
-            law.margin[j],
+    let (mut f0, mut vp, mut xp) = ([0.0; LANES], [0.0; LANES], [0.0; LANES]);
+    let mut free0 = [true; LANES];
+    for i in 0..n {
+        let f = free_accel(law.a[i], law.b[i], law.theta0[i], v[i], raised[i], p[i]).0;
+        (f0[i], free0[i]) = stop_accel(
+            law.b[i],
+            law.inv_b[i],
+            law.margin[i],
             f,
-            v[j],
-            x[j],
-            s.line[j],
-            s.stopping[j],
+            v[i],
+            x[i],
+            io.line[i],
+            io.stopping[i],
         );
-        vp[j] = v[j] + h * f0[j];
-        xp[j] = x[j] + 0.5 * h * (v[j] + vp[j]);
+        vp[i] = v[i] + h * f0[i];
+        xp[i] = x[i] + 0.5 * h * (v[i] + vp[i]);
+        s[i] = if by_x { xp[i] } else { t + h };
     }
-    (f0, free0, vp, xp)
-}
-
-/// The second evaluation of Heun's method for a block, given its powers at the predicted
-/// state, and the step's end: `(x1, v1, ok)`.
-#[inline(always)]
-fn corrector(
-    law: &LawBlock,
-    s: &LaneBlock,
-    (raised, p): (&F, &F),
-    (f0, free0, vp, xp): (&F, &B, &F, &F),
-    h: f64,
-) -> (F, F, B) {
-    let (x, v) = (&s.x, &s.v);
-    let (mut x1, mut v1, mut ok) = ([0.0; W], [0.0; W], [false; W]);
-    for j in 0..W {
-        let (f, target) = free_accel(law.a[j], law.b[j], law.theta0[j], vp[j], raised[j], p[j]);
+    reference_lanes(table, seg, &io.active, &s, &mut vr, n);
+    for i in 0..n {
+        (num[i], den[i], raised[i]) =
+            free_ratio(law.theta0[i], law.launch[i], vp[i], vr[i], io.departing1[i]);
+    }
+    for i in 0..n {
+        p[i] = crate::fastmath::pow_ratio(num[i], den[i], law.delta[i]);
+    }
+    for i in 0..n {
+        let (f, target) = free_accel(law.a[i], law.b[i], law.theta0[i], vp[i], raised[i], p[i]);
         let (f1, free1) = stop_accel(
-            law.b[j],
-            law.inv_b[j],
-            law.margin[j],
+            law.b[i],
+            law.inv_b[i],
+            law.margin[i],
             f,
-            vp[j],
-            xp[j],
-            s.line[j],
-            s.stopping[j],
+            vp[i],
+            xp[i],
+            io.line[i],
+            io.stopping[i],
         );
-        let am = 0.5 * (f0[j] + f1);
-        let v_end = v[j] + h * am;
+        let am = 0.5 * (f0[i] + f1);
+        let v1 = v[i] + h * am;
         // The free law never crosses its equilibrium within a step (see the engine's Heun).
-        let crossed = free0[j] & free1 & ((v[j] - target) * (v_end - target) < 0.0);
-        let v1c = if crossed { target } else { v_end };
-        let x_end = x[j] + 0.5 * h * (v[j] + v1c);
+        let crossed = free0[i] & free1 & ((v[i] - target) * (v1 - target) < 0.0);
+        let v1c = if crossed { target } else { v1 };
+        let x1 = x[i] + 0.5 * h * (v[i] + v1c);
         // Slowing through the rest speed towards a target below it, or near the line braked
         // for, ends in rest: the engine's step does that.
         let rests = (v1c < REST_SPEED_MPS)
-            & (v1c < v[j])
-            & ((target < REST_SPEED_MPS) | (s.line[j] - x_end <= STOP_ZONE_M));
+            & (v1c < v[i])
+            & ((target < REST_SPEED_MPS) | (io.line[i] - x1 <= STOP_ZONE_M));
         // A stop step starts short of its line (the update would pass it).
-        let short = !s.stopping[j] | (x[j] < s.line[j]);
-        ok[j] = (vp[j] > 0.0) & (v_end > 0.0) & !rests & short;
-        v1[j] = v1c;
-        x1[j] = x_end;
+        let short = !io.stopping[i] | (x[i] < io.line[i]);
+        io.ok[i] = (vp[i] > 0.0) & (v1 > 0.0) & !rests & short;
+        io.v1[i] = v1c;
+        io.x1[i] = x1;
     }
-    (x1, v1, ok)
 }
 
 #[cfg(test)]
