@@ -51,6 +51,11 @@ pub const ACI_GAMMA: f64 = metrics::AdaptiveConfigRaw::DEFAULT_GAMMA;
 /// fold's runs get online intervals from the other fold's scores; the `γ` with the lowest mean
 /// interval score over the windows, steps and folds wins for each level, ties to the smaller).
 pub const ACI_GAMMAS: [f64; 6] = [0.001, 0.002, 0.005, 0.01, 0.02, 0.05];
+/// Windows per block of the adaptation guard's significance test (the windows are a second
+/// apart, so ten seconds of driving).
+pub const GUARD_BLOCK: usize = 10;
+/// The guard's one-sided critical value: the standard normal's 95 % quantile.
+pub const GUARD_Z: f64 = 1.644_853_626_951_472_2;
 /// Learning rates tried per participant; the held-back end of the first run picks one.
 pub const ADAPT_LRS: [f64; 3] = [1e-4, 3e-4, 1e-3];
 /// `Φ⁻¹(0.75)`: the half-width of a unit Gaussian's central 50 % interval.
@@ -171,8 +176,16 @@ pub struct AdaptationRow {
     pub eval_run: String,
     /// Learning rate picked on the held-back end of the adaptation run.
     pub lr: f64,
-    /// Whether the guard kept the population model.
+    /// Whether the guard kept the population model: no rate beat it significantly on the
+    /// held-back end's squared speed error ([`GUARD_BLOCK`], [`GUARD_Z`]), or on
+    /// `lstmed::adapt`'s own loss there.
     pub kept_population: bool,
+    /// Speed RMSE over the horizon on the held-back end of the adaptation run, population
+    /// model, m/s: what the guard compares.
+    pub holdback_population_rmse: f64,
+    /// The same, the best rate's fine-tuned model before the guard (the population model's value
+    /// when `lstmed::adapt` kept it at every rate), m/s.
+    pub holdback_adapted_rmse: f64,
     /// 5-s speed RMSE on the other run, population model, m/s.
     pub population_rmse: f64,
     /// The same, adapted model, m/s.
@@ -1009,6 +1022,60 @@ fn uncertainty_targets(lstm: &ModelScores, edm: Option<&ModelScores>) -> Vec<Tar
     t
 }
 
+/// Per window of the scaled windows `set`, the mean squared speed error over the horizon of
+/// `m`'s forecasts, (m/s)².
+fn speed_sq_errors(m: &Lstmed, set: &WindowSet) -> Result<Vec<f64>> {
+    let known: &[f32] = if m.config().decoder_known() {
+        &set.known
+    } else {
+        &[]
+    };
+    let mut y = m.predict_scaled_batch_plain(&set.x, known, set.len())?;
+    m.scaler().unscale_outputs(&mut y);
+    let mut actual = set.y.clone();
+    m.scaler().unscale_outputs(&mut actual);
+    let per = y.len() / set.len().max(1);
+    Ok(y.chunks(per)
+        .zip(actual.chunks(per))
+        .map(|(p, a)| {
+            let se: f64 = p
+                .iter()
+                .zip(a)
+                .step_by(N_OUTPUTS)
+                .map(|(p, a)| (f64::from(*p) - f64::from(*a)).powi(2))
+                .sum();
+            se / (per / N_OUTPUTS) as f64
+        })
+        .collect())
+}
+
+/// Speed RMSE over the horizon of `m`'s forecasts of the scaled windows `set`, m/s.
+fn speed_rmse(m: &Lstmed, set: &WindowSet) -> Result<f64> {
+    let se = speed_sq_errors(m, set)?;
+    Ok((se.iter().sum::<f64>() / se.len().max(1) as f64).sqrt())
+}
+
+/// Whether the gain of `adapted` over `population` in squared speed error on the held-back
+/// windows (in time order) is significant: the per-window differences averaged over blocks of
+/// [`GUARD_BLOCK`] consecutive windows (overlapping windows of a run are far from independent;
+/// blocks of that many seconds nearly are), and the blocks' mean at least [`GUARD_Z`] standard
+/// errors above 0 (a one-sided test at 5 %). Fewer than two blocks are never significant.
+fn significant_gain(population: &[f64], adapted: &[f64]) -> bool {
+    let d: Vec<f64> = population
+        .chunks(GUARD_BLOCK)
+        .zip(adapted.chunks(GUARD_BLOCK))
+        .filter(|(p, _)| p.len() == GUARD_BLOCK)
+        .map(|(p, a)| p.iter().zip(a).map(|(p, a)| p - a).sum::<f64>() / GUARD_BLOCK as f64)
+        .collect();
+    let b = d.len() as f64;
+    if d.len() < 2 {
+        return false;
+    }
+    let mean = d.iter().sum::<f64>() / b;
+    let var = d.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (b - 1.0);
+    mean > 0.0 && mean >= GUARD_Z * (var / b).sqrt()
+}
+
 /// Runs the adaptation stage on the uncertainty stage's population model (one progress unit
 /// per test participant).
 pub fn adaptation(
@@ -1037,39 +1104,40 @@ pub fn adaptation(
             (0..set.len()).filter(|&w| set.origin[w].run == k).collect()
         };
         let first = set.select(&of(ka));
-        let mut best: Option<(f64, lstmed::Adapted)> = None;
+        let defaults = lstmed::AdaptConfigRaw::default();
+        // The guard compares what the stage is judged on, the speed RMSE, on the held-back end
+        // of the first run (the part `lstmed::adapt` stops on); the other run is never seen.
+        let (_, holdback) = lstmed::split_run(&first, defaults.holdout)?;
+        let hb_errors = speed_sq_errors(model, &holdback)?;
+        let hb_population = speed_rmse(model, &holdback)?;
+        let mut best: Option<(f64, f64, Vec<f64>, lstmed::Adapted)> = None;
         for lr in ADAPT_LRS {
-            let cfg = lstmed::AdaptConfigRaw {
-                lr,
-                ..lstmed::AdaptConfigRaw::default()
-            }
-            .check()?;
+            let cfg = lstmed::AdaptConfigRaw { lr, ..defaults }.check()?;
             let a = lstmed::adapt(model, &cfg, &first)?;
-            if best
-                .as_ref()
-                .is_none_or(|(_, b)| a.adapted_loss < b.adapted_loss)
-            {
-                best = Some((lr, a));
+            let (hb, errors) = if a.kept_population {
+                (f64::INFINITY, Vec::new())
+            } else {
+                let e = speed_sq_errors(&a.model, &holdback)?;
+                ((e.iter().sum::<f64>() / e.len().max(1) as f64).sqrt(), e)
+            };
+            if best.as_ref().is_none_or(|(_, b, _, _)| hb < *b) {
+                best = Some((lr, hb, errors, a));
             }
         }
-        let Some((lr, adapted)) = best else {
+        let Some((lr, mut hb_adapted, errors, mut adapted)) = best else {
             continue;
         };
+        // Holding back a quarter of one run leaves a hundred-odd windows: a small gain there is
+        // noise, and the other run (another advisory) does not share it.
+        if !hb_adapted.is_finite() {
+            hb_adapted = hb_population;
+        }
+        if hb_adapted >= hb_population || !significant_gain(&hb_errors, &errors) {
+            adapted.kept_population = true;
+            adapted.model = model.clone();
+        }
         let other = set.select(&of(ke));
-        let rmse = |m: &Lstmed| -> Result<f64> {
-            let known: &[f32] = if m.config().decoder_known() {
-                &other.known
-            } else {
-                &[]
-            };
-            let mut y = m.predict_scaled_batch_plain(&other.x, known, other.len())?;
-            m.scaler().unscale_outputs(&mut y);
-            let mut actual = other.y.clone();
-            m.scaler().unscale_outputs(&mut actual);
-            let p: Vec<f64> = y.iter().step_by(2).map(|&v| f64::from(v)).collect();
-            let a: Vec<f64> = actual.iter().step_by(2).map(|&v| f64::from(v)).collect();
-            Ok(metrics::rmse(&p, &a)?)
-        };
+        let rmse = |m: &Lstmed| speed_rmse(m, &other);
         let eval_1hz = &ld.runs[re];
         let sr = data
             .run(eval_1hz.run_id())
@@ -1103,6 +1171,8 @@ pub fn adaptation(
             eval_run: eval_1hz.run_id().to_owned(),
             lr,
             kept_population: adapted.kept_population,
+            holdback_population_rmse: hb_population,
+            holdback_adapted_rmse: hb_adapted,
             population_rmse: rmse(model)?,
             adapted_rmse: rmse(&adapted.model)?,
             ceiling_rmse: rmse(&ceiling)?,
@@ -1361,15 +1431,19 @@ pub fn report_section(
     let _ = writeln!(
         s,
         "The population model fine-tuned on each test participant's first run (learning rate \
-         from {ADAPT_LRS:?} picked on the run's held-back end; the population model kept when \
-         none beats it there), scored on the participant's other run: 5-s speed RMSE \
-         (protocol 2) and the closed-loop drive's speed RMSE (protocol 3), m/s.\n"
+         from {ADAPT_LRS:?} picked by the speed RMSE on the run's held-back end, its last 25 %; \
+         the population model kept unless the gain there is significant: blocks of \
+         {GUARD_BLOCK} windows, one-sided at 5 %), scored on the participant's \
+         other run: 5-s speed RMSE (protocol 2) and the closed-loop drive's speed RMSE \
+         (protocol 3), m/s. The held-back column is what the guard saw: population → adapted \
+         speed RMSE on the first run's held-back end.\n"
     );
     let header: Vec<String> = [
         "participant",
         "adapted on",
         "scored on",
         "lr",
+        "held-back",
         "5-s RMSE population",
         "5-s RMSE adapted",
         "change %",
@@ -1393,6 +1467,11 @@ pub fn report_section(
                 } else {
                     format!("{:e}", r.lr)
                 },
+                format!(
+                    "{} → {}",
+                    num(r.holdback_population_rmse),
+                    num(r.holdback_adapted_rmse)
+                ),
                 num(r.population_rmse),
                 num(r.adapted_rmse),
                 format!("{:+.1}", 100.0 * (r.adapted_rmse / r.population_rmse - 1.0)),
@@ -1421,7 +1500,7 @@ pub fn report_section(
 
 #[cfg(test)]
 mod tests {
-    //! The choice of ACI's step size on the calibration folds.
+    //! The choice of ACI's step size on the calibration folds, and the adaptation guard's test.
 
     use super::*;
 
@@ -1453,6 +1532,30 @@ mod tests {
         let (center, actual, folds) = two_runs(400, [1.0, 1.0]);
         let g = choose_gamma(&actual, &center, None, &actual, &folds, &[1.0]).unwrap();
         assert!(g.iter().all(|&g| g <= ACI_GAMMA), "γ = {g:?}");
+    }
+
+    #[test]
+    fn the_guard_accepts_a_steady_gain_and_refuses_noise() {
+        // 40 windows, 4 blocks. A gain of 0.1 (m/s)² in every window, with the block means
+        // 0.1 ± 0.01: t ≈ 17.
+        let pop: Vec<f64> = (0..40).map(|i| 1.0 + 0.01 * f64::from(i % 3)).collect();
+        let steady: Vec<f64> = pop
+            .iter()
+            .enumerate()
+            .map(|(i, p)| p - 0.1 + if i < 10 { 0.01 } else { 0.0 })
+            .collect();
+        assert!(significant_gain(&pop, &steady));
+        // Block means +0.5, −0.4, +0.5, −0.4: mean 0.05 against a standard error of 0.26.
+        let noisy: Vec<f64> = pop
+            .iter()
+            .enumerate()
+            .map(|(i, p)| p - if (i / 10) % 2 == 0 { 0.5 } else { -0.4 })
+            .collect();
+        assert!(!significant_gain(&pop, &noisy));
+        // A steady loss, and fewer than two whole blocks, are never accepted.
+        let worse: Vec<f64> = steady.iter().map(|a| a + 0.2).collect();
+        assert!(!significant_gain(&pop, &worse));
+        assert!(!significant_gain(&pop[..19], &steady[..19]));
     }
 
     #[test]
