@@ -71,6 +71,20 @@ pub struct ReproduceArgs {
     /// the flag is given without one).
     #[arg(long, num_args = 0..=1, default_missing_value = "0.5", value_name = "R")]
     hybrid: Option<f64>,
+    /// How the hybrid's trained residual is trained (docs/hybrid.md); with `--hybrid`.
+    #[arg(long, value_enum, default_value_t = HybridScheme::Dagger)]
+    hybrid_scheme: HybridScheme,
+}
+
+/// The trained residual's schemes of the command line (`hybrid::Scheme`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum HybridScheme {
+    /// Teacher forcing on the recorded states.
+    Teacher,
+    /// Teacher forcing, then DAgger-style rounds on the hybrid's own states.
+    Dagger,
+    /// DAgger-style rounds only, from the backbone's drives.
+    DaggerOnly,
 }
 
 /// The split choices of the command line.
@@ -154,7 +168,17 @@ pub fn plan_of(a: &ReproduceArgs) -> PlanRaw {
         split,
         hybrid: a
             .hybrid
-            .map(|bound_mps2| pipeline::plan::HybridConfigRaw { bound_mps2 }),
+            .map(|bound_mps2| pipeline::plan::HybridConfigRaw {
+                bound_mps2,
+                residual: Some(pipeline::plan::ResidualTrainingRaw {
+                    scheme: match a.hybrid_scheme {
+                        HybridScheme::Teacher => pipeline::plan::ResidualScheme::TeacherForcing,
+                        HybridScheme::Dagger => pipeline::plan::ResidualScheme::Dagger,
+                        HybridScheme::DaggerOnly => pipeline::plan::ResidualScheme::DaggerOnly,
+                    },
+                    ..pipeline::plan::ResidualTrainingRaw::default()
+                }),
+            }),
         accel: match a.accel {
             Accel::Recorded => traces::learn::AccelInput::Recorded,
             Accel::BackwardDifference => traces::learn::AccelInput::BackwardDifference,

@@ -2,7 +2,9 @@
 //! history, 5 s horizon, 1 Hz) on one thread: one 8-minute drive at the EDM's 0.1 s step,
 //! beside the EDM alone and the LSTM's own rollout of the same length, measured in the same
 //! session. The LSTM has random weights (the work per step does not depend on them) and the
-//! road is longer than an 8-minute drive covers, so every drive lasts its full 480 s.
+//! road is longer than an 8-minute drive covers, so every drive lasts its full 480 s. The
+//! trained-residual hybrid has a random 16-unit network (the work does not depend on the
+//! weights either), alone and as a batch of 1,000 drives on every core.
 
 use std::hint::black_box;
 
@@ -88,6 +90,40 @@ fn bench(c: &mut Criterion) {
                 .expect("r"),
             )
         })
+    });
+    let net = hybrid::ResidualNet::random(16, 0.5, 0.3, 7);
+    g.bench_function("hybrid_trained_residual", |b| {
+        b.iter(|| {
+            black_box(hybrid::drive_trained(&net, &route, &advisory, &params, &opts).expect("t"))
+        })
+    });
+    g.finish();
+    // 1,000 drives in one batched call (rayon's pool: every core), 100 advisories × 10
+    // drivers.
+    let advisories: Vec<Advisory> = (0..100)
+        .map(|i| {
+            let v = 10.0 + 0.1 * f64::from(i);
+            Advisory::new(AdvisoryBasis::Position, vec![0.0, 30_000.0], vec![v, v]).expect("a")
+        })
+        .collect();
+    let jobs: Vec<hybrid::DriveJob<'_>> = advisories
+        .iter()
+        .flat_map(|a| {
+            (0..10).map(|d| {
+                let mut raw = params.to_raw();
+                raw.a += 0.05 * f64::from(d);
+                hybrid::DriveJob {
+                    advisory: a,
+                    params: raw.check().expect("p"),
+                    opts: opts.clone(),
+                }
+            })
+        })
+        .collect();
+    let mut g = c.benchmark_group("drive_480s_batch");
+    g.sample_size(10);
+    g.bench_function("hybrid_trained_residual_1000", |b| {
+        b.iter(|| black_box(hybrid::drive_trained_many(&net, &route, &jobs)))
     });
     g.finish();
 }

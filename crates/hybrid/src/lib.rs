@@ -23,6 +23,13 @@
 
 #![warn(missing_docs)]
 
+pub mod residual;
+
+pub use residual::{
+    DriveJob, ResidualNet, Scheme, TrainConfig, TrainConfigRaw, TrainLog, TrainRun, drive_trained,
+    drive_trained_many,
+};
+
 use edm::{EdmParams, SimOptions, Start, Trajectory};
 use lstmed::Lstmed;
 use serde::{Deserialize, Serialize};
@@ -72,12 +79,16 @@ pub type Result<T> = std::result::Result<T, HybridError>;
 pub struct HybridConfigRaw {
     /// Bound `R` of the residual on the backbone's acceleration, m/s² (0–3; 0 is the EDM).
     pub bound_mps2: f64,
+    /// Training of the residual trained as a residual ([`residual`]; `None`: the defaults).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub residual: Option<TrainConfigRaw>,
 }
 
 impl Default for HybridConfigRaw {
     fn default() -> Self {
         Self {
             bound_mps2: DEFAULT_BOUND_MPS2,
+            residual: None,
         }
     }
 }
@@ -98,13 +109,14 @@ impl HybridConfigRaw {
                 reason: "must be finite and in [0, 3] m/s²",
             });
         }
-        Ok(HybridConfig(*self))
+        let residual = self.residual.unwrap_or_default().check()?;
+        Ok(HybridConfig(*self, residual))
     }
 }
 
 /// Checked [`HybridConfigRaw`].
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct HybridConfig(HybridConfigRaw);
+pub struct HybridConfig(HybridConfigRaw, TrainConfig);
 
 impl HybridConfig {
     /// The fields.
@@ -115,6 +127,11 @@ impl HybridConfig {
     /// The residual bound `R`, m/s².
     pub fn bound_mps2(&self) -> f64 {
         self.0.bound_mps2
+    }
+
+    /// The trained residual's training settings.
+    pub fn residual(&self) -> &TrainConfig {
+        &self.1
     }
 }
 

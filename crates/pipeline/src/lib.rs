@@ -156,7 +156,21 @@ fn run_on(
     let cases = eval::test_cases(&data, &learning, &calibration, plan.base_params())?;
     let model = &training.trained.model;
     let evaluation = timed(progress, t, Stage::Evaluation, cases.len() as u64, |p| {
-        eval::evaluate(&data.route, model, &learning, &cases, plan.hybrid(), p)
+        // The trained residuals (docs/hybrid.md) on the training runs, with the hybrids.
+        let trained = match plan.hybrid() {
+            None => None,
+            Some(h) => Some(eval::residual::train(
+                &data,
+                &learning,
+                &calibration,
+                plan.base_params(),
+                h,
+            )?),
+        };
+        let (h, tr) = (plan.hybrid(), trained.as_ref());
+        let mut ev = eval::evaluate_with(&data.route, model, &learning, &cases, h, tr, p)?;
+        ev.residuals = trained.map(|t| t.summary());
+        Ok(ev)
     })?;
     let uncertainty = match plan.uncertainty() {
         None => None,
@@ -224,6 +238,7 @@ fn run_on(
         adaptation,
         advise: Some(advise.results),
         timings_s: Some(timings),
+        hybrid_residual: evaluation.residuals.clone(),
     };
     let report = report::render(&results)?;
     Ok(Outcome {

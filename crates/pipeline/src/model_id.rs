@@ -46,11 +46,19 @@ pub enum ModelId {
     /// The hybrid on the EDM fitted to the run's own advisory (in sample, as that EDM).
     #[serde(rename = "hybrid (EDM fitted to advisory + LSTM)")]
     HybridAdvisoryFit,
+    /// The population EDM with a residual trained as a residual on the training runs
+    /// (`hybrid::residual`; out of sample).
+    #[serde(rename = "hybrid (EDM population + trained residual)")]
+    HybridTrainedPopulation,
+    /// The EDM fitted to the run's advisory with a residual trained as a residual on the
+    /// training runs, each on its own advisory fit (in sample, as that EDM).
+    #[serde(rename = "hybrid (EDM fitted to advisory + trained residual)")]
+    HybridTrainedAdvisoryFit,
 }
 
 impl ModelId {
     /// Every model, in report order.
-    pub const ALL: [ModelId; 11] = [
+    pub const ALL: [ModelId; 13] = [
         ModelId::LstmEd,
         ModelId::EdmLimitFit,
         ModelId::EdmAdvisoryFit,
@@ -62,6 +70,15 @@ impl ModelId {
         ModelId::PerfectFollower,
         ModelId::HybridPopulation,
         ModelId::HybridAdvisoryFit,
+        ModelId::HybridTrainedPopulation,
+        ModelId::HybridTrainedAdvisoryFit,
+    ];
+
+    /// The hybrid variants with a trained residual, each with its backbone (evaluated with the
+    /// other hybrids).
+    pub const HYBRID_TRAINED: [(ModelId, ModelId); 2] = [
+        (ModelId::HybridTrainedPopulation, ModelId::EdmPopulation),
+        (ModelId::HybridTrainedAdvisoryFit, ModelId::EdmAdvisoryFit),
     ];
 
     /// The hybrid variants, each with the EDM variant it is built on (evaluated only when the
@@ -101,6 +118,10 @@ impl ModelId {
             ModelId::PerfectFollower => "perfect follower",
             ModelId::HybridPopulation => "hybrid (EDM population + LSTM)",
             ModelId::HybridAdvisoryFit => "hybrid (EDM fitted to advisory + LSTM)",
+            ModelId::HybridTrainedPopulation => "hybrid (EDM population + trained residual)",
+            ModelId::HybridTrainedAdvisoryFit => {
+                "hybrid (EDM fitted to advisory + trained residual)"
+            }
         }
     }
 

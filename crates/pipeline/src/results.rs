@@ -51,6 +51,10 @@ pub struct Results {
     /// Wall time of each stage, s (left out of the expected files: machines differ).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub timings_s: Option<Timings>,
+    /// The hybrid's trained residuals: each variant's training log (docs/hybrid.md; `None`
+    /// without the hybrid).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hybrid_residual: Option<crate::eval::residual::ResidualSummary>,
 }
 
 /// Wall time per stage and in total, s.

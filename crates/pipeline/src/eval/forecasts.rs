@@ -315,3 +315,64 @@ pub fn all_models(
         by_model,
     })
 }
+
+/// Adds the forecasts of each trained-residual hybrid (`hybrid::residual::forecast_trained`)
+/// whose backbone the run has parameters for, from the LSTM's origins in `f`: the backbone
+/// restarted from the recorded state as in [`hybrid`], the moving mean of the tracking error
+/// starting from the recording's before the origin.
+pub fn add_trained(
+    route: &Route,
+    case: &TestCase<'_>,
+    trained: &super::residual::TrainedResiduals,
+    f: &mut CaseForecasts,
+) -> Result<()> {
+    let Some(lstm) = f.by_model.get(&ModelId::LstmEd) else {
+        return Ok(());
+    };
+    let (origins, horizon) = (lstm.origins.clone(), lstm.horizon);
+    let c1 = case.run_1hz.channels();
+    let dt_model = case.run_1hz.dt_s();
+    let per = (dt_model / FINE_DT_S).round() as usize;
+    for (id, backbone) in ModelId::HYBRID_TRAINED {
+        let (Some(params), Some((net, _))) = (case.edm.get(&backbone), trained.by_model.get(&id))
+        else {
+            continue;
+        };
+        let mut out = RunForecasts::new(case.id, horizon);
+        for &o in &origins {
+            let (start, history) = origin_state(case, o);
+            let st = edm::Start {
+                state: start,
+                rest_since_s: edm::rest_since(&start, &history),
+            };
+            let from = o.index.saturating_sub(30);
+            let err_mean = hybrid::residual::Features::mean_of(&c1.err_mps[from..=o.index], dt_model);
+            let (tr, _) = hybrid::residual::forecast_trained(
+                net,
+                route,
+                case.advisory,
+                params,
+                &st,
+                horizon as f64 * dt_model,
+                FINE_DT_S,
+                err_mean,
+            )?;
+            out.origins.push(o);
+            let mut x = start.x_m;
+            let mut prev = start.v_mps;
+            for (j, &vj) in tr.v_mps.iter().enumerate() {
+                x += 0.5 * (prev + vj) * FINE_DT_S;
+                prev = vj;
+                if (j + 1) % per == 0 {
+                    let k = (j + 1) / per;
+                    let i = o.index + k;
+                    let t_k = start.t_s + k as f64 * dt_model;
+                    out.v.push(vj, c1.v_mps[i]);
+                    out.err.push(vj - case.advisory.at(t_k, x), c1.err_mps[i]);
+                }
+            }
+        }
+        f.by_model.insert(id, out);
+    }
+    Ok(())
+}

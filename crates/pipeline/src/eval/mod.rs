@@ -11,6 +11,7 @@ pub mod forecasts;
 pub mod protocol1;
 pub mod protocol2;
 pub mod protocol3;
+pub mod residual;
 
 use std::collections::BTreeMap;
 
@@ -122,6 +123,8 @@ pub struct Evaluation {
     pub forecasts: Vec<CaseForecasts>,
     /// Per test run, every model's whole-run drive.
     pub drives: Vec<CaseDrives>,
+    /// The trained residuals' training logs (`None` without them).
+    pub residuals: Option<residual::ResidualSummary>,
 }
 
 /// Runs protocols 2 and 3 on every test case (one progress unit per case), with the hybrid
@@ -134,6 +137,19 @@ pub fn evaluate(
     hybrid: Option<&hybrid::HybridConfig>,
     progress: &mut impl Progress,
 ) -> Result<Evaluation> {
+    evaluate_with(route, model, learning, cases, hybrid, None, progress)
+}
+
+/// [`evaluate`], with the hybrid variants of `trained`'s residuals too.
+pub fn evaluate_with(
+    route: &Route,
+    model: &Lstmed,
+    learning: &Learning,
+    cases: &[TestCase<'_>],
+    hybrid: Option<&hybrid::HybridConfig>,
+    trained: Option<&residual::TrainedResiduals>,
+    progress: &mut impl Progress,
+) -> Result<Evaluation> {
     if cases.is_empty() {
         return Err(PipelineError::Empty {
             stage: Stage::Evaluation,
@@ -143,8 +159,14 @@ pub fn evaluate(
     let mut forecasts = Vec::with_capacity(cases.len());
     let mut drives = Vec::with_capacity(cases.len());
     for case in cases {
-        forecasts.push(forecasts::all_models(route, model, learning, case, hybrid)?);
-        drives.push(protocol3::drives(route, model, case, hybrid)?);
+        let mut f = forecasts::all_models(route, model, learning, case, hybrid)?;
+        let mut d = protocol3::drives(route, model, case, hybrid)?;
+        if let Some(tr) = trained {
+            forecasts::add_trained(route, case, tr, &mut f)?;
+            protocol3::add_trained(route, case, tr, &mut d)?;
+        }
+        forecasts.push(f);
+        drives.push(d);
         progress.advance(Stage::Evaluation, 1, case.id);
     }
     let horizon = model.spec().horizon;
@@ -153,5 +175,6 @@ pub fn evaluate(
         protocol3: protocol3::score(&drives)?,
         forecasts,
         drives,
+        residuals: None,
     })
 }

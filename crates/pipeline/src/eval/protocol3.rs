@@ -384,3 +384,31 @@ pub fn score(cases: &[CaseDrives]) -> Result<Protocol3> {
         recorded_violations,
     })
 }
+
+/// Adds the closed-loop drive of each trained-residual hybrid whose backbone the case has
+/// parameters for (`hybrid::drive_trained`, from the recorded start as the EDM), with its
+/// physical checks, to `d`.
+pub fn add_trained(
+    route: &Route,
+    case: &TestCase<'_>,
+    trained: &super::residual::TrainedResiduals,
+    d: &mut CaseDrives,
+) -> Result<()> {
+    let rules = DriveRules::default();
+    for (id, backbone) in ModelId::HYBRID_TRAINED {
+        let (Some(params), Some((net, _))) = (case.edm.get(&backbone), trained.by_model.get(&id))
+        else {
+            continue;
+        };
+        let opts = SimOptions {
+            run_id: format!("{}-hybrid-trained", case.id),
+            ..from_recorded_start(case.run, case.id)
+        };
+        let sim = hybrid::drive_trained(net, route, case.advisory, params, &opts)?.run;
+        d.violations
+            .insert(id, drive_violations(&sim, route, &rules));
+        let al = Drive::align(&sim, case.run_1hz, case.run.duration_s());
+        d.by_model.insert(id, (sim, al));
+    }
+    Ok(())
+}

@@ -475,7 +475,7 @@ fn hybrids_with_a_zero_bound_score_exactly_as_their_backbones() {
     let cases = pipeline::eval::test_cases(&data, &learning, &o.calibration, plan.base_params())
         .expect("cases");
     let model = &o.training.trained.model;
-    let zero = pipeline::plan::HybridConfigRaw { bound_mps2: 0.0 }
+    let zero = pipeline::plan::HybridConfigRaw { bound_mps2: 0.0, residual: None }
         .check()
         .expect("R = 0");
     let ev = pipeline::eval::evaluate(
@@ -510,7 +510,7 @@ fn hybrids_with_a_zero_bound_score_exactly_as_their_backbones() {
         assert_eq!(&ev.protocol3.pooled[id], s, "{id}");
     }
     // With a bound, the residual acts and breaks no stop rule the backbone keeps.
-    let cfg = pipeline::plan::HybridConfigRaw { bound_mps2: 0.5 }
+    let cfg = pipeline::plan::HybridConfigRaw { bound_mps2: 0.5, residual: None }
         .check()
         .expect("R = 0.5");
     let ev = pipeline::eval::evaluate(
@@ -541,7 +541,7 @@ fn hybrids_with_a_zero_bound_score_exactly_as_their_backbones() {
 fn a_bad_hybrid_bound_is_refused_by_its_field() {
     for b in [-1.0, 4.0, f64::NAN] {
         let raw = PlanRaw {
-            hybrid: Some(pipeline::plan::HybridConfigRaw { bound_mps2: b }),
+            hybrid: Some(pipeline::plan::HybridConfigRaw { bound_mps2: b, residual: None }),
             ..tiny()
         };
         match raw.check() {

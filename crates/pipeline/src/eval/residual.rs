@@ -1,0 +1,115 @@
+//! The hybrid's residual trained as a residual (`hybrid::residual`, docs/hybrid.md): one
+//! network per backbone, trained on the training runs only, each with the backbone the test
+//! runs get — every training run's own EDM fitted to its advisory for the advisory-fitted
+//! variant, the population EDM for the population variant.
+
+use std::collections::BTreeMap;
+
+use edm::{EdmParams, SimOptions, State};
+use hybrid::{ResidualNet, TrainLog, TrainRun};
+use serde::{Deserialize, Serialize};
+
+use crate::calibration::Calibration;
+use crate::data::StudyData;
+use crate::learning::Learning;
+use crate::progress::Stage;
+use crate::{ModelId, PipelineError, Result};
+
+/// The trained residuals, by hybrid variant.
+#[derive(Debug, Clone)]
+pub struct TrainedResiduals {
+    /// By variant: the network and its training log.
+    pub by_model: BTreeMap<ModelId, (ResidualNet, TrainLog)>,
+}
+
+/// What training did, for the results.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ResidualSummary {
+    /// By variant, the training log.
+    pub by_model: BTreeMap<ModelId, TrainLog>,
+}
+
+impl TrainedResiduals {
+    /// The logs.
+    pub fn summary(&self) -> ResidualSummary {
+        ResidualSummary {
+            by_model: self
+                .by_model
+                .iter()
+                .map(|(k, (_, l))| (*k, l.clone()))
+                .collect(),
+        }
+    }
+}
+
+/// A drive from `run`'s recorded start at its step, at most three times its duration.
+fn opts_for(run: &traces::Run, id: &str) -> SimOptions {
+    let c = run.channels();
+    SimOptions {
+        dt_s: run.dt_s(),
+        initial: State {
+            t_s: c.t_s[0],
+            x_m: c.x_m[0],
+            v_mps: c.v_mps[0],
+        },
+        max_duration_s: super::protocol3::MAX_DURATION_FACTOR * run.duration_s(),
+        run_id: format!("{id}-hybrid-train"),
+        driver_id: run.driver_id().to_owned(),
+        ..SimOptions::default()
+    }
+}
+
+/// Trains the residual of each trained-residual variant on the training runs.
+pub fn train(
+    data: &StudyData,
+    learning: &Learning,
+    calibration: &Calibration,
+    base: &EdmParams,
+    cfg: &hybrid::HybridConfig,
+) -> Result<TrainedResiduals> {
+    let missing = |id: &str, what| PipelineError::Missing {
+        stage: Stage::Evaluation,
+        run_id: id.to_owned(),
+        what,
+    };
+    let ids = learning.train_ids();
+    let population = calibration.speed_limit.median_params(&ids, base)?;
+    let mut by_model = BTreeMap::new();
+    for (variant, backbone) in ModelId::HYBRID_TRAINED {
+        let mut runs = Vec::with_capacity(ids.len());
+        for &id in &ids {
+            let sr = data.run(id).ok_or_else(|| missing(id, "recorded run"))?;
+            let params = match backbone {
+                ModelId::EdmPopulation => match population {
+                    Some(p) => p,
+                    None => continue,
+                },
+                _ => {
+                    calibration
+                        .advisory
+                        .of(id)
+                        .ok_or_else(|| missing(id, "calibration"))?
+                        .params
+                }
+            };
+            runs.push(TrainRun {
+                run_1hz: learning.run(id).ok_or_else(|| missing(id, "1 Hz run"))?,
+                advisory: &sr.advisory,
+                params,
+                opts: opts_for(&sr.run, id),
+            });
+        }
+        if runs.is_empty() {
+            continue;
+        }
+        let trained = hybrid::residual::train(
+            &data.route,
+            &runs,
+            cfg.bound_mps2(),
+            runs[0].opts.dt_s,
+            cfg.residual(),
+        )?;
+        by_model.insert(variant, trained);
+    }
+    Ok(TrainedResiduals { by_model })
+}
