@@ -72,7 +72,7 @@ pub struct ReproduceArgs {
     #[arg(long, num_args = 0..=1, default_missing_value = "0.5", value_name = "R")]
     hybrid: Option<f64>,
     /// How the hybrid's trained residual is trained (docs/hybrid.md); with `--hybrid`.
-    #[arg(long, value_enum, default_value_t = HybridScheme::Dagger)]
+    #[arg(long, value_enum, default_value_t = HybridScheme::DaggerOnly)]
     hybrid_scheme: HybridScheme,
 }
 

@@ -280,6 +280,14 @@ impl ResidualNet {
         net
     }
 
+    /// The same network with its output `f` multiplied by `alpha`.
+    pub fn scaled(&self, alpha: f64) -> Self {
+        let mut n = self.clone();
+        n.w2.iter_mut().for_each(|w| *w *= alpha);
+        n.b2 *= alpha;
+        n
+    }
+
     /// The bound `R`, m/s².
     pub fn bound_mps2(&self) -> f64 {
         self.bound
@@ -585,6 +593,11 @@ pub struct TrainLog {
     pub train_rmse_position: Vec<f64>,
     /// The fit kept (lowest training closed-loop RMSE in position).
     pub kept: usize,
+    /// `[factor, score]` of the best trained fit with its output scaled by each of
+    /// [`SHRINK`].
+    pub shrink: Vec<[f64; 2]>,
+    /// The factor of the network kept (1: as fitted).
+    pub alpha: f64,
 }
 
 /// Speed RMSE in position of `drive` against `recorded` over the positions both cover.
@@ -630,6 +643,8 @@ pub fn train(
         mse: Vec::new(),
         train_rmse_position: Vec::new(),
         kept: 0,
+        shrink: Vec::new(),
+        alpha: 1.0,
     };
     let sample_every = ((1.0 / fine_dt_s).round() as usize).max(1);
     let score = |net: &ResidualNet| -> Result<f64> {
@@ -659,19 +674,15 @@ pub fn train(
         Ok(())
     };
     // Fit 0 is the zero residual (the backbone): a scheme is kept only if it beats it.
-    let mut best = (score(&net)?, net.clone());
+    let mut fits = vec![net.clone()];
     log.samples.push(0);
     log.mse.push(0.0);
-    log.train_rmse_position.push(best.0);
-    let mut record = |net: &ResidualNet, samples: &[Sample], mse: f64, log: &mut TrainLog| {
-        let s = score(net)?;
-        log.samples.push(samples.len());
+    log.train_rmse_position.push(score(&net)?);
+    let mut record = |net: &ResidualNet, n: usize, mse: f64, log: &mut TrainLog| {
+        log.samples.push(n);
         log.mse.push(mse);
-        log.train_rmse_position.push(s);
-        if s < best.0 {
-            best = (s, net.clone());
-            log.kept = log.samples.len() - 1;
-        }
+        log.train_rmse_position.push(score(net)?);
+        fits.push(net.clone());
         Ok::<_, HybridError>(())
     };
     match c.scheme {
@@ -685,17 +696,42 @@ pub fn train(
         Scheme::DaggerOnly => dagger(&net, &mut samples)?,
     }
     let mse = fit(&mut net, &samples, cfg);
-    record(&net, &samples, mse, &mut log)?;
+    record(&net, samples.len(), mse, &mut log)?;
     if c.scheme != Scheme::TeacherForcing {
         for _ in 0..c.rounds {
             dagger(&net, &mut samples)?;
             let mse = fit(&mut net, &samples, cfg);
-            record(&net, &samples, mse, &mut log)?;
+            record(&net, samples.len(), mse, &mut log)?;
         }
     }
-    drop(record);
-    Ok((best.1, log))
+    // The best trained fit, then the same network with its output scaled by each shrink
+    // factor (a smaller correction in the same direction), each scored on the training runs;
+    // the lowest score of all, the backbone alone included, is kept.
+    let scores = log.train_rmse_position.clone();
+    let best_fit = (1..scores.len())
+        .min_by(|&a, &b| scores[a].total_cmp(&scores[b]))
+        .unwrap_or(0);
+    let (mut kept, mut kept_score, mut alpha) = (0, scores[0], 1.0);
+    for (i, &s) in scores.iter().enumerate() {
+        if s < kept_score {
+            (kept, kept_score) = (i, s);
+        }
+    }
+    for &a in &SHRINK {
+        let s = score(&fits[best_fit].scaled(a))?;
+        log.shrink.push([a, s]);
+        if s < kept_score {
+            (kept, kept_score, alpha) = (best_fit, s, a);
+        }
+    }
+    log.kept = kept;
+    log.alpha = alpha;
+    let out = fits[kept].scaled(alpha);
+    Ok((out, log))
 }
+
+/// The shrink factors tried on the best trained fit.
+pub const SHRINK: [f64; 3] = [0.25, 0.5, 0.75];
 
 /// A 5-s-style forecast of the hybrid with a trained residual from a recorded `start`:
 /// `horizon_s / dt_s` engine steps, the moving mean of the tracking error starting at

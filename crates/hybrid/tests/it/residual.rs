@@ -141,8 +141,14 @@ fn training_keeps_a_fit_no_worse_than_the_backbone_on_the_training_runs() {
         let (net, log) = train(&route, &runs, 0.5, 0.1, &cfg).expect("train");
         let fits = if scheme == Scheme::TeacherForcing { 2 } else { 2 + cfg.raw().rounds };
         assert_eq!(log.train_rmse_position.len(), fits, "{scheme:?}");
-        let kept = log.train_rmse_position[log.kept];
+        assert_eq!(log.shrink.len(), hybrid::residual::SHRINK.len());
+        let kept = if log.alpha == 1.0 {
+            log.train_rmse_position[log.kept]
+        } else {
+            log.shrink.iter().find(|s| s[0] == log.alpha).expect("factor")[1]
+        };
         assert!(log.train_rmse_position.iter().all(|&s| kept <= s), "{scheme:?}: {log:?}");
+        assert!(log.shrink.iter().all(|s| kept <= s[1]), "{scheme:?}: {log:?}");
         // The kept network drives the training run to the logged score.
         let d = drive_trained(&net, &route, &adv, &p, &opts).expect("drive");
         let e = rmse_in_position(&d.run, &rec_1hz);

@@ -4,6 +4,7 @@
 //! variant, the population EDM for the population variant.
 
 use std::collections::BTreeMap;
+use std::fmt::Write as _;
 
 use edm::{EdmParams, SimOptions, State};
 use hybrid::{ResidualNet, TrainLog, TrainRun};
@@ -112,4 +113,50 @@ pub fn train(
         by_model.insert(variant, trained);
     }
     Ok(TrainedResiduals { by_model })
+}
+
+/// The report's section on the trained residuals (nothing without them): per variant and
+/// fit, the samples, the fit's loss and the training runs' closed-loop speed RMSE in
+/// position (fit 0 is the backbone alone), the kept fit marked.
+pub fn report_section(s: &mut String, summary: Option<&ResidualSummary>) {
+    let Some(summary) = summary else {
+        return;
+    };
+    let _ = writeln!(s, "## Hybrid: the residual trained as a residual
+");
+    let _ = writeln!(
+        s,
+        "Trained on the training runs only (docs/hybrid.md); fit 0 is the backbone alone, and \
+         the fit kept is the one whose closed loop is closest to the training runs' \
+         recordings in position.\n"
+    );
+    let _ = writeln!(
+        s,
+        "| variant | fit | samples | loss (m/s²)² | training runs' closed-loop RMSE in position m/s | kept |"
+    );
+    let _ = writeln!(s, "|---|---:|---:|---:|---:|---|");
+    for (id, log) in &summary.by_model {
+        for (i, ((n, mse), e)) in log
+            .samples
+            .iter()
+            .zip(&log.mse)
+            .zip(&log.train_rmse_position)
+            .enumerate()
+        {
+            let _ = writeln!(
+                s,
+                "| {id} | {i} | {n} | {mse:.4} | {e:.3} | {} |",
+                if i == log.kept && log.alpha == 1.0 { "yes" } else { "" }
+            );
+        }
+        for [a, e] in &log.shrink {
+            let kept = log.alpha == *a;
+            let _ = writeln!(
+                s,
+                "| {id} | best fit × {a} | | | {e:.3} | {} |",
+                if kept { "yes" } else { "" }
+            );
+        }
+    }
+    let _ = writeln!(s);
 }

@@ -116,7 +116,7 @@ fn stages_hand_forward_what_the_next_needs() {
     // Every model of the comparison forecast the same test windows (the hybrids are off).
     assert_eq!(
         r.protocol2.pooled.len(),
-        ModelId::ALL.len() - ModelId::HYBRID.len()
+        ModelId::ALL.len() - ModelId::HYBRID.len() - ModelId::HYBRID_TRAINED.len()
     );
     let n = r.protocol2.pooled[&ModelId::LstmEd].n;
     assert_eq!(n, r.data.test_windows * 5);
@@ -534,6 +534,53 @@ fn hybrids_with_a_zero_bound_score_exactly_as_their_backbones() {
             ev.protocol2.pooled[&h].v_rmse,
             ev.protocol2.pooled[&backbone].v_rmse
         );
+    }
+}
+
+#[test]
+fn trained_residual_hybrids_are_scored_and_keep_the_stop_rules() {
+    let (o, _) = outcome();
+    let (plan, data, learning) = stages_1_2();
+    let cases = pipeline::eval::test_cases(&data, &learning, &o.calibration, plan.base_params())
+        .expect("cases");
+    let model = &o.training.trained.model;
+    let cfg = pipeline::plan::HybridConfigRaw::default()
+        .check()
+        .expect("default");
+    let trained =
+        pipeline::eval::residual::train(&data, &learning, &o.calibration, plan.base_params(), &cfg)
+            .expect("training");
+    let ev = pipeline::eval::evaluate_with(
+        &data.route,
+        model,
+        &learning,
+        &cases,
+        Some(&cfg),
+        Some(&trained),
+        &mut pipeline::Silent,
+    )
+    .expect("evaluation");
+    for (h, backbone) in ModelId::HYBRID_TRAINED {
+        let (net, log) = &trained.by_model[&h];
+        assert_eq!(net.bound_mps2(), 0.5);
+        // The kept fit drives the training runs no worse than the backbone alone (fit 0).
+        let best = log.shrink.iter().map(|s| s[1]).chain(log.train_rmse_position.iter().copied());
+        let best = best.fold(f64::INFINITY, f64::min);
+        assert!(best <= log.train_rmse_position[0], "{h}: {log:?}");
+        assert_eq!(log.train_rmse_position.len(), 1 + 1 + cfg.residual().raw().rounds);
+        let (a, b) = (&ev.protocol3.pooled[&h], &ev.protocol3.pooled[&backbone]);
+        assert!(a.violations.red_crossings <= b.violations.red_crossings, "{h}");
+        assert_eq!(a.violations.signs_not_served, 0, "{h}");
+        assert_eq!(a.violations.clamped_steps, 0, "{h}");
+        assert_eq!(
+            ev.protocol2.pooled[&h].n,
+            ev.protocol2.pooled[&ModelId::LstmEd].n,
+            "{h}"
+        );
+    }
+    // The other models score as without the trained variants.
+    for (id, s) in &o.results.protocol3.pooled {
+        assert_eq!(&ev.protocol3.pooled[id], s, "{id}");
     }
 }
 
