@@ -166,19 +166,17 @@ pub fn plan_of(a: &ReproduceArgs) -> PlanRaw {
             epochs: a.dad_epochs as usize,
         }),
         split,
-        hybrid: a
-            .hybrid
-            .map(|bound_mps2| pipeline::plan::HybridConfigRaw {
-                bound_mps2,
-                residual: Some(pipeline::plan::ResidualTrainingRaw {
-                    scheme: match a.hybrid_scheme {
-                        HybridScheme::Teacher => pipeline::plan::ResidualScheme::TeacherForcing,
-                        HybridScheme::Dagger => pipeline::plan::ResidualScheme::Dagger,
-                        HybridScheme::DaggerOnly => pipeline::plan::ResidualScheme::DaggerOnly,
-                    },
-                    ..pipeline::plan::ResidualTrainingRaw::default()
-                }),
+        hybrid: a.hybrid.map(|bound_mps2| pipeline::plan::HybridConfigRaw {
+            bound_mps2,
+            residual: Some(pipeline::plan::ResidualTrainingRaw {
+                scheme: match a.hybrid_scheme {
+                    HybridScheme::Teacher => pipeline::plan::ResidualScheme::TeacherForcing,
+                    HybridScheme::Dagger => pipeline::plan::ResidualScheme::Dagger,
+                    HybridScheme::DaggerOnly => pipeline::plan::ResidualScheme::DaggerOnly,
+                },
+                ..pipeline::plan::ResidualTrainingRaw::default()
             }),
+        }),
         accel: match a.accel {
             Accel::Recorded => traces::learn::AccelInput::Recorded,
             Accel::BackwardDifference => traces::learn::AccelInput::BackwardDifference,

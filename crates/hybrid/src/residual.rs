@@ -75,6 +75,7 @@ impl Features {
 
     /// Features at `(t, x, v)` with the backbone commanding `a_edm`, after `dt` since the
     /// previous call (the moving mean of the tracking error advances by `dt`).
+    #[allow(clippy::too_many_arguments)]
     pub fn at(
         &mut self,
         route: &Route,
@@ -466,7 +467,15 @@ pub fn teacher_samples(
             rest_since_s: rest_since,
         };
         let a_edm = backbone_command(route, advisory, params, &start, fine_dt_s)?;
-        let x = feats.at(route, advisory, state.t_s, state.x_m, state.v_mps, a_edm, dt);
+        let x = feats.at(
+            route,
+            advisory,
+            state.t_s,
+            state.x_m,
+            state.v_mps,
+            a_edm,
+            dt,
+        );
         let a_rec = (c.v_mps[i + 1] - c.v_mps[i]) / dt;
         out.push(Sample {
             x,
@@ -531,7 +540,15 @@ pub fn drive_trained(
     params: &EdmParams,
     opts: &SimOptions,
 ) -> Result<HybridDrive> {
-    drive_with(net, route, advisory, params, opts, usize::MAX, |_, _, _, _| {})
+    drive_with(
+        net,
+        route,
+        advisory,
+        params,
+        opts,
+        usize::MAX,
+        |_, _, _, _| {},
+    )
 }
 
 /// DAgger samples of one training run: the hybrid with `net` drives it from its recorded start
@@ -757,8 +774,9 @@ pub fn forecast_trained(
         stats.note(raw, r, bound);
         r
     };
-    let tr =
-        edm::simulate_from_corrected(route, advisory, params, start, horizon_s, dt_s, bound, &mut c)?;
+    let tr = edm::simulate_from_corrected(
+        route, advisory, params, start, horizon_s, dt_s, bound, &mut c,
+    )?;
     Ok((tr, stats))
 }
 

@@ -60,7 +60,12 @@ fn a_zero_bound_is_the_edm_bit_for_bit() {
     let (route, adv, p) = scene();
     let model = random_model(3);
     let opts = SimOptions::default();
-    let cfg = HybridConfigRaw { bound_mps2: 0.0, residual: None }.check().expect("R = 0");
+    let cfg = HybridConfigRaw {
+        bound_mps2: 0.0,
+        residual: None,
+    }
+    .check()
+    .expect("R = 0");
     let d = hybrid::drive(&model, &route, &adv, &p, &opts, &cfg).expect("drive");
     let plain = edm::simulate_run(&route, &adv, &p, &opts).expect("edm");
     assert_eq!(d.run, plain);
@@ -85,9 +90,12 @@ fn residuals_are_bounded_and_stops_stay_the_physics() {
     let rules = DriveRules::default();
     for (seed, bound) in [(1, 0.5), (2, 1.0), (5, 3.0)] {
         let model = random_model(seed);
-        let cfg = HybridConfigRaw { bound_mps2: bound, residual: None }
-            .check()
-            .expect("bound");
+        let cfg = HybridConfigRaw {
+            bound_mps2: bound,
+            residual: None,
+        }
+        .check()
+        .expect("bound");
         let opts = SimOptions::default();
         let d = hybrid::drive(&model, &route, &adv, &p, &opts, &cfg).expect("drive");
         let plain = edm::simulate_run(&route, &adv, &p, &opts).expect("edm");
@@ -118,7 +126,12 @@ fn residuals_are_bounded_and_stops_stay_the_physics() {
 #[test]
 fn bad_settings_are_refused_by_name() {
     for b in [-0.1, 3.5, f64::NAN, f64::INFINITY] {
-        match (HybridConfigRaw { bound_mps2: b, residual: None }).check() {
+        match (HybridConfigRaw {
+            bound_mps2: b,
+            residual: None,
+        })
+        .check()
+        {
             Err(HybridError::Config {
                 field: "bound_mps2",
                 ..

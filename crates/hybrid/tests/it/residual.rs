@@ -9,7 +9,9 @@ use hybrid::residual::{
     Features, N_FEATURES, Sample, TrainConfigRaw, fit, forecast_trained, rmse_in_position,
     teacher_samples, train,
 };
-use hybrid::{DriveJob, HybridError, ResidualNet, Scheme, TrainRun, drive_trained, drive_trained_many};
+use hybrid::{
+    DriveJob, HybridError, ResidualNet, Scheme, TrainRun, drive_trained, drive_trained_many,
+};
 use traces::sanity::{DriveRules, drive_violations};
 use traces::{Advisory, Route, RouteSpec, RunRules};
 
@@ -46,7 +48,10 @@ fn a_zero_network_is_the_edm_bit_for_bit() {
         v_mps: c.v_mps[900],
     });
     let (tr, _) = forecast_trained(&net, &route, &adv, &p, &start, 5.0, 0.1, 0.0).expect("f");
-    assert_eq!(tr, edm::simulate_from(&route, &adv, &p, &start, 5.0, 0.1).expect("from"));
+    assert_eq!(
+        tr,
+        edm::simulate_from(&route, &adv, &p, &start, 5.0, 0.1).expect("from")
+    );
 }
 
 #[test]
@@ -73,7 +78,15 @@ fn a_random_network_stays_bounded_and_stops_stay_the_physics() {
         assert_eq!(again, d);
         let mut f = Features::new(&p);
         for i in 0..200 {
-            let x = f.at(&route, &adv, f64::from(i), 10.0 * f64::from(i), 30.0, 3.0, 1.0);
+            let x = f.at(
+                &route,
+                &adv,
+                f64::from(i),
+                10.0 * f64::from(i),
+                30.0,
+                3.0,
+                1.0,
+            );
             assert!(net.residual(&x).abs() <= bound);
         }
     }
@@ -139,16 +152,29 @@ fn training_keeps_a_fit_no_worse_than_the_backbone_on_the_training_runs() {
         .check()
         .expect("cfg");
         let (net, log) = train(&route, &runs, 0.5, 0.1, &cfg).expect("train");
-        let fits = if scheme == Scheme::TeacherForcing { 2 } else { 2 + cfg.raw().rounds };
+        let fits = if scheme == Scheme::TeacherForcing {
+            2
+        } else {
+            2 + cfg.raw().rounds
+        };
         assert_eq!(log.train_rmse_position.len(), fits, "{scheme:?}");
         assert_eq!(log.shrink.len(), hybrid::residual::SHRINK.len());
         let kept = if log.alpha == 1.0 {
             log.train_rmse_position[log.kept]
         } else {
-            log.shrink.iter().find(|s| s[0] == log.alpha).expect("factor")[1]
+            log.shrink
+                .iter()
+                .find(|s| s[0] == log.alpha)
+                .expect("factor")[1]
         };
-        assert!(log.train_rmse_position.iter().all(|&s| kept <= s), "{scheme:?}: {log:?}");
-        assert!(log.shrink.iter().all(|s| kept <= s[1]), "{scheme:?}: {log:?}");
+        assert!(
+            log.train_rmse_position.iter().all(|&s| kept <= s),
+            "{scheme:?}: {log:?}"
+        );
+        assert!(
+            log.shrink.iter().all(|s| kept <= s[1]),
+            "{scheme:?}: {log:?}"
+        );
         // The kept network drives the training run to the logged score.
         let d = drive_trained(&net, &route, &adv, &p, &opts).expect("drive");
         let e = rmse_in_position(&d.run, &rec_1hz);

@@ -346,7 +346,8 @@ pub fn add_trained(
                 rest_since_s: edm::rest_since(&start, &history),
             };
             let from = o.index.saturating_sub(30);
-            let err_mean = hybrid::residual::Features::mean_of(&c1.err_mps[from..=o.index], dt_model);
+            let err_mean =
+                hybrid::residual::Features::mean_of(&c1.err_mps[from..=o.index], dt_model);
             let (tr, _) = hybrid::residual::forecast_trained(
                 net,
                 route,

@@ -122,8 +122,11 @@ pub fn report_section(s: &mut String, summary: Option<&ResidualSummary>) {
     let Some(summary) = summary else {
         return;
     };
-    let _ = writeln!(s, "## Hybrid: the residual trained as a residual
-");
+    let _ = writeln!(
+        s,
+        "## Hybrid: the residual trained as a residual
+"
+    );
     let _ = writeln!(
         s,
         "Trained on the training runs only (docs/hybrid.md); fit 0 is the backbone alone, and \
@@ -146,7 +149,11 @@ pub fn report_section(s: &mut String, summary: Option<&ResidualSummary>) {
             let _ = writeln!(
                 s,
                 "| {id} | {i} | {n} | {mse:.4} | {e:.3} | {} |",
-                if i == log.kept && log.alpha == 1.0 { "yes" } else { "" }
+                if i == log.kept && log.alpha == 1.0 {
+                    "yes"
+                } else {
+                    ""
+                }
             );
         }
         for [a, e] in &log.shrink {

@@ -475,9 +475,12 @@ fn hybrids_with_a_zero_bound_score_exactly_as_their_backbones() {
     let cases = pipeline::eval::test_cases(&data, &learning, &o.calibration, plan.base_params())
         .expect("cases");
     let model = &o.training.trained.model;
-    let zero = pipeline::plan::HybridConfigRaw { bound_mps2: 0.0, residual: None }
-        .check()
-        .expect("R = 0");
+    let zero = pipeline::plan::HybridConfigRaw {
+        bound_mps2: 0.0,
+        residual: None,
+    }
+    .check()
+    .expect("R = 0");
     let ev = pipeline::eval::evaluate(
         &data.route,
         model,
@@ -510,9 +513,12 @@ fn hybrids_with_a_zero_bound_score_exactly_as_their_backbones() {
         assert_eq!(&ev.protocol3.pooled[id], s, "{id}");
     }
     // With a bound, the residual acts and breaks no stop rule the backbone keeps.
-    let cfg = pipeline::plan::HybridConfigRaw { bound_mps2: 0.5, residual: None }
-        .check()
-        .expect("R = 0.5");
+    let cfg = pipeline::plan::HybridConfigRaw {
+        bound_mps2: 0.5,
+        residual: None,
+    }
+    .check()
+    .expect("R = 0.5");
     let ev = pipeline::eval::evaluate(
         &data.route,
         model,
@@ -564,12 +570,22 @@ fn trained_residual_hybrids_are_scored_and_keep_the_stop_rules() {
         let (net, log) = &trained.by_model[&h];
         assert_eq!(net.bound_mps2(), 0.5);
         // The kept fit drives the training runs no worse than the backbone alone (fit 0).
-        let best = log.shrink.iter().map(|s| s[1]).chain(log.train_rmse_position.iter().copied());
+        let best = log
+            .shrink
+            .iter()
+            .map(|s| s[1])
+            .chain(log.train_rmse_position.iter().copied());
         let best = best.fold(f64::INFINITY, f64::min);
         assert!(best <= log.train_rmse_position[0], "{h}: {log:?}");
-        assert_eq!(log.train_rmse_position.len(), 1 + 1 + cfg.residual().raw().rounds);
+        assert_eq!(
+            log.train_rmse_position.len(),
+            1 + 1 + cfg.residual().raw().rounds
+        );
         let (a, b) = (&ev.protocol3.pooled[&h], &ev.protocol3.pooled[&backbone]);
-        assert!(a.violations.red_crossings <= b.violations.red_crossings, "{h}");
+        assert!(
+            a.violations.red_crossings <= b.violations.red_crossings,
+            "{h}"
+        );
         assert_eq!(a.violations.signs_not_served, 0, "{h}");
         assert_eq!(a.violations.clamped_steps, 0, "{h}");
         assert_eq!(
@@ -588,7 +604,10 @@ fn trained_residual_hybrids_are_scored_and_keep_the_stop_rules() {
 fn a_bad_hybrid_bound_is_refused_by_its_field() {
     for b in [-1.0, 4.0, f64::NAN] {
         let raw = PlanRaw {
-            hybrid: Some(pipeline::plan::HybridConfigRaw { bound_mps2: b, residual: None }),
+            hybrid: Some(pipeline::plan::HybridConfigRaw {
+                bound_mps2: b,
+                residual: None,
+            }),
             ..tiny()
         };
         match raw.check() {
