@@ -318,7 +318,7 @@ pub fn all_models(
 
 /// Adds the forecasts of each trained-residual hybrid (`hybrid::residual::forecast_trained`)
 /// whose backbone the run has parameters for, from the LSTM's origins in `f`: the backbone
-/// restarted from the recorded state as in [`hybrid`], the moving mean of the tracking error
+/// restarted from the recorded state as in [`hybrid()`], the moving mean of the tracking error
 /// starting from the recording's before the origin.
 pub fn add_trained(
     route: &Route,
