@@ -171,7 +171,7 @@ mod tests {
     fn physical_models_have_predictors_and_the_lstm_has_none() {
         let p = edm::calibration("moderate").expect("named").params;
         assert!(ModelId::LstmEd.predictor(Some(p)).is_none());
-        for (h, backbone) in ModelId::HYBRID {
+        for (h, backbone) in ModelId::HYBRID.into_iter().chain(ModelId::HYBRID_TRAINED) {
             assert!(h.predictor(Some(p)).is_none(), "{h}");
             assert!(backbone.is_edm() && !h.is_edm());
         }
@@ -184,7 +184,11 @@ mod tests {
             assert!(!m.is_edm());
         }
         assert_eq!(
-            ModelId::EDM.len() + ModelId::BASELINES.len() + ModelId::HYBRID.len() + 1,
+            ModelId::EDM.len()
+                + ModelId::BASELINES.len()
+                + ModelId::HYBRID.len()
+                + ModelId::HYBRID_TRAINED.len()
+                + 1,
             ModelId::ALL.len()
         );
     }
