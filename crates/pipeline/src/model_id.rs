@@ -46,11 +46,19 @@ pub enum ModelId {
     /// The hybrid on the EDM fitted to the run's own advisory (in sample, as that EDM).
     #[serde(rename = "hybrid (EDM fitted to advisory + LSTM)")]
     HybridAdvisoryFit,
+    /// The population EDM with a residual trained as a residual on the training runs
+    /// (`hybrid::residual`; out of sample).
+    #[serde(rename = "hybrid (EDM population + trained residual)")]
+    HybridTrainedPopulation,
+    /// The EDM fitted to the run's advisory with a residual trained as a residual on the
+    /// training runs, each on its own advisory fit (in sample, as that EDM).
+    #[serde(rename = "hybrid (EDM fitted to advisory + trained residual)")]
+    HybridTrainedAdvisoryFit,
 }
 
 impl ModelId {
     /// Every model, in report order.
-    pub const ALL: [ModelId; 11] = [
+    pub const ALL: [ModelId; 13] = [
         ModelId::LstmEd,
         ModelId::EdmLimitFit,
         ModelId::EdmAdvisoryFit,
@@ -62,6 +70,15 @@ impl ModelId {
         ModelId::PerfectFollower,
         ModelId::HybridPopulation,
         ModelId::HybridAdvisoryFit,
+        ModelId::HybridTrainedPopulation,
+        ModelId::HybridTrainedAdvisoryFit,
+    ];
+
+    /// The hybrid variants with a trained residual, each with its backbone (evaluated with the
+    /// other hybrids).
+    pub const HYBRID_TRAINED: [(ModelId, ModelId); 2] = [
+        (ModelId::HybridTrainedPopulation, ModelId::EdmPopulation),
+        (ModelId::HybridTrainedAdvisoryFit, ModelId::EdmAdvisoryFit),
     ];
 
     /// The hybrid variants, each with the EDM variant it is built on (evaluated only when the
@@ -101,6 +118,10 @@ impl ModelId {
             ModelId::PerfectFollower => "perfect follower",
             ModelId::HybridPopulation => "hybrid (EDM population + LSTM)",
             ModelId::HybridAdvisoryFit => "hybrid (EDM fitted to advisory + LSTM)",
+            ModelId::HybridTrainedPopulation => "hybrid (EDM population + trained residual)",
+            ModelId::HybridTrainedAdvisoryFit => {
+                "hybrid (EDM fitted to advisory + trained residual)"
+            }
         }
     }
 
@@ -150,7 +171,7 @@ mod tests {
     fn physical_models_have_predictors_and_the_lstm_has_none() {
         let p = edm::calibration("moderate").expect("named").params;
         assert!(ModelId::LstmEd.predictor(Some(p)).is_none());
-        for (h, backbone) in ModelId::HYBRID {
+        for (h, backbone) in ModelId::HYBRID.into_iter().chain(ModelId::HYBRID_TRAINED) {
             assert!(h.predictor(Some(p)).is_none(), "{h}");
             assert!(backbone.is_edm() && !h.is_edm());
         }
@@ -163,7 +184,11 @@ mod tests {
             assert!(!m.is_edm());
         }
         assert_eq!(
-            ModelId::EDM.len() + ModelId::BASELINES.len() + ModelId::HYBRID.len() + 1,
+            ModelId::EDM.len()
+                + ModelId::BASELINES.len()
+                + ModelId::HYBRID.len()
+                + ModelId::HYBRID_TRAINED.len()
+                + 1,
             ModelId::ALL.len()
         );
     }
