@@ -620,27 +620,13 @@ pub struct TrainLog {
 /// Speed RMSE in position of `drive` against `recorded` over the positions both cover.
 pub fn rmse_in_position(drive: &Run, recorded: &Run) -> f64 {
     let (m, r) = (drive.channels(), recorded.channels());
-    let x_end = m.x_m[m.x_m.len() - 1];
-    let (mut s, mut n) = (0.0, 0usize);
-    let mut j = 0;
-    for i in 0..recorded.len() {
-        let x = r.x_m[i];
-        if x > x_end {
-            break;
-        }
-        while j < m.x_m.len() && m.x_m[j] < x {
-            j += 1;
-        }
-        let v = if j == 0 || m.x_m[j] <= m.x_m[j - 1] {
-            m.v_mps[j.min(m.x_m.len() - 1)]
-        } else {
-            let w = (x - m.x_m[j - 1]) / (m.x_m[j] - m.x_m[j - 1]);
-            m.v_mps[j - 1] + w * (m.v_mps[j] - m.v_mps[j - 1])
-        };
-        s += (v - r.v_mps[i]).powi(2);
-        n += 1;
+    let v = traces::derive::speed_at_positions(&m.x_m, &m.v_mps, &r.x_m);
+    let s: f64 = v.iter().zip(&r.v_mps).map(|(a, b)| (a - b).powi(2)).sum();
+    if v.is_empty() {
+        0.0
+    } else {
+        (s / v.len() as f64).sqrt()
     }
-    if n == 0 { 0.0 } else { (s / n as f64).sqrt() }
 }
 
 /// Trains a residual with bound `bound` on `runs` by `cfg`'s scheme, and keeps the fit whose

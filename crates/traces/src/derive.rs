@@ -21,6 +21,34 @@ pub fn acceleration_from_speed(t: &[f64], v: &[f64]) -> Vec<f64> {
         .collect()
 }
 
+/// The speeds of a drive (positions `x`, non-decreasing, and speeds `v`) where it first
+/// reaches each position of `at` (non-decreasing), linear in position between its samples; at a
+/// standstill (equal positions) the later sample's speed. Stops at the first position beyond
+/// the drive's last one, so the result may be shorter than `at`.
+pub fn speed_at_positions(x: &[f64], v: &[f64], at: &[f64]) -> Vec<f64> {
+    let n = x.len().min(v.len());
+    let mut out = Vec::with_capacity(at.len());
+    let Some(&x_end) = x[..n].last() else {
+        return out;
+    };
+    let mut j = 0;
+    for &p in at {
+        if p > x_end {
+            break;
+        }
+        while j < n && x[j] < p {
+            j += 1;
+        }
+        out.push(if j == 0 || x[j] <= x[j - 1] {
+            v[j.min(n - 1)]
+        } else {
+            let w = (p - x[j - 1]) / (x[j] - x[j - 1]);
+            v[j - 1] + w * (v[j] - v[j - 1])
+        });
+    }
+    out
+}
+
 /// Position from speed by the trapezoidal rule, starting at `x0`, m.
 pub fn position_from_speed(t: &[f64], v: &[f64], x0: f64) -> Vec<f64> {
     let n = t.len().min(v.len());

@@ -232,6 +232,36 @@ fn origin_state(case: &TestCase<'_>, o: Origin) -> (State, Vec<State>) {
     (start, history)
 }
 
+/// Adds one forecast from origin `o` to `out`: the speeds `v` of a drive from `start` at
+/// [`FINE_DT_S`], sampled at every model step `dt_model` against the 1-Hz recording, the
+/// tracking error against the advisory where the drive (integrated by the trapezoidal rule)
+/// has got to.
+fn push_fine(
+    out: &mut RunForecasts,
+    case: &TestCase<'_>,
+    o: Origin,
+    start: &State,
+    v: &[f64],
+    dt_model: f64,
+) {
+    let c1 = case.run_1hz.channels();
+    let per = (dt_model / FINE_DT_S).round() as usize;
+    out.origins.push(o);
+    let mut x = start.x_m;
+    let mut prev = start.v_mps;
+    for (j, &vj) in v.iter().enumerate() {
+        x += 0.5 * (prev + vj) * FINE_DT_S;
+        prev = vj;
+        if (j + 1) % per == 0 {
+            let k = (j + 1) / per;
+            let i = o.index + k;
+            let t_k = start.t_s + k as f64 * dt_model;
+            out.v.push(vj, c1.v_mps[i]);
+            out.err.push(vj - case.advisory.at(t_k, x), c1.err_mps[i]);
+        }
+    }
+}
+
 /// A hybrid's forecasts (`hybrid::forecast`) from the LSTM's origins: the backbone with
 /// `params` restarted from the recorded state at each origin (at rest since when the recorded
 /// history says, as the EDM's forecasts), integrated at [`FINE_DT_S`], its residual pulling
@@ -243,9 +273,7 @@ pub fn hybrid(
     lstm: &RunForecasts,
     cfg: &hybrid::HybridConfig,
 ) -> Result<RunForecasts> {
-    let c1 = case.run_1hz.channels();
     let dt_model = case.run_1hz.dt_s();
-    let per = (dt_model / FINE_DT_S).round() as usize;
     let horizon = lstm.horizon;
     let mut out = RunForecasts::new(case.id, horizon);
     for (i, &o) in lstm.origins.iter().enumerate() {
@@ -265,20 +293,7 @@ pub fn hybrid(
             FINE_DT_S,
             cfg,
         )?;
-        out.origins.push(o);
-        let mut x = start.x_m;
-        let mut prev = start.v_mps;
-        for (j, &vj) in tr.v_mps.iter().enumerate() {
-            x += 0.5 * (prev + vj) * FINE_DT_S;
-            prev = vj;
-            if (j + 1) % per == 0 {
-                let k = (j + 1) / per;
-                let i = o.index + k;
-                let t_k = start.t_s + k as f64 * dt_model;
-                out.v.push(vj, c1.v_mps[i]);
-                out.err.push(vj - case.advisory.at(t_k, x), c1.err_mps[i]);
-            }
-        }
+        push_fine(&mut out, case, o, &start, &tr.v_mps, dt_model);
     }
     Ok(out)
 }
@@ -332,7 +347,6 @@ pub fn add_trained(
     let (origins, horizon) = (lstm.origins.clone(), lstm.horizon);
     let c1 = case.run_1hz.channels();
     let dt_model = case.run_1hz.dt_s();
-    let per = (dt_model / FINE_DT_S).round() as usize;
     for (id, backbone) in ModelId::HYBRID_TRAINED {
         let (Some(params), Some((net, _))) = (case.edm.get(&backbone), trained.by_model.get(&id))
         else {
@@ -358,20 +372,7 @@ pub fn add_trained(
                 FINE_DT_S,
                 err_mean,
             )?;
-            out.origins.push(o);
-            let mut x = start.x_m;
-            let mut prev = start.v_mps;
-            for (j, &vj) in tr.v_mps.iter().enumerate() {
-                x += 0.5 * (prev + vj) * FINE_DT_S;
-                prev = vj;
-                if (j + 1) % per == 0 {
-                    let k = (j + 1) / per;
-                    let i = o.index + k;
-                    let t_k = start.t_s + k as f64 * dt_model;
-                    out.v.push(vj, c1.v_mps[i]);
-                    out.err.push(vj - case.advisory.at(t_k, x), c1.err_mps[i]);
-                }
-            }
+            push_fine(&mut out, case, o, &start, &tr.v_mps, dt_model);
         }
         f.by_model.insert(id, out);
     }

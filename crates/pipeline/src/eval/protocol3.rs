@@ -82,25 +82,8 @@ impl Drive {
         }
         // In position: the model's speed where it first reaches each recorded position,
         // linear in position between its samples.
-        let x_end = m.x_m[m.x_m.len() - 1];
-        let mut j = 0;
-        for i in 0..recorded.len() {
-            let x = r.x_m[i];
-            if x > x_end {
-                break;
-            }
-            while j < m.x_m.len() && m.x_m[j] < x {
-                j += 1;
-            }
-            let v = if j == 0 || m.x_m[j] <= m.x_m[j - 1] {
-                m.v_mps[j.min(m.x_m.len() - 1)]
-            } else {
-                let w = (x - m.x_m[j - 1]) / (m.x_m[j] - m.x_m[j - 1]);
-                m.v_mps[j - 1] + w * (m.v_mps[j] - m.v_mps[j - 1])
-            };
-            d.v_pos.push(v);
-            d.v_rec_pos.push(r.v_mps[i]);
-        }
+        d.v_pos = traces::derive::speed_at_positions(&m.x_m, &m.v_mps, &r.x_m);
+        d.v_rec_pos = r.v_mps[..d.v_pos.len()].to_vec();
         d
     }
 }

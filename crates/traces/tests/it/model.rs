@@ -2,7 +2,7 @@
 //! derived channels, resampling and learning windows, with explicit tolerances.
 
 use proptest::prelude::*;
-use traces::derive::{acceleration_from_speed, position_from_speed, resample};
+use traces::derive::{acceleration_from_speed, position_from_speed, resample, speed_at_positions};
 use traces::learn::{MinMaxScaler, WindowSet, WindowSpec, features};
 use traces::*;
 
@@ -513,4 +513,15 @@ fn run_rules_read_from_toml_or_json_refuse_unknown_fields() {
     assert_eq!(raw.min_duration_s, 5.0);
     assert_eq!(raw.step_tolerance, RunRules::DEFAULT.step_tolerance());
     assert!(serde_json::from_str::<RunRulesRaw>(r#"{"min_duration": 5.0}"#).is_err());
+}
+
+#[test]
+fn speed_at_positions_interpolates_where_the_drive_first_gets_there() {
+    // A drive at 0, 10, 10 (a stop), 30 m with speeds 2, 4, 0, 6.
+    let (x, v) = ([0.0, 10.0, 10.0, 30.0], [2.0, 4.0, 0.0, 6.0]);
+    // 0 m: the first sample; 5 m: halfway 2 → 4; 10 m: first reached at sample 1 (4 m/s);
+    // 20 m: past the stop, halfway 0 → 6; 30 m: the last; 31 m is beyond the drive.
+    let got = speed_at_positions(&x, &v, &[0.0, 5.0, 10.0, 20.0, 30.0, 31.0, 40.0]);
+    assert_eq!(got, vec![2.0, 3.0, 4.0, 3.0, 6.0]);
+    assert!(speed_at_positions(&[], &[], &[1.0]).is_empty());
 }
