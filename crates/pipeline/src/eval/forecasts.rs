@@ -192,20 +192,7 @@ pub fn physical(
                 t_s: start.t_s,
                 source,
             })?;
-        out.origins.push(o);
-        let mut x = start.x_m;
-        let mut prev = start.v_mps;
-        for (j, &vj) in v.iter().enumerate() {
-            x += 0.5 * (prev + vj) * FINE_DT_S;
-            prev = vj;
-            if (j + 1) % per == 0 {
-                let k = (j + 1) / per;
-                let i = o.index + k;
-                let t_k = start.t_s + k as f64 * dt_model;
-                out.v.push(vj, c1.v_mps[i]);
-                out.err.push(vj - case.advisory.at(t_k, x), c1.err_mps[i]);
-            }
-        }
+        push_fine(&mut out, case, o, &start, &v, dt_model);
     }
     Ok(out)
 }

@@ -104,6 +104,11 @@ pub struct CaseDrives {
 /// Simulation options for a drive of `run` on its own from its recorded start, at the run's
 /// step, for at most [`MAX_DURATION_FACTOR`] times its duration, named `{id}-edm`.
 fn from_recorded_start(run: &Run, id: &str) -> SimOptions {
+    recorded_start_named(run, format!("{id}-edm"))
+}
+
+/// [`from_recorded_start`]'s options with the drive named `run_id`.
+pub(super) fn recorded_start_named(run: &Run, run_id: String) -> SimOptions {
     let c = run.channels();
     SimOptions {
         dt_s: run.dt_s(),
@@ -113,7 +118,7 @@ fn from_recorded_start(run: &Run, id: &str) -> SimOptions {
             v_mps: c.v_mps[0],
         },
         max_duration_s: MAX_DURATION_FACTOR * run.duration_s(),
-        run_id: format!("{id}-edm"),
+        run_id,
         driver_id: run.driver_id().to_owned(),
         ..SimOptions::default()
     }

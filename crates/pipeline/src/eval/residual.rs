@@ -6,7 +6,7 @@
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
-use edm::{EdmParams, SimOptions, State};
+use edm::EdmParams;
 use hybrid::{ResidualNet, TrainLog, TrainRun};
 use serde::{Deserialize, Serialize};
 
@@ -40,23 +40,6 @@ impl TrainedResiduals {
                 .map(|(k, (_, l))| (*k, l.clone()))
                 .collect(),
         }
-    }
-}
-
-/// A drive from `run`'s recorded start at its step, at most three times its duration.
-fn opts_for(run: &traces::Run, id: &str) -> SimOptions {
-    let c = run.channels();
-    SimOptions {
-        dt_s: run.dt_s(),
-        initial: State {
-            t_s: c.t_s[0],
-            x_m: c.x_m[0],
-            v_mps: c.v_mps[0],
-        },
-        max_duration_s: super::protocol3::MAX_DURATION_FACTOR * run.duration_s(),
-        run_id: format!("{id}-hybrid-train"),
-        driver_id: run.driver_id().to_owned(),
-        ..SimOptions::default()
     }
 }
 
@@ -97,7 +80,7 @@ pub fn train(
                 run_1hz: learning.run(id).ok_or_else(|| missing(id, "1 Hz run"))?,
                 advisory: &sr.advisory,
                 params,
-                opts: opts_for(&sr.run, id),
+                opts: super::protocol3::recorded_start_named(&sr.run, format!("{id}-hybrid-train")),
             });
         }
         if runs.is_empty() {
