@@ -249,5 +249,16 @@ pub enum DatasetError {
         /// What is impossible, with the numbers.
         reason: String,
     },
+    /// A run replayed from the study's seed is not the recorded one (see
+    /// [`crate::study::GroundTruth::forecast`]).
+    #[error("run {run_id}, step {step}: the replay does not match the recording: {what}")]
+    ReplayMismatch {
+        /// Run id.
+        run_id: String,
+        /// Sample index where they part.
+        step: usize,
+        /// What differs.
+        what: String,
+    },
     // --- study variants (end)
 }

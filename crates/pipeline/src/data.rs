@@ -61,6 +61,9 @@ pub struct StudyData {
     /// The virtual study's participants and their habits (empty for recorded runs): the
     /// advise stage's held-out drivers.
     pub participants: Vec<dataset::study::Participant>,
+    /// The virtual study's ground truth, to replay its runs (`None` for recorded runs): the
+    /// adaptation stage's oracle.
+    pub truth: Option<dataset::study::GroundTruth>,
 }
 
 impl StudyData {
@@ -79,7 +82,7 @@ impl StudyData {
                 })
             })
             .collect::<Result<Vec<_>>>()?;
-        Self::new(route, runs, source.into(), Vec::new(), Vec::new())
+        Self::new(route, runs, source.into(), Vec::new(), Vec::new(), None)
     }
 
     fn new(
@@ -88,6 +91,7 @@ impl StudyData {
         source: String,
         removed: Vec<String>,
         participants: Vec<dataset::study::Participant>,
+        truth: Option<dataset::study::GroundTruth>,
     ) -> Result<Self> {
         let mut seen = std::collections::BTreeSet::new();
         for r in &runs {
@@ -111,6 +115,7 @@ impl StudyData {
             source,
             removed,
             participants,
+            truth,
         })
     }
 
@@ -174,7 +179,15 @@ pub fn virtual_study(route: Route, config: &StudyConfig, seed: u64) -> Result<St
             })
         })
         .collect::<Result<Vec<_>>>()?;
-    StudyData::new(route, runs, source, removed, study.participants.clone())
+    let truth = Some(study.ground_truth(config));
+    StudyData::new(
+        route,
+        runs,
+        source,
+        removed,
+        study.participants.clone(),
+        truth,
+    )
 }
 
 /// Runs the data stage of `plan`.

@@ -16,7 +16,7 @@ use crate::training::TrainingSummary;
 use crate::{PipelineError, Result};
 
 /// Version of the schema below; bump it on any change of shape or meaning.
-pub const SCHEMA_VERSION: u32 = 6;
+pub const SCHEMA_VERSION: u32 = 7;
 
 /// Every number of one reproduction.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -56,6 +56,11 @@ pub const ACI_GAMMAS: [f64; 6] = [0.001, 0.002, 0.005, 0.01, 0.02, 0.05];
 pub const GUARD_BLOCK: usize = 10;
 /// The guard's one-sided critical value: the standard normal's 95 % quantile.
 pub const GUARD_Z: f64 = 1.644_853_626_951_472_2;
+/// Futures per origin of the adaptation stage's oracle.
+pub const ORACLE_PATHS: usize = 64;
+/// Seed of the oracle's futures.
+pub const ORACLE_SEED: u64 = 0x5EED_0AC1;
+
 /// Learning rates tried per participant; the held-back end of the first run picks one.
 pub const ADAPT_LRS: [f64; 3] = [1e-4, 3e-4, 1e-3];
 /// `Φ⁻¹(0.75)`: the half-width of a unit Gaussian's central 50 % interval.
@@ -197,6 +202,24 @@ pub struct AdaptationRow {
     pub population_drive_rmse: f64,
     /// The same, adapted, m/s.
     pub adapted_drive_rmse: f64,
+    /// The virtual study's own driver as the forecaster of the other run (`None` for recorded
+    /// runs).
+    pub oracle: Option<OracleRow>,
+}
+
+/// 5-s speed RMSE on a participant's other run of the virtual study's own driver, replayed to
+/// each window's origin and forecasting by the mean of [`ORACLE_PATHS`] futures, the Monte
+/// Carlo part removed (`dataset::study::oracle`), by what the futures know of the driver, m/s.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct OracleRow {
+    /// The run's own traits: the lowest RMSE any forecaster can reach in expectation.
+    pub run: f64,
+    /// The participant's habits, the run's deviation from them drawn per future: what a
+    /// perfect adaptation to the participant could know.
+    pub participant: f64,
+    /// Traits drawn from the population per future: the same state, nothing known of the
+    /// driver.
+    pub population: f64,
 }
 
 /// What the adaptation stage measured.
@@ -210,6 +233,12 @@ pub struct AdaptationResults {
     pub worst_change: f64,
     /// Mean relative change of the in-sample ceiling ([`AdaptationRow::ceiling_rmse`]).
     pub ceiling_mean_change: f64,
+    /// Mean relative change of the oracle ([`OracleRow::run`]) against the population model:
+    /// the most any forecaster could gain (`None` for recorded runs).
+    pub oracle_mean_change: Option<f64>,
+    /// Mean relative change of [`OracleRow::participant`] against [`OracleRow::population`]:
+    /// what knowing the participant's habits is worth when everything else is known.
+    pub habits_mean_change: Option<f64>,
     /// The issue's target.
     pub targets: Vec<Target>,
 }
@@ -1076,6 +1105,62 @@ fn significant_gain(population: &[f64], adapted: &[f64]) -> bool {
     mean > 0.0 && mean >= GUARD_Z * (var / b).sqrt()
 }
 
+/// The oracle's 5-s speed RMSE on the windows `set` of one run (`run`, at the model rate, and
+/// `sr`, the recording it was resampled from): every window's origin is its last history
+/// sample, the futures are read at the model rate's horizon steps, and the targets are the
+/// model-rate speeds the forecasters are scored against, m/s.
+fn oracle_rmse(
+    truth: &dataset::study::GroundTruth,
+    route: &traces::Route,
+    sr: &crate::data::StudyRun,
+    run: &Run,
+    set: &WindowSet,
+) -> Result<OracleRow> {
+    let (history, horizon) = (set.spec.history, set.spec.horizon);
+    let raw_dt = sr.run.dt_s();
+    let ratio = (run.dt_s() / raw_dt).round() as usize;
+    let c = run.channels();
+    let mut origins = Vec::with_capacity(set.len());
+    let mut actual = Vec::with_capacity(set.len() * horizon);
+    for o in &set.origin {
+        let j0 = o.start + history - 1;
+        origins.push(((c.t_s[j0] - sr.run.channels().t_s[0]) / raw_dt).round() as usize);
+        actual.extend((1..=horizon).map(|h| c.v_mps[j0 + h]));
+    }
+    let horizons: Vec<usize> = (1..=horizon).map(|h| h * ratio).collect();
+    use dataset::study::Knowledge;
+    let rmse = |knowledge: Knowledge| -> Result<f64> {
+        let cfg = dataset::study::OracleConfigRaw {
+            paths: ORACLE_PATHS,
+            seed: ORACLE_SEED,
+            knowledge,
+        }
+        .check()?;
+        let f = truth
+            .forecast(route, &sr.advisory, &sr.run, &origins, &horizons, &cfg)
+            .map_err(|e| PipelineError::from(e).in_run(Stage::Adaptation, run.run_id()))?;
+        let mse = f.limit_mse(&actual).ok_or_else(|| PipelineError::Empty {
+            stage: Stage::Adaptation,
+            what: format!("no oracle windows in run {}", run.run_id()),
+        })?;
+        Ok(mse.sqrt())
+    };
+    let (own, (participant, population)) = rayon::join(
+        || rmse(Knowledge::Run),
+        || {
+            rayon::join(
+                || rmse(Knowledge::Participant),
+                || rmse(Knowledge::Population),
+            )
+        },
+    );
+    Ok(OracleRow {
+        run: own?,
+        participant: participant?,
+        population: population?,
+    })
+}
+
 /// Runs the adaptation stage on the uncertainty stage's population model (one progress unit
 /// per test participant).
 pub fn adaptation(
@@ -1178,6 +1263,10 @@ pub fn adaptation(
             ceiling_rmse: rmse(&ceiling)?,
             population_drive_rmse: drive(model)?,
             adapted_drive_rmse: drive(&adapted.model)?,
+            oracle: match &data.truth {
+                Some(truth) => Some(oracle_rmse(truth, &data.route, sr, eval_1hz, &other)?),
+                None => None,
+            },
         });
         progress.advance(Stage::Adaptation, 1, driver);
     }
@@ -1198,6 +1287,14 @@ pub fn adaptation(
         .map(|r| r.ceiling_rmse / r.population_rmse - 1.0)
         .sum::<f64>()
         / rows.len() as f64;
+    let mean_of = |f: &dyn Fn(&AdaptationRow) -> Option<f64>| {
+        rows.iter()
+            .map(f)
+            .sum::<Option<f64>>()
+            .map(|s| s / rows.len() as f64)
+    };
+    let oracle_mean_change = mean_of(&|r| r.oracle.map(|o| o.run / r.population_rmse - 1.0));
+    let habits_mean_change = mean_of(&|r| r.oracle.map(|o| o.participant / o.population - 1.0));
     let targets = vec![
         Target {
             name: format!(
@@ -1221,6 +1318,8 @@ pub fn adaptation(
         mean_change,
         worst_change,
         ceiling_mean_change,
+        oracle_mean_change,
+        habits_mean_change,
         targets,
     })
 }
@@ -1438,7 +1537,8 @@ pub fn report_section(
          (protocol 3), m/s. The held-back column is what the guard saw: population → adapted \
          speed RMSE on the first run's held-back end.\n"
     );
-    let header: Vec<String> = [
+    let oracle = a.oracle_mean_change.is_some();
+    let mut header: Vec<String> = [
         "participant",
         "adapted on",
         "scored on",
@@ -1448,17 +1548,29 @@ pub fn report_section(
         "5-s RMSE adapted",
         "change %",
         "ceiling (in-sample)",
-        "drive RMSE population",
-        "drive RMSE adapted",
     ]
     .iter()
     .map(|h| (*h).to_owned())
     .collect();
+    if oracle {
+        header.extend(
+            [
+                "limit: the run's driver",
+                "its state, habits known",
+                "its state, population",
+            ]
+            .map(str::to_owned),
+        );
+    }
+    header.extend([
+        "drive RMSE population".to_owned(),
+        "drive RMSE adapted".to_owned(),
+    ]);
     let rows = a
         .participants
         .iter()
         .map(|r| {
-            vec![
+            let mut row = vec![
                 r.driver.clone(),
                 r.adapt_run.clone(),
                 r.eval_run.clone(),
@@ -1480,9 +1592,22 @@ pub fn report_section(
                     num(r.ceiling_rmse),
                     100.0 * (r.ceiling_rmse / r.population_rmse - 1.0)
                 ),
-                num(r.population_drive_rmse),
-                num(r.adapted_drive_rmse),
-            ]
+            ];
+            if let Some(o) = r.oracle {
+                row.push(format!(
+                    "{} ({:+.1} %)",
+                    num(o.run),
+                    100.0 * (o.run / r.population_rmse - 1.0)
+                ));
+                row.push(format!(
+                    "{} ({:+.1} %)",
+                    num(o.participant),
+                    100.0 * (o.participant / o.population - 1.0)
+                ));
+                row.push(num(o.population));
+            }
+            row.extend([num(r.population_drive_rmse), num(r.adapted_drive_rmse)]);
+            row
         })
         .collect();
     s.push_str(&table(&header, rows));
@@ -1494,6 +1619,25 @@ pub fn report_section(
         ADAPT_LRS[ADAPT_LRS.len() - 1],
         100.0 * a.ceiling_mean_change
     );
+    if let (Some(m), Some(h)) = (a.oracle_mean_change, a.habits_mean_change) {
+        let _ = writeln!(
+            s,
+            "The last three 5-s columns use the virtual study's own driver as the forecaster: \
+             the run replayed from the study's seed to every window's origin, then the mean \
+             speed of {ORACLE_PATHS} futures with fresh attention noise, the Monte Carlo part of \
+             the error removed. *The run's driver* knows the run's traits and the driver's \
+             whole hidden state: no forecaster that sees only recordings, adapted or not, beats \
+             it in expectation (mean change against the population model {:+.1} %). The other \
+             two keep that state but draw each future's driver: around the participant's \
+             habits (what a perfect adaptation to them could know; its change is against the \
+             next column) or from the whole population, as if the history showed nothing of \
+             the driver. Knowing the habits changes the error by {:+.1} % on average: an upper \
+             estimate of what a driver's identity is worth to a 5-s forecast once the state is \
+             known (a forecaster also reads the driver from the history).\n",
+            100.0 * m,
+            100.0 * h
+        );
+    }
     let _ = writeln!(s, "Targets:\n");
     targets_list(s, &a.targets);
 }

@@ -41,6 +41,18 @@ impl Attention {
     /// Stationary standard deviation `sd`, OU correlation time `tau_s` (> 0), smoothing time
     /// `smooth_s` (≥ 0; 0: no smoothing), step `dt_s`.
     pub(crate) fn new(sd: f64, tau_s: f64, smooth_s: f64, dt_s: f64, rng: &mut impl Rng) -> Self {
+        let mut a = Self::settings(sd, tau_s, smooth_s, dt_s);
+        let z: f64 = StandardNormal.sample(rng);
+        a.state = [z; N];
+        let burn = (BURN_IN * tau_s.max(3.0 * smooth_s) / dt_s).ceil() as usize;
+        for _ in 0..burn {
+            a.step(rng);
+        }
+        a
+    }
+
+    /// The process's settings with a zero state.
+    fn settings(sd: f64, tau_s: f64, smooth_s: f64, dt_s: f64) -> Self {
         let rho = (-dt_s / tau_s).exp();
         let smooth = if smooth_s > 0.0 {
             1.0 - (-dt_s / smooth_s).exp()
@@ -56,12 +68,14 @@ impl Attention {
         };
         let ratio = a.output_sd();
         a.gain = if ratio > 0.0 { sd / ratio } else { 0.0 };
-        let z: f64 = StandardNormal.sample(rng);
-        a.state = [z; N];
-        let burn = (BURN_IN * tau_s.max(3.0 * smooth_s) / dt_s).ceil() as usize;
-        for _ in 0..burn {
-            a.step(rng);
-        }
+        a
+    }
+
+    /// This state under other settings: the attention of a driver of other habits who is,
+    /// in units of their own spread, where this one is now.
+    pub(crate) fn retuned(&self, sd: f64, tau_s: f64, smooth_s: f64, dt_s: f64) -> Self {
+        let mut a = Self::settings(sd, tau_s, smooth_s, dt_s);
+        a.state = self.state;
         a
     }
 

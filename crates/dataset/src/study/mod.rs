@@ -11,6 +11,7 @@
 mod attention;
 pub mod config;
 pub mod driver;
+pub mod oracle;
 pub mod outliers;
 pub mod reference;
 pub mod stats;
@@ -22,6 +23,7 @@ use traces::{Advisory, Route, Run};
 
 pub use config::{Dist, Population, PopulationRaw, StudyConfig, StudyConfigRaw, TraitSpec};
 pub use driver::{CheckedTraits, DriveSetup, DriverTraits, drive};
+pub use oracle::{GroundTruth, Knowledge, OracleConfig, OracleConfigRaw, OracleForecasts};
 pub use outliers::{Fault, OutlierRules, OutlierRulesRaw, Planted, RemovalReason, Removed};
 pub use reference::{ReferenceShape, reference_advisories, reference_advisory};
 
@@ -70,6 +72,8 @@ pub struct Study {
     pub participants: Vec<Participant>,
     /// The faults planted in raw runs.
     pub planted: Vec<Planted>,
+    /// The seed it was generated with.
+    pub seed: u64,
 }
 
 impl Study {
@@ -155,5 +159,6 @@ pub fn generate(
         assignments,
         participants,
         planted,
+        seed,
     })
 }

@@ -10,6 +10,7 @@ mod study_driver;
 mod study_edm;
 mod study_generate;
 mod study_golden;
+mod study_oracle;
 mod study_outliers;
 mod study_realism;
 mod trace_files;

@@ -466,6 +466,30 @@ fn the_uncertainty_stage_scores_online_intervals_and_the_adaptation_ceiling() {
         .sum::<f64>()
         / a.participants.len() as f64;
     assert!((a.ceiling_mean_change - mean).abs() < 1e-12);
+    // The virtual study's own driver knows its hidden state: on this small study's weak model
+    // it forecasts every participant's other run far better than the population model.
+    let oracle: f64 = a
+        .participants
+        .iter()
+        .map(|r| {
+            let o = r.oracle.expect("a virtual study has an oracle");
+            assert!(o.run > 0.0 && o.run < 0.9 * r.population_rmse, "{r:?}");
+            assert!(o.run < o.participant && o.run < o.population, "{r:?}");
+            o.run / r.population_rmse - 1.0
+        })
+        .sum::<f64>()
+        / a.participants.len() as f64;
+    assert!((a.oracle_mean_change.unwrap() - oracle).abs() < 1e-12);
+    let habits = a
+        .participants
+        .iter()
+        .map(|r| {
+            r.oracle
+                .map_or(f64::NAN, |o| o.participant / o.population - 1.0)
+        })
+        .sum::<f64>()
+        / a.participants.len() as f64;
+    assert!((a.habits_mean_change.unwrap() - habits).abs() < 1e-12);
 }
 
 #[test]

@@ -228,7 +228,7 @@ pub struct DriveSetup<'a> {
 
 impl DriveSetup<'_> {
     /// The step, and the most steps a drive may take; errors name the bad field.
-    fn steps(&self) -> Result<(f64, usize), DatasetError> {
+    pub(crate) fn steps(&self) -> Result<(f64, usize), DatasetError> {
         let dt = self.dt_s;
         if !(dt.is_finite() && dt > 0.0 && dt <= 1.0) {
             return Err(DatasetError::Config {
@@ -432,7 +432,7 @@ impl Trace {
 /// One drive in progress: the driver's habits, their state with every stop, the pedal, the
 /// attention noise, and what has been recorded.
 #[derive(Debug)]
-struct Driver<'a> {
+pub(crate) struct Driver<'a> {
     route: &'a Route,
     advisory: &'a Advisory,
     h: Habits,
@@ -445,7 +445,12 @@ struct Driver<'a> {
 
 impl<'a> Driver<'a> {
     /// At rest at the start; draws the attention noise's initial state.
-    fn new(setup: &DriveSetup<'a>, traits: &CheckedTraits, dt: f64, rng: &mut impl Rng) -> Self {
+    pub(crate) fn new(
+        setup: &DriveSetup<'a>,
+        traits: &CheckedTraits,
+        dt: f64,
+        rng: &mut impl Rng,
+    ) -> Self {
         let h = Habits::new(traits, dt);
         let tr = &h.tr;
         let attention = Attention::new(
@@ -469,13 +474,45 @@ impl<'a> Driver<'a> {
     }
 
     /// Steps taken.
-    fn steps(&self) -> usize {
+    pub(crate) fn steps(&self) -> usize {
         self.trace.t.len() - 1
     }
 
     /// True position, m.
-    fn x(&self) -> f64 {
+    pub(crate) fn x(&self) -> f64 {
         self.trace.x[self.steps()]
+    }
+
+    /// True speed, m/s.
+    pub(crate) fn v(&self) -> f64 {
+        self.trace.v[self.steps()]
+    }
+
+    /// Everything a step changes apart from the recording, which only grows: enough to
+    /// [`Driver::restore`] the drive to this point.
+    pub(crate) fn snapshot(&self) -> Snapshot {
+        Snapshot {
+            h: self.h,
+            attention: self.attention.clone(),
+            signs: self.signs.clone(),
+            lights: self.lights.clone(),
+            pedal: self.pedal,
+            steps: self.steps(),
+        }
+    }
+
+    /// Back to the state of `snap`, taken from this drive at or before now.
+    pub(crate) fn restore(&mut self, snap: &Snapshot) {
+        self.h = snap.h;
+        self.attention.clone_from(&snap.attention);
+        self.signs.clone_from(&snap.signs);
+        self.lights.clone_from(&snap.lights);
+        self.pedal = snap.pedal;
+        let tr = &mut self.trace;
+        tr.t.truncate(snap.steps + 1);
+        tr.x.truncate(snap.steps + 1);
+        tr.v.truncate(snap.steps + 1);
+        tr.a.truncate(snap.steps);
     }
 
     /// The true state now and the state perceived (that of `τ` ago; before any step, or
@@ -492,9 +529,27 @@ impl<'a> Driver<'a> {
         )
     }
 
+    /// The same drive from now on with other traits: the habits and the settings of the pedal
+    /// and of the attention noise change; the recording, the pedal's acceleration, the
+    /// attention noise's state and the plan at every stop are kept.
+    pub(crate) fn retune(&mut self, traits: &CheckedTraits) {
+        let dt = self.h.dt;
+        self.h = Habits::new(traits, dt);
+        let tr = &self.h.tr;
+        let a = self.pedal.a;
+        self.pedal = Pedal::new(tr.pedal_lag_s, tr.brake_stiffness, dt);
+        self.pedal.a = a;
+        self.attention = self.attention.retuned(
+            tr.attention_sd_mps,
+            tr.attention_tau_s,
+            tr.attention_smooth_s,
+            dt,
+        );
+    }
+
     /// One step: perceive, follow, stop for signs and lights, work the pedals, judge the near
     /// field by eye, integrate (with the red-light guard), record, and move the noise on.
-    fn step(&mut self, rng: &mut impl Rng) {
+    pub(crate) fn step(&mut self, rng: &mut impl Rng) {
         let h = self.h;
         let p = self.percept();
         let a_des = follow_demand(&h, &p, self.advisory, self.attention.value());
@@ -522,6 +577,17 @@ impl<'a> Driver<'a> {
 
         self.attention.step(rng);
     }
+}
+
+/// A drive's state apart from its recording ([`Driver::snapshot`]).
+#[derive(Debug, Clone)]
+pub(crate) struct Snapshot {
+    h: Habits,
+    attention: Attention,
+    signs: Signs,
+    lights: Lights,
+    pedal: Pedal,
+    steps: usize,
 }
 
 /// Follows the advisory along the route once and returns the recorded run.
@@ -711,6 +777,61 @@ mod tests {
         // Past the point: hold the brake, or settle on the target.
         assert_eq!(approach(1.0, -0.1, 0.0, 0.55, 2.5), -2.5);
         assert!((approach(0.02, -0.1, 0.0, 0.55, 2.5) + 0.011).abs() < 1e-15);
+    }
+
+    /// Forking and retuning: a restored drive repeats itself bit for bit, retuning to the same
+    /// traits changes nothing, and other traits change the future but not the past.
+    #[test]
+    fn snapshots_restore_and_retune_keeps_the_state() {
+        use rand::SeedableRng;
+        let route = light_road();
+        let adv = Advisory::new(traces::AdvisoryBasis::Position, vec![0.0], vec![15.0]).unwrap();
+        let setup = DriveSetup {
+            route: &route,
+            advisory: &adv,
+            dt_s: DT,
+            max_duration_s: 600.0,
+        };
+        let noisy = DriverTraits {
+            attention_sd_mps: 1.0,
+            ..quiet()
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+        let mut d = Driver::new(&setup, &noisy.check().unwrap(), DT, &mut rng);
+        for _ in 0..300 {
+            d.step(&mut rng);
+        }
+        let snap = d.snapshot();
+        let past: Vec<f64> = d.trace.v.clone();
+        let future = |d: &mut Driver<'_>| -> Vec<u64> {
+            let mut r = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+            (0..80)
+                .map(|_| {
+                    d.step(&mut r);
+                    d.v().to_bits()
+                })
+                .collect()
+        };
+        let first = future(&mut d);
+        d.restore(&snap);
+        assert_eq!(d.trace.v, past);
+        assert_eq!(future(&mut d), first);
+        d.restore(&snap);
+        d.retune(&noisy.check().unwrap());
+        assert_eq!(future(&mut d), first);
+        d.restore(&snap);
+        let bolder = DriverTraits {
+            offset_mps: 2.0,
+            reaction_s: 0.5,
+            ..noisy
+        };
+        d.retune(&bolder.check().unwrap());
+        let other = future(&mut d);
+        assert_ne!(other, first);
+        assert_eq!(d.trace.v[..past.len()], past[..]);
+        // After a restore the original habits are back.
+        d.restore(&snap);
+        assert_eq!(future(&mut d), first);
     }
 
     #[test]
