@@ -83,6 +83,17 @@ pub struct EvaluateArgs {
     /// to the advisory; 0: the deterministic EDMs, the stage's default).
     #[arg(long, default_value_t = pipeline::advise::DESIGN_NOISE_SEEDS)]
     designer_noise_seeds: u64,
+    /// ORACLE, an upper bound (never a design method): design with the held-out
+    /// participants' own stochastic drivers, on seeds disjoint from the evaluation's.
+    #[arg(long, conflicts_with = "designer_noise_seeds")]
+    oracle_designers: bool,
+    /// Seeds per held-out participant of `--oracle-designers`, 1–128.
+    #[arg(long, default_value_t = pipeline::advise::ORACLE_SEEDS, requires = "oracle_designers")]
+    oracle_seeds: u64,
+    /// Also write the diagnostic loss split under eco and human-aware (held-out drives by
+    /// light stop, and with the noise or offset switched off) to `advise.md`.
+    #[arg(long)]
+    loss_split: bool,
     /// Output folder: `advise.md` (the table) and `advise.json` (every number).
     #[arg(long, default_value = "target/advise")]
     out: PathBuf,
@@ -191,6 +202,23 @@ fn drivers(list: &str) -> anyhow::Result<Vec<EdmDriver>> {
         .collect()
 }
 
+/// The stage's options from the flags: the EDM designers unless `--oracle-designers`.
+fn stage_options(e: &EvaluateArgs) -> pipeline::advise::StageOptions {
+    use pipeline::advise::Designers;
+    pipeline::advise::StageOptions {
+        designers: if e.oracle_designers {
+            Designers::Oracle {
+                seeds: e.oracle_seeds,
+            }
+        } else {
+            Designers::Edm {
+                noise_seeds: e.designer_noise_seeds,
+            }
+        },
+        loss_split: e.loss_split,
+    }
+}
+
 fn evaluate(e: &EvaluateArgs) -> anyhow::Result<()> {
     let raw = if e.quick {
         pipeline::PlanRaw::quick()
@@ -210,18 +238,19 @@ fn evaluate(e: &EvaluateArgs) -> anyhow::Result<()> {
         ..d
     }
     .check()?;
-    let advise = pipeline::advise::run_with(
+    let advise = pipeline::advise::run_opts(
         &plan,
         &data,
         &learning,
         &calibration,
         None,
         &design,
-        e.designer_noise_seeds,
+        &stage_options(e),
     )?;
     let t_adv = started.elapsed().as_secs_f64() - t_cal;
     let mut md = String::new();
     pipeline::report::advise_section(&mut md, &advise.results);
+    pipeline::report::loss_split_section(&mut md, &advise.loss_split);
     print!("{md}");
     println!("data and calibration {t_cal:.1} s, advise {t_adv:.1} s");
     std::fs::create_dir_all(&e.out)?;
@@ -230,4 +259,44 @@ fn evaluate(e: &EvaluateArgs) -> anyhow::Result<()> {
     dataset::atomic::write_bytes_atomic(&e.out.join("advise.json"), json.as_bytes())?;
     println!("{}: advise.md, advise.json written", e.out.display());
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+    use pipeline::advise::{Designers, StageOptions};
+
+    #[derive(Debug, Parser)]
+    struct Cli {
+        #[command(flatten)]
+        e: EvaluateArgs,
+    }
+
+    fn parse(args: &[&str]) -> Result<EvaluateArgs, clap::Error> {
+        Cli::try_parse_from(std::iter::once("evaluate").chain(args.iter().copied())).map(|c| c.e)
+    }
+
+    #[test]
+    fn the_oracle_is_off_unless_asked_for() {
+        let e = parse(&["--quick"]).expect("parse");
+        assert!(!e.oracle_designers);
+        assert_eq!(stage_options(&e), StageOptions::default());
+        assert_eq!(
+            stage_options(&e).designers,
+            Designers::Edm { noise_seeds: 0 }
+        );
+        let e = parse(&["--oracle-designers"]).expect("parse");
+        assert_eq!(
+            stage_options(&e).designers,
+            Designers::Oracle {
+                seeds: pipeline::advise::SEEDS
+            }
+        );
+        let e = parse(&["--oracle-designers", "--oracle-seeds", "5"]).expect("parse");
+        assert_eq!(stage_options(&e).designers, Designers::Oracle { seeds: 5 });
+        // The seed count alone does not turn the oracle on, and the oracle is not noisy EDMs.
+        assert!(parse(&["--oracle-seeds", "5"]).is_err());
+        assert!(parse(&["--oracle-designers", "--designer-noise-seeds", "2"]).is_err());
+    }
 }

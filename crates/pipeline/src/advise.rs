@@ -18,6 +18,12 @@
 //! following time of the [`PAPER_ADVISORY`], and two human-aware designs: `human-aware` at the
 //! designers' mean time under the eco profile (the eco profile's rival at equal human time)
 //! and `human-aware:paper` at their mean time under the paper advisory.
+//!
+//! **An oracle bound** ([`Designers::Oracle`], never the default): the human-aware advisories
+//! designed with the held-out participants' own stochastic drivers, on seeds disjoint from the
+//! evaluation's ([`oracle_designers_of`], [`evaluators_of`]), so that design and evaluation
+//! share the drivers' habits but not their noise draws. It bounds what any driver model could
+//! give this design space; [`loss_split`] says what the held-out loss consists of.
 
 use std::collections::BTreeSet;
 
@@ -26,7 +32,7 @@ use advisory::{
     AdvisoryParams, Design, DesignRaw, DriverModel, HumanAware, PerfectFollower, human_aware,
     predict,
 };
-use dataset::study::{DriveSetup, DriverTraits, Population};
+use dataset::study::{DriveSetup, DriverTraits, Participant, Population};
 use edm::{EdmParams, SimOptions};
 use energy::{EnergyModel, RoadLoad, RoadLoadModel, per_100km};
 use rand::SeedableRng;
@@ -55,6 +61,59 @@ pub const SEEDS: u64 = 3;
 /// ([`residual_noise`]) added to the advisory, `n` draws each (docs/advisory.md: measured,
 /// it does not predict the held-out drivers' loss better, so it is off).
 pub const DESIGN_NOISE_SEEDS: u64 = 0;
+/// Seeds per held-out participant of the oracle designers by default: as many as the
+/// evaluation has, so the oracle's design averages over as many draws as it is judged on.
+pub const ORACLE_SEEDS: u64 = SEEDS;
+/// The oracle designers' seeds are the evaluation's seed stream at drive indices
+/// `ORACLE_SEED_OFFSET + s`; the evaluation uses `s < SEEDS ≤ ORACLE_SEED_OFFSET`, and
+/// [`drive_seed`] is one-to-one in `(p, s)` for `s < 256`, so the two never share a seed.
+pub const ORACLE_SEED_OFFSET: u64 = 128;
+/// Most oracle seeds per participant (keeps `ORACLE_SEED_OFFSET + s < 256`).
+pub const MAX_ORACLE_SEEDS: u64 = 128;
+const _: () = assert!(SEEDS <= ORACLE_SEED_OFFSET && ORACLE_SEED_OFFSET + MAX_ORACLE_SEEDS <= 256);
+/// Prefix of the oracle designers' ids in [`AdviseResults::designers`] (how the report tells
+/// an oracle run from a real one without a schema change).
+pub const ORACLE_PREFIX: &str = "oracle:";
+
+/// Who designs the human-aware advisories.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Designers {
+    /// The EDMs fitted to the first kept run of each training participant (the stage's
+    /// design), each with `noise_seeds` draws of its residual noise ([`residual_noise`]; 0:
+    /// the deterministic EDMs).
+    Edm {
+        /// Noise draws per designer.
+        noise_seeds: u64,
+    },
+    /// **ORACLE, an upper bound, not a design method**: the held-out participants' own
+    /// stochastic drivers ([`StudyDriver`], the evaluators' habits) with `seeds` draws each on
+    /// seeds disjoint from the evaluation's ([`oracle_designers_of`]). Needs the virtual
+    /// study (the participants' traits).
+    Oracle {
+        /// Seeds per held-out participant, 1–[`MAX_ORACLE_SEEDS`].
+        seeds: u64,
+    },
+}
+
+impl Default for Designers {
+    /// The EDMs as fitted, [`DESIGN_NOISE_SEEDS`] noise draws each: never the oracle.
+    fn default() -> Self {
+        Designers::Edm {
+            noise_seeds: DESIGN_NOISE_SEEDS,
+        }
+    }
+}
+
+/// Options of the stage beyond the design ([`run_opts`]); the default is the stage the
+/// reproduction runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct StageOptions {
+    /// Who designs.
+    pub designers: Designers,
+    /// Also compute the diagnostic [`LossSplit`] of the held-out loss under eco (extra
+    /// drives; not part of the results).
+    pub loss_split: bool,
+}
 /// Step of the drives, s (the study's 10 Hz).
 const DT_S: f64 = 0.1;
 /// Longest drive, s.
@@ -268,6 +327,220 @@ impl DriverModel for StudyDriver {
         let id = format!("{}-s{}", self.driver_id, self.seed);
         dataset::study::drive(&setup, &traits, &id, &self.driver_id, &mut rng)
     }
+}
+
+/// The evaluators of a virtual study: every participant in `held` (index `p` in
+/// `participants`), [`SEEDS`] drives each on the seeds `drive_seed(plan_seed, p, s)`,
+/// `s < SEEDS`.
+pub fn evaluators_of(
+    participants: &[Participant],
+    held: &BTreeSet<String>,
+    population: &Population,
+    plan_seed: u64,
+) -> Vec<StudyDriver> {
+    study_drivers(participants, held, population, |p| {
+        (0..SEEDS).map(|s| drive_seed(plan_seed, p, s)).collect()
+    })
+}
+
+/// The oracle designers ([`Designers::Oracle`]): the same participants and habits as
+/// [`evaluators_of`], `seeds` drives each on `drive_seed(plan_seed, p, ORACLE_SEED_OFFSET +
+/// s)` — never an evaluation seed. `seeds` must be 1–[`MAX_ORACLE_SEEDS`].
+pub fn oracle_designers_of(
+    participants: &[Participant],
+    held: &BTreeSet<String>,
+    population: &Population,
+    plan_seed: u64,
+    seeds: u64,
+) -> Result<Vec<StudyDriver>> {
+    if !(1..=MAX_ORACLE_SEEDS).contains(&seeds) {
+        return Err(PipelineError::Plan {
+            field: "oracle_seeds",
+            value: seeds.to_string(),
+            reason: format!("must be 1–{MAX_ORACLE_SEEDS}"),
+        });
+    }
+    Ok(study_drivers(participants, held, population, |p| {
+        (0..seeds)
+            .map(|s| drive_seed(plan_seed, p, ORACLE_SEED_OFFSET + s))
+            .collect()
+    }))
+}
+
+fn study_drivers(
+    participants: &[Participant],
+    held: &BTreeSet<String>,
+    population: &Population,
+    seeds: impl Fn(usize) -> Vec<u64>,
+) -> Vec<StudyDriver> {
+    let mut v = Vec::new();
+    for (p, part) in participants.iter().enumerate() {
+        if !held.contains(&part.driver_id) {
+            continue;
+        }
+        for seed in seeds(p) {
+            v.push(StudyDriver {
+                driver_id: part.driver_id.clone(),
+                traits: part.traits,
+                population: population.clone(),
+                seed,
+            });
+        }
+    }
+    v
+}
+
+/// A designer of the stage: a (noisy) EDM, or an oracle's study driver.
+#[derive(Debug, Clone)]
+enum DesignDriver {
+    Edm(EdmDriver),
+    Oracle(StudyDriver),
+}
+
+impl DesignDriver {
+    fn id(&self) -> String {
+        match self {
+            DesignDriver::Edm(d) => d.id.clone(),
+            DesignDriver::Oracle(d) => format!("{ORACLE_PREFIX}{}", d.driver_id),
+        }
+    }
+}
+
+impl DriverModel for DesignDriver {
+    type Error = PipelineError;
+    fn drive(&self, route: &Route, advisory: &Advisory) -> std::result::Result<Run, Self::Error> {
+        Ok(match self {
+            DesignDriver::Edm(d) => d.drive(route, advisory)?,
+            DesignDriver::Oracle(d) => d.drive(route, advisory)?,
+        })
+    }
+}
+
+/// A held-out study driver with parts of its behaviour switched off after the run's traits
+/// are drawn (the same random stream as [`StudyDriver`] otherwise): what the loss would be
+/// without them.
+struct Ablated<'a> {
+    driver: &'a StudyDriver,
+    no_noise: bool,
+    no_offset: bool,
+}
+
+impl DriverModel for Ablated<'_> {
+    type Error = dataset::DatasetError;
+    fn drive(&self, route: &Route, advisory: &Advisory) -> std::result::Result<Run, Self::Error> {
+        let d = self.driver;
+        let mut rng = ChaCha8Rng::seed_from_u64(d.seed);
+        let mut traits = d.population.draw_run(&d.traits, &mut rng);
+        if self.no_noise {
+            traits.attention_sd_mps = 0.0;
+        }
+        if self.no_offset {
+            traits.offset_mps = 0.0;
+        }
+        let setup = DriveSetup {
+            route,
+            advisory,
+            dt_s: DT_S,
+            max_duration_s: MAX_DRIVE_S,
+        };
+        let id = format!("{}-s{}-ablated", d.driver_id, d.seed);
+        dataset::study::drive(&setup, &traits, &id, &d.driver_id, &mut rng)
+    }
+}
+
+/// What the held-out drivers' loss under one advisory consists of (a diagnostic of
+/// [`StageOptions::loss_split`], not part of the results): the drives split by whether they
+/// stop at a light, and the same drives with the attention noise, the offset or both
+/// switched off.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LossSplit {
+    /// The vehicle.
+    pub vehicle: String,
+    /// The advisory (`eco` or `human-aware`).
+    pub advisory: String,
+    /// Perfect following, kWh/100 km.
+    pub perfect_kwh_per_100km: f64,
+    /// Every held-out drive: count, mean kWh/100 km, mean s.
+    pub all: SplitCell,
+    /// The drives that stop at no light.
+    pub no_light_stop: SplitCell,
+    /// The drives that stop at one light or more.
+    pub light_stop: SplitCell,
+    /// The same drives without attention noise.
+    pub no_noise: SplitCell,
+    /// Without the offset over the advisory.
+    pub no_offset: SplitCell,
+    /// Without either.
+    pub neither: SplitCell,
+}
+
+/// A group of drives.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SplitCell {
+    /// Drives.
+    pub drives: usize,
+    /// Mean kWh/100 km (0 with no drive).
+    pub kwh_per_100km: f64,
+    /// Mean time, s.
+    pub time_s: f64,
+    /// Mean stops before a light's line per drive.
+    pub light_stops: f64,
+}
+
+fn cell(s: &[DriveScore]) -> SplitCell {
+    let e: Vec<f64> = s.iter().map(per_km).collect();
+    let t: Vec<f64> = s.iter().map(|d| d.time_s).collect();
+    let l: Vec<f64> = s.iter().map(|d| d.light_stops as f64).collect();
+    SplitCell {
+        drives: s.len(),
+        kwh_per_100km: statistic(&e, None),
+        time_s: statistic(&t, None),
+        light_stops: statistic(&l, None),
+    }
+}
+
+/// The [`LossSplit`] of `advisory` for the held-out study drivers `held` on `vehicle`.
+pub fn loss_split(
+    route: &Route,
+    vehicle: &RoadLoadModel,
+    name: &str,
+    advisory: &Advisory,
+    held: &[StudyDriver],
+) -> Result<LossSplit> {
+    let rl = vehicle.params();
+    let perfect = score(
+        &PerfectFollower { dt_s: DT_S }.drive(route, advisory)?,
+        route,
+        rl,
+    );
+    let drives = |no_noise: bool, no_offset: bool| -> Result<Vec<DriveScore>> {
+        Ok(held
+            .par_iter()
+            .map(|d| {
+                Ablated {
+                    driver: d,
+                    no_noise,
+                    no_offset,
+                }
+                .drive(route, advisory)
+                .map(|r| score(&r, route, rl))
+            })
+            .collect::<std::result::Result<Vec<_>, _>>()?)
+    };
+    let all = drives(false, false)?;
+    let (stop, free): (Vec<DriveScore>, Vec<DriveScore>) =
+        all.iter().partition(|d| d.light_stops > 0);
+    Ok(LossSplit {
+        vehicle: vehicle.vehicle().to_owned(),
+        advisory: name.to_owned(),
+        perfect_kwh_per_100km: per_km(&perfect),
+        all: cell(&all),
+        no_light_stop: cell(&free),
+        light_stop: cell(&stop),
+        no_noise: cell(&drives(true, false)?),
+        no_offset: cell(&drives(false, true)?),
+        neither: cell(&drives(true, true)?),
+    })
 }
 
 /// One advisory for one vehicle: perfect following, the designers' prediction and the
@@ -502,6 +775,9 @@ pub struct Advise {
     pub results: AdviseResults,
     /// By vehicle (results order): limit, the paper advisory, eco, human-aware.
     pub profiles: Vec<Vec<(String, Advisory)>>,
+    /// The diagnostic loss split under eco and human-aware, per vehicle (empty unless
+    /// [`StageOptions::loss_split`]).
+    pub loss_split: Vec<LossSplit>,
 }
 
 /// Held-out evaluators: virtual participants, or the test runs' EDMs.
@@ -526,15 +802,16 @@ fn empty(what: impl Into<String>) -> PipelineError {
     }
 }
 
-/// Seed of held-out participant `p`'s drive `s` (one stream per plan seed).
-fn drive_seed(plan_seed: u64, p: usize, s: u64) -> u64 {
+/// Seed of held-out participant `p`'s drive `s` (one stream per plan seed; one-to-one in
+/// `(p, s)` for `s < 256`).
+pub fn drive_seed(plan_seed: u64, p: usize, s: u64) -> u64 {
     plan_seed
         .wrapping_mul(0x9E37_79B9_7F4A_7C15)
         .wrapping_add(0xAD15_0000 + ((p as u64) << 8) + s)
 }
 
-/// Runs the stage (module documentation) with [`DESIGN_NOISE_SEEDS`] noise draws per
-/// designer.
+/// Runs the stage (module documentation) with the default [`StageOptions`]: the EDM
+/// designers with [`DESIGN_NOISE_SEEDS`] noise draws each, never the oracle, no loss split.
 pub fn run(
     plan: &Plan,
     data: &StudyData,
@@ -543,15 +820,8 @@ pub fn run(
     lstm: Option<&lstmed::Lstmed>,
     design: &Design,
 ) -> Result<Advise> {
-    run_with(
-        plan,
-        data,
-        learning,
-        calibration,
-        lstm,
-        design,
-        DESIGN_NOISE_SEEDS,
-    )
+    let opts = StageOptions::default();
+    run_opts(plan, data, learning, calibration, lstm, design, &opts)
 }
 
 /// As [`run`], with `noise_seeds` draws of every designer's residual noise
@@ -565,6 +835,24 @@ pub fn run_with(
     design: &Design,
     noise_seeds: u64,
 ) -> Result<Advise> {
+    let opts = StageOptions {
+        designers: Designers::Edm { noise_seeds },
+        loss_split: false,
+    };
+    run_opts(plan, data, learning, calibration, lstm, design, &opts)
+}
+
+/// As [`run`], with the designers and diagnostics of `opts` ([`StageOptions::default`] is
+/// [`run`]).
+pub fn run_opts(
+    plan: &Plan,
+    data: &StudyData,
+    learning: &Learning,
+    calibration: &Calibration,
+    lstm: Option<&lstmed::Lstmed>,
+    design: &Design,
+    opts: &StageOptions,
+) -> Result<Advise> {
     let route = &data.route;
     let test: BTreeSet<&str> = learning.test_ids().into_iter().collect();
     let held: BTreeSet<String> = data
@@ -576,7 +864,7 @@ pub fn run_with(
     // One run per training participant (the first kept): every participant counts once, and
     // the design's cost is halved.
     let mut seen_drivers = BTreeSet::new();
-    let designers = data
+    let edm_designers = data
         .runs
         .iter()
         .filter(|r| !held.contains(r.run.driver_id()))
@@ -593,7 +881,11 @@ pub fn run_with(
             Ok((r, fit.params))
         })
         .collect::<Result<Vec<_>>>()?;
-    let designers: Vec<EdmDriver> = designers
+    let noise_seeds = match opts.designers {
+        Designers::Edm { noise_seeds } => noise_seeds,
+        Designers::Oracle { .. } => 0,
+    };
+    let edm_designers: Vec<EdmDriver> = edm_designers
         .into_iter()
         .enumerate()
         .map(|(i, (r, params))| {
@@ -617,27 +909,34 @@ pub fn run_with(
         .into_iter()
         .flatten()
         .collect();
+    let study = match (plan.source(), data.participants.is_empty()) {
+        (Source::VirtualStudy(cfg), false) => Some(cfg.population()),
+        _ => None,
+    };
+    let designers: Vec<DesignDriver> = match opts.designers {
+        Designers::Edm { .. } => edm_designers.into_iter().map(DesignDriver::Edm).collect(),
+        Designers::Oracle { seeds } => {
+            let Some(population) = study else {
+                return Err(empty(
+                    "the oracle designers need the virtual study's participants",
+                ));
+            };
+            oracle_designers_of(&data.participants, &held, population, plan.seed(), seeds)?
+                .into_iter()
+                .map(DesignDriver::Oracle)
+                .collect()
+        }
+    };
     if designers.is_empty() {
         return Err(empty("every participant is held out: no designer"));
     }
-    let evaluators = match (plan.source(), data.participants.is_empty()) {
-        (Source::VirtualStudy(cfg), false) => {
-            let mut v = Vec::new();
-            for (p, part) in data.participants.iter().enumerate() {
-                if !held.contains(&part.driver_id) {
-                    continue;
-                }
-                for s in 0..SEEDS {
-                    v.push(StudyDriver {
-                        driver_id: part.driver_id.clone(),
-                        traits: part.traits,
-                        population: cfg.population().clone(),
-                        seed: drive_seed(plan.seed(), p, s),
-                    });
-                }
-            }
-            Evaluators::Study(v)
-        }
+    let evaluators = match study {
+        Some(population) => Evaluators::Study(evaluators_of(
+            &data.participants,
+            &held,
+            population,
+            plan.seed(),
+        )),
         _ => Evaluators::Edm(
             data.runs
                 .iter()
@@ -697,6 +996,7 @@ pub fn run_with(
     let ids = evaluators.ids();
     let mut out = Vec::new();
     let mut profiles = Vec::new();
+    let mut loss_splits = Vec::new();
     for veh in &vehicles {
         let rl = veh.params();
         let paper_perfect = score(&perfect.drive(route, paper_adv)?, route, rl);
@@ -792,6 +1092,12 @@ pub fn run_with(
             lights,
             prediction,
         });
+        if opts.loss_split
+            && let Evaluators::Study(v) = &evaluators
+        {
+            loss_splits.push(loss_split(route, veh, "eco", &eco.advisory, v)?);
+            loss_splits.push(loss_split(route, veh, "human-aware", &ha.plan.advisory, v)?);
+        }
         profiles.push(vec![
             ("limit".to_owned(), shared[0].1.clone()),
             (format!("edm:{PAPER_ADVISORY}"), paper_adv.clone()),
@@ -828,7 +1134,7 @@ pub fn run_with(
         results: AdviseResults {
             held_out,
             designers: {
-                let mut ids: Vec<String> = designers.iter().map(|d| d.id.clone()).collect();
+                let mut ids: Vec<String> = designers.iter().map(DesignDriver::id).collect();
                 ids.dedup();
                 ids
             },
@@ -840,6 +1146,7 @@ pub fn run_with(
             lstm: lstm_checks,
         },
         profiles,
+        loss_split: loss_splits,
     })
 }
 

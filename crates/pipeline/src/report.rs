@@ -459,14 +459,36 @@ fn protocol3_section(s: &mut String, r: &Results) {
 /// The advise stage's section (also printed by `cargo xtask advise evaluate`).
 pub fn advise_section(s: &mut String, a: &crate::advise::AdviseResults) {
     let _ = writeln!(s, "\n## Advisory design for human drivers\n");
+    let oracle = a
+        .designers
+        .iter()
+        .any(|d| d.starts_with(crate::advise::ORACLE_PREFIX));
+    if oracle {
+        // An oracle run must never read as a design method: say so before any number.
+        let _ = writeln!(
+            s,
+            "**ORACLE (an upper bound, not a design method):** the human-aware advisories are \
+             designed with the held-out participants' own stochastic drivers ({}), on seeds \
+             disjoint from the evaluation's; the `designers` columns are those oracle \
+             drives.\n",
+            a.designers.join(", ")
+        );
+    }
     let _ = writeln!(
         s,
-        "Designers: the EDMs fitted to the {} runs of the training participants. Held out: {} \
+        "Designers: {}. Held out: {} \
          ({} seeds each), each driving every advisory with their own stochastic driver. Per \
          advisory: perfect following, the designers' prediction, and the held-out drives \
          (mean energy and time, stops and red crossings, RMS tracking error, gap to perfect \
          following). See docs/advisory.md.\n",
-        a.designers.len(),
+        if oracle {
+            "the held-out participants' own drivers (ORACLE)".to_owned()
+        } else {
+            format!(
+                "the EDMs fitted to the {} runs of the training participants",
+                a.designers.len()
+            )
+        },
         a.held_out.join(", "),
         a.seeds
     );
@@ -864,4 +886,63 @@ fn training_section(s: &mut String, r: &Results) {
                 .join(", ")
         );
     }
+}
+
+/// The diagnostic loss split (`cargo xtask advise evaluate --loss-split`; not part of the
+/// results): what the held-out drivers' loss against perfect following consists of.
+pub fn loss_split_section(s: &mut String, splits: &[crate::advise::LossSplit]) {
+    if splits.is_empty() {
+        return;
+    }
+    let _ = writeln!(
+        s,
+        "\n## What the held-out loss consists of (diagnostic)\n\nHeld-out drives of each \
+         advisory: all, split by whether the drive stops at a light, and the same drives \
+         (same traits, same random stream) with the attention noise, the offset or both \
+         switched off. kWh/100 km, loss = energy above perfect following.\n"
+    );
+    let rows = splits
+        .iter()
+        .flat_map(|l| {
+            let p = l.perfect_kwh_per_100km;
+            [
+                ("all", &l.all),
+                ("no light stop", &l.no_light_stop),
+                ("light stop", &l.light_stop),
+                ("no noise", &l.no_noise),
+                ("no offset", &l.no_offset),
+                ("neither", &l.neither),
+            ]
+            .into_iter()
+            .map(move |(n, c)| {
+                vec![
+                    l.vehicle.clone(),
+                    l.advisory.clone(),
+                    n.to_owned(),
+                    c.drives.to_string(),
+                    fmt_num(c.kwh_per_100km, 2),
+                    if c.drives > 0 {
+                        fmt_num(c.kwh_per_100km - p, 2)
+                    } else {
+                        "–".to_owned()
+                    },
+                    fmt_num(c.time_s, 1),
+                    fmt_num(c.light_stops, 2),
+                ]
+            })
+        })
+        .collect();
+    *s += &table(
+        &[
+            "vehicle",
+            "advisory",
+            "drives",
+            "n",
+            "kWh/100 km",
+            "loss",
+            "s",
+            "light stops",
+        ],
+        rows,
+    );
 }
