@@ -394,7 +394,8 @@ fn study_drivers(
 #[derive(Debug, Clone)]
 enum DesignDriver {
     Edm(EdmDriver),
-    Oracle(StudyDriver),
+    // Boxed: a study driver carries its population (about 1 KB).
+    Oracle(Box<StudyDriver>),
 }
 
 impl DesignDriver {
@@ -923,7 +924,7 @@ pub fn run_opts(
             };
             oracle_designers_of(&data.participants, &held, population, plan.seed(), seeds)?
                 .into_iter()
-                .map(DesignDriver::Oracle)
+                .map(|d| DesignDriver::Oracle(Box::new(d)))
                 .collect()
         }
     };
