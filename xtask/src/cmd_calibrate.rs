@@ -68,6 +68,28 @@ pub struct CalibrateArgs {
     /// (generations + 1)) from the same initial genomes, for comparison
     #[arg(long, value_enum, default_value_t = OptimizerArg::Ga)]
     optimizer: OptimizerArg,
+    /// Lane arithmetic of the optimiser's costs: f64 (bit for bit the scalar engine's), or the
+    /// laws in f32 with each run's best genome re-scored in f64 (docs/calibrate.md).
+    #[arg(long, value_enum, default_value_t = PrecisionArg::F64)]
+    precision: PrecisionArg,
+}
+
+/// `--precision`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PrecisionArg {
+    /// Every lane in f64 (the default).
+    F64,
+    /// The laws in f32, the state in f64; the reported fit re-scored in f64.
+    F32,
+}
+
+impl From<PrecisionArg> for edm::Precision {
+    fn from(p: PrecisionArg) -> Self {
+        match p {
+            PrecisionArg::F64 => Self::F64,
+            PrecisionArg::F32 => Self::F32,
+        }
+    }
 }
 
 /// `--optimizer`.
@@ -179,6 +201,7 @@ struct Fitter<'a> {
     /// `None`: each run against its own advisory, rebuilt with `basis`.
     limit: Option<Advisory>,
     basis: AdvisoryBasis,
+    precision: edm::Precision,
 }
 
 impl<'a> Fitter<'a> {
@@ -216,6 +239,7 @@ impl<'a> Fitter<'a> {
             generations,
             limit,
             basis: a.basis.into(),
+            precision: a.precision.into(),
         })
     }
 
@@ -260,6 +284,7 @@ impl<'a> Fitter<'a> {
                 &self.optimizer,
                 seed,
                 first,
+                self.precision,
                 &mut progress,
             );
             progress.finish();

@@ -3,7 +3,8 @@
 //! (`/proc/thread-self/schedstat`, Linux) instead of wall time: on a machine shared with other
 //! builds, time spent descheduled does not count, so two builds measured back to back compare
 //! far more steadily than criterion's wall-clock figures. Prints genome-steps per CPU second;
-//! `cargo bench -p edm --bench cpu` (an argument filters the lines by name, like `lockstep/40`).
+//! `cargo bench -p edm --bench cpu` (an argument filters the lines by name, like `lockstep/40`;
+//! `lockstep32/…` is the same evaluator with the laws in `f32`, `edm::Precision::F32`).
 
 use std::hint::black_box;
 
@@ -46,6 +47,7 @@ fn main() {
     let filter: Option<String> = std::env::args().skip(1).find(|a| !a.starts_with('-'));
     let w = workload();
     let fit = EdmFit::new(&w.route, &w.advisory, &w.run, w.shown);
+    let fit32 = fit.clone().with_precision(edm::Precision::F32);
     let steps = (w.run.len() - 1) as u64;
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     for pop in [8usize, 16, 40, 64] {
@@ -64,6 +66,15 @@ fn main() {
             let mut out = vec![0.0; pop];
             let r = rate(work, 2.0, || {
                 fit.rmse_many(black_box(&params), &mut out);
+                out.iter().sum()
+            });
+            println!("{name:14} {:7.2} M genome-steps per CPU s", r * 1e-6);
+        }
+        let name = format!("lockstep32/{pop}");
+        if wanted(&name) {
+            let mut out = vec![0.0; pop];
+            let r = rate(work, 2.0, || {
+                fit32.rmse_many(black_box(&params), &mut out);
                 out.iter().sum()
             });
             println!("{name:14} {:7.2} M genome-steps per CPU s", r * 1e-6);

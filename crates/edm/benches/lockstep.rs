@@ -1,7 +1,8 @@
 //! The lockstep evaluator against the scalar engine: fit-cost evaluations of a population of
 //! random genomes on one 10 Hz run of `fixtures/route.toml`, reported as genome-steps per
 //! second (criterion "elements" = population × steps). `scalar` is one genome at a time with
-//! the default law (`EdmFit::rmse`); `lockstep` is `EdmFit::rmse_many` over the population.
+//! the default law (`EdmFit::rmse`); `lockstep` is `EdmFit::rmse_many` over the population,
+//! `lockstep32` the same with the laws in `f32` (`edm::Precision::F32`).
 //! Single-threaded. Results in docs/calibrate.md.
 
 use std::hint::black_box;
@@ -17,6 +18,7 @@ use common::{population, workload};
 fn bench(c: &mut Criterion) {
     let w = workload();
     let fit = EdmFit::new(&w.route, &w.advisory, &w.run, w.shown);
+    let fit32 = fit.clone().with_precision(edm::Precision::F32);
     let steps = (w.run.len() - 1) as u64;
     let mut rng = ChaCha8Rng::seed_from_u64(5);
     let mut g = c.benchmark_group("fit_population");
@@ -31,6 +33,12 @@ fn bench(c: &mut Criterion) {
         g.bench_with_input(BenchmarkId::new("lockstep", pop), &params, |b, ps| {
             b.iter(|| {
                 fit.rmse_many(black_box(ps), &mut out);
+                out.iter().sum::<f64>()
+            })
+        });
+        g.bench_with_input(BenchmarkId::new("lockstep32", pop), &params, |b, ps| {
+            b.iter(|| {
+                fit32.rmse_many(black_box(ps), &mut out);
                 out.iter().sum::<f64>()
             })
         });

@@ -127,6 +127,90 @@ pub(crate) fn pow_ratio(a: f64, b: f64, d: f64) -> f64 {
     exp(d * ln_ratio(a, b))
 }
 
+/// 1.5·2²³: adding it rounds an `f32` of magnitude < 2²² to an integer held in the low bits.
+const ROUND_MAGIC_F32: f32 = 12_582_912.0;
+/// 2²³ as the bits of an `f32` whose low bits hold an integer (for exponent extraction).
+const TWO23: f32 = 8_388_608.0;
+/// `ln 2` split so that `n·LN2_HI_F32` is exact for the `n` of [`exp_f32`] and [`ln_ratio_f32`]
+/// (musl's `expf`/`logf` constants).
+const LN2_HI_F32: f32 = 6.931_381_225_6e-1;
+const LN2_LO_F32: f32 = 9.058_000_614_5e-6;
+/// Arguments of [`ln_ratio_f32`] are clamped to `[1e-30, 1e30]`, those of [`exp_f32`] to
+/// `±87`, inside the normal range of `f32`.
+const LN_MIN_F32: f32 = 1e-30;
+const LN_MAX_F32: f32 = 1e30;
+const EXP_LIM_F32: f32 = 87.0;
+
+/// `e^y` in `f32` (the f32 lanes of [`crate::lockstep`]), `y` clamped to `[−87, 87]`: the
+/// reduction of [`exp`] with an `f32` split of `ln 2`, then `e^r` by its Taylor polynomial to
+/// degree 7 (truncation below `(½ ln 2)⁸/8! < 6·10⁻⁹` relative, a twentieth of an `f32` ulp).
+#[inline(always)]
+pub(crate) fn exp_f32(y: f32) -> f32 {
+    const C2: f32 = 1.0 / 2.0;
+    const C3: f32 = 1.0 / 6.0;
+    const C4: f32 = 1.0 / 24.0;
+    const C5: f32 = 1.0 / 120.0;
+    const C6: f32 = 1.0 / 720.0;
+    const C7: f32 = 1.0 / 5040.0;
+    let y = y.clamp(-EXP_LIM_F32, EXP_LIM_F32);
+    let t = y * std::f32::consts::LOG2_E + ROUND_MAGIC_F32;
+    let n = t - ROUND_MAGIC_F32;
+    let r = (y - n * LN2_HI_F32) - n * LN2_LO_F32;
+    let r2 = r * r;
+    let r4 = r2 * r2;
+    let q = ((C6 + C7 * r) * r4 + (C2 + C3 * r)) + r2 * (C4 + C5 * r);
+    let e_r = 1.0 + (r + r2 * q);
+    // |n| ≤ 126, so the biased exponent stays in 1..=253.
+    let n_int = t.to_bits().wrapping_sub(ROUND_MAGIC_F32.to_bits());
+    let scale = f32::from_bits(n_int.wrapping_add(127) << 23);
+    e_r * scale
+}
+
+/// `ln(a/b)` in `f32` for `a, b > 0` (each clamped to `[1e-30, 1e30]`; exact `0` for `a = b`):
+/// [`ln_ratio`]'s mantissa-ratio scheme with the `f32` polynomial of fdlibm's `logf` (musl's
+/// four-term minimax `R`).
+#[inline(always)]
+pub(crate) fn ln_ratio_f32(a: f32, b: f32) -> f32 {
+    const LG1: f32 = 0.666_666_626_93;
+    const LG2: f32 = 0.400_009_721_52;
+    const LG3: f32 = 0.284_987_866_88;
+    const LG4: f32 = 0.242_790_788_41;
+    const SQRT2: f32 = std::f32::consts::SQRT_2;
+    const MANT: u32 = 0x007f_ffff;
+    const ONE: u32 = 0x3f80_0000;
+    let (a, b) = (
+        a.clamp(LN_MIN_F32, LN_MAX_F32),
+        b.clamp(LN_MIN_F32, LN_MAX_F32),
+    );
+    let (ba, bb) = (a.to_bits(), b.to_bits());
+    let ma = f32::from_bits((ba & MANT) | ONE);
+    let mb = f32::from_bits((bb & MANT) | ONE);
+    let ea = f32::from_bits((ba >> 23) | TWO23.to_bits()) - TWO23;
+    let eb = f32::from_bits((bb >> 23) | TWO23.to_bits()) - TWO23;
+    let big = ma > SQRT2 * mb;
+    let small = SQRT2 * ma < mb;
+    let ma = if big {
+        0.5 * ma
+    } else if small {
+        2.0 * ma
+    } else {
+        ma
+    };
+    let k = (ea - eb) + if big { 1.0 } else { 0.0 } - if small { 1.0 } else { 0.0 };
+    let s = (ma - mb) / (ma + mb);
+    let z = s * s;
+    let w = z * z;
+    let r = z * (LG1 + w * LG3) + w * (LG2 + w * LG4);
+    k * LN2_HI_F32 + (2.0 * s + (s * r + k * LN2_LO_F32))
+}
+
+/// `(a/b)^d` in `f32` as `exp_f32(d·ln_ratio_f32(a, b))`: within `2·10⁻⁷·(1 + |d·ln(a/b)|)`
+/// relative of `f64`'s `powf` (tested).
+#[inline(always)]
+pub(crate) fn pow_ratio_f32(a: f32, b: f32, d: f32) -> f32 {
+    exp_f32(d * ln_ratio_f32(a, b))
+}
+
 #[cfg(test)]
 mod tests {
     //! Accuracy against the standard library on random and edge arguments.
@@ -213,5 +297,41 @@ mod tests {
                 "pow_ratio({a}, {b}, {d}) = {got}, std {want}"
             );
         }
+    }
+    #[test]
+    fn f32_functions_within_their_stated_bounds() {
+        use super::{exp_f32, ln_ratio_f32, pow_ratio_f32};
+        assert_eq!(exp_f32(0.0), 1.0);
+        assert_eq!(ln_ratio_f32(3.7, 3.7), 0.0);
+        assert_eq!(pow_ratio_f32(12.5, 12.5, 7.3), 1.0);
+        let mut rng = ChaCha8Rng::seed_from_u64(12);
+        for _ in 0..200_000 {
+            let y: f32 = rng.random_range(-87.0..87.0);
+            let (got, want) = (f64::from(exp_f32(y)), f64::from(y).exp());
+            assert!(
+                ((got - want) / want).abs() <= 2.5e-7,
+                "exp_f32({y}) = {got}, {want}"
+            );
+            let b: f32 = rng.random_range(0.5..40.0);
+            let a = b * 10f32.powf(rng.random_range(-4.0..1.0));
+            let want = (f64::from(a) / f64::from(b)).ln();
+            let got = f64::from(ln_ratio_f32(a, b));
+            assert!(
+                (got - want).abs() <= 1.5e-7 * (1.0 + want.abs()),
+                "ln_ratio_f32({a}, {b}) = {got}, {want}"
+            );
+            let d: f32 = rng.random_range(0.5..12.0);
+            let want = (f64::from(a) / f64::from(b)).powf(f64::from(d));
+            let got = f64::from(pow_ratio_f32(a, b, d));
+            let bound = 2e-7 * (1.0 + (f64::from(d) * (f64::from(a) / f64::from(b)).ln()).abs());
+            if want > 1e-37 {
+                assert!(
+                    ((got - want) / want).abs() <= bound,
+                    "pow_ratio_f32({a}, {b}, {d}) = {got}, {want}"
+                );
+            }
+        }
+        assert!(exp_f32(1e9).is_finite());
+        assert_eq!(exp_f32(-1e9), exp_f32(-87.0));
     }
 }

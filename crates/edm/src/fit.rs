@@ -25,6 +25,8 @@ pub struct EdmFit<'a> {
     bounds: [(f64, f64); 5],
     /// The advisory's segment slopes, computed once for every cost evaluation.
     slopes: Vec<f64>,
+    /// The lockstep evaluator's lane arithmetic.
+    precision: crate::Precision,
 }
 
 impl<'a> EdmFit<'a> {
@@ -38,7 +40,21 @@ impl<'a> EdmFit<'a> {
             base,
             bounds: gene_bounds(),
             slopes: slopes(advisory),
+            precision: crate::Precision::default(),
         }
+    }
+
+    /// The lane arithmetic of [`EdmFit::rmse_many`] and of the GA's costs
+    /// ([`crate::Precision::F64`] unless set).
+    #[must_use]
+    pub fn with_precision(mut self, precision: crate::Precision) -> Self {
+        self.precision = precision;
+        self
+    }
+
+    /// The lane arithmetic in use.
+    pub fn precision(&self) -> crate::Precision {
+        self.precision
     }
 
     /// Narrower gene bounds (each must lie inside the table's range to be useful; genes
@@ -107,10 +123,12 @@ impl EdmFit<'_> {
     /// The fit RMSE of many parameter sets at once, m/s, by the lockstep evaluator: lanes of
     /// [`EdmFit::LANES`] parameter sets advance together, free-road steps as SIMD arithmetic.
     ///
-    /// Each value depends on its own parameters only (not on the others in the call), and
-    /// equals the scalar engine's with every power taken as `exp(δ·ln r)` (see `docs/edm.md`);
-    /// against [`EdmFit::rmse`], which takes exact integer powers and `f64::powf`, it differs
-    /// by that rounding only.
+    /// Each value depends on its own parameters only (not on the others in the call). With
+    /// [`crate::Precision::F64`] (the default) it equals the scalar engine's with every power
+    /// taken as `exp(δ·ln r)` (see `docs/edm.md`); against [`EdmFit::rmse`], which takes exact
+    /// integer powers and `f64::powf`, it differs by that rounding only. With
+    /// [`crate::Precision::F32`] the kernel's laws are evaluated in `f32` (see
+    /// [`crate::Precision`]).
     ///
     /// # Panics
     /// If `out` and `params` differ in length.
@@ -121,7 +139,7 @@ impl EdmFit<'_> {
             slopes: &self.slopes,
             run: self.run,
         };
-        crate::lockstep::rmse_many(&fit, params, out);
+        crate::lockstep::rmse_many(&fit, params, self.precision, out);
     }
 
     /// Parameter sets the lockstep evaluator advances together.
@@ -256,12 +274,26 @@ pub fn calibrate_pairs_with(
     seed: u64,
     observer: &mut (impl calibrate::ManyObserver + Send),
 ) -> Vec<Result<RunFit, EdmError>> {
-    calibrate_pairs_from(route, pairs, base, optimizer, seed, 0, observer)
+    calibrate_pairs_from(
+        route,
+        pairs,
+        base,
+        optimizer,
+        seed,
+        0,
+        crate::Precision::default(),
+        observer,
+    )
 }
 
 /// [`calibrate_pairs_with`] for pairs `first..` of a longer list given in batches (runs read
 /// from a file as it goes): pair `i` here uses the GA seed `calibrate::derive_seed(seed,
 /// first + i)`, so the batches together give the fits of the whole list.
+///
+/// `precision` is the lane arithmetic of the optimiser's costs. With
+/// [`crate::Precision::F32`] the best genome of each run is re-scored in `f64`, so
+/// [`RunFit::rmse_mps`] is always the `f64` cost of the parameters reported.
+#[allow(clippy::too_many_arguments)]
 pub fn calibrate_pairs_from(
     route: &Route,
     pairs: &[(&Run, &Advisory)],
@@ -269,11 +301,12 @@ pub fn calibrate_pairs_from(
     optimizer: &calibrate::Optimizer,
     seed: u64,
     first: usize,
+    precision: crate::Precision,
     observer: &mut (impl calibrate::ManyObserver + Send),
 ) -> Vec<Result<RunFit, EdmError>> {
     let problems: Vec<EdmFit<'_>> = pairs
         .iter()
-        .map(|(run, adv)| EdmFit::new(route, adv, run, *base))
+        .map(|(run, adv)| EdmFit::new(route, adv, run, *base).with_precision(precision))
         .collect();
     let solutions = calibrate::minimize_many_from(&problems, optimizer, seed, first, observer);
     solutions
@@ -282,11 +315,21 @@ pub fn calibrate_pairs_from(
         .zip(pairs)
         .map(|((sol, problem), (run, _))| {
             let s = sol?;
+            let rmse_mps = match precision {
+                crate::Precision::F64 => s.cost,
+                crate::Precision::F32 => {
+                    use calibrate::Problem;
+                    problem
+                        .clone()
+                        .with_precision(crate::Precision::F64)
+                        .cost(&s.genome)
+                }
+            };
             Ok(RunFit {
                 run_id: run.run_id().to_owned(),
                 driver_id: run.driver_id().to_owned(),
                 params: problem.params(&s.genome)?,
-                rmse_mps: s.cost,
+                rmse_mps,
                 generations: s.generations,
                 evaluations: s.evaluations,
                 stop: s.stop,

@@ -120,6 +120,7 @@ pub use fit::{
     default_ga, gene_grid, position_cost_profile, position_rmse,
 };
 pub use law::{IDM_DWELL_S, IDM_LAUNCH_MPS, IdmParams};
+pub use lockstep::Precision;
 pub use params::{EdmParams, EdmParamsRaw, GENES, N_PARAMS, PARAM_TABLE, ParamInfo, gene_bounds};
 pub use reference::Lead;
 pub use simulate::{

@@ -49,38 +49,128 @@ pub(crate) struct FitRun<'a> {
     pub(crate) run: &'a Run,
 }
 
+/// The floating-point type of a lane's law: `f64` (the default, bit for bit the scalar
+/// engine's) or `f32` ([`Precision::F32`]). The law's functions below are written once for
+/// both, so the `f64` path performs exactly the operations it always did.
+trait Real:
+    Copy
+    + PartialOrd
+    + std::ops::Add<Output = Self>
+    + std::ops::Sub<Output = Self>
+    + std::ops::Mul<Output = Self>
+    + std::ops::Div<Output = Self>
+    + std::ops::Neg<Output = Self>
+{
+    const ZERO: Self;
+    const ONE: Self;
+    const TWO: Self;
+    const INFINITY: Self;
+    /// [`S_MIN_M`] and [`HARD_DECEL_CAP_MPS2`] in this type.
+    const S_MIN: Self;
+    const CAP: Self;
+    fn max(self, other: Self) -> Self;
+    fn min(self, other: Self) -> Self;
+}
+
+impl Real for f64 {
+    const ZERO: Self = 0.0;
+    const ONE: Self = 1.0;
+    const TWO: Self = 2.0;
+    const INFINITY: Self = f64::INFINITY;
+    const S_MIN: Self = S_MIN_M;
+    const CAP: Self = HARD_DECEL_CAP_MPS2;
+    #[inline(always)]
+    fn max(self, other: Self) -> Self {
+        f64::max(self, other)
+    }
+    #[inline(always)]
+    fn min(self, other: Self) -> Self {
+        f64::min(self, other)
+    }
+}
+
+impl Real for f32 {
+    const ZERO: Self = 0.0;
+    const ONE: Self = 1.0;
+    const TWO: Self = 2.0;
+    const INFINITY: Self = f32::INFINITY;
+    const S_MIN: Self = S_MIN_M as f32;
+    const CAP: Self = HARD_DECEL_CAP_MPS2 as f32;
+    #[inline(always)]
+    fn max(self, other: Self) -> Self {
+        f32::max(self, other)
+    }
+    #[inline(always)]
+    fn min(self, other: Self) -> Self {
+        f32::min(self, other)
+    }
+}
+
+/// The arithmetic of the kernel's lanes, chosen per evaluation.
+///
+/// `F64` is the default: every cost equals the scalar engine's with the fast power bit for bit.
+/// `F32` evaluates the free and stop laws (the ratio, its power, the accelerations) in `f32`
+/// while the state (position, speed, time), the Heun updates, the advisory lookups and the
+/// squared errors stay in `f64`; its costs differ from the `f64` ones by the laws' `f32`
+/// rounding and whatever that changes downstream (see `docs/calibrate.md`, "Measured, fourth
+/// round").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Precision {
+    /// Everything in `f64`.
+    #[default]
+    F64,
+    /// The laws in `f32`, the state in `f64`.
+    F32,
+}
+
 /// The free law's constants for every lane (padding lanes hold a copy of lane 0).
 #[derive(Clone, Copy)]
-struct LawLanes {
-    a: [f64; LANES],
-    b: [f64; LANES],
-    theta0: [f64; LANES],
-    delta: [f64; LANES],
-    launch: [f64; LANES],
+struct LawLanes<T> {
+    a: [T; LANES],
+    b: [T; LANES],
+    theta0: [T; LANES],
+    delta: [T; LANES],
+    launch: [T; LANES],
     /// `1/b` and the rest point's margin before the stop line, for the stop law.
-    inv_b: [f64; LANES],
-    margin: [f64; LANES],
+    inv_b: [T; LANES],
+    margin: [T; LANES],
+}
+
+impl LawLanes<f64> {
+    /// The same constants rounded to `f32` (`1/b` from the rounded `b`'s `f64` inverse).
+    fn to_f32(&self) -> LawLanes<f32> {
+        let r = |a: &[f64; LANES]| std::array::from_fn(|i| a[i] as f32);
+        LawLanes {
+            a: r(&self.a),
+            b: r(&self.b),
+            theta0: r(&self.theta0),
+            delta: r(&self.delta),
+            launch: r(&self.launch),
+            inv_b: r(&self.inv_b),
+            margin: r(&self.margin),
+        }
+    }
 }
 
 /// The ratio whose power the free law of [`crate::law::EdmLaw`] takes at `(v, v_r)`, as its
 /// numerator and denominator, and the raised reference: `(num, den, v_r')`, with `1/1` where
 /// no power is taken.
 #[inline(always)]
-fn free_ratio(theta0: f64, launch: f64, v: f64, v_r: f64, departing: bool) -> (f64, f64, f64) {
+fn free_ratio<T: Real>(theta0: T, launch: T, v: T, v_r: T, departing: bool) -> (T, T, T) {
     let v_r = if departing {
         v_r.max(launch + theta0)
     } else {
         v_r
     };
     let vt = v_r - theta0;
-    let usable = (vt > 0.0) & (v > 0.0);
+    let usable = (vt > T::ZERO) & (v > T::ZERO);
     // `v / vt` or `vt / v`, selected: no branch in a lane loop.
     let below = v < v_r;
     let (num, den) = if below { (v, vt) } else { (vt, v) };
     if usable {
         (num, den, v_r)
     } else {
-        (1.0, 1.0, v_r)
+        (T::ONE, T::ONE, v_r)
     }
 }
 
@@ -88,15 +178,15 @@ fn free_ratio(theta0: f64, launch: f64, v: f64, v_r: f64, departing: bool) -> (f
 /// ratio, with selects instead of branches; returns the acceleration and the speed it settles
 /// at.
 #[inline(always)]
-fn free_accel(a: f64, b: f64, theta0: f64, v: f64, v_r: f64, p: f64) -> (f64, f64) {
+fn free_accel<T: Real>(a: T, b: T, theta0: T, v: T, v_r: T, p: T) -> (T, T) {
     let vt = v_r - theta0;
-    let f_acc = (a * (1.0 - p)).max(-b);
-    let f_dec = (-b * (1.0 - p)).min(a);
+    let f_acc = (a * (T::ONE - p)).max(-b);
+    let f_dec = (-b * (T::ONE - p)).min(a);
     let f_moving = if v < v_r { f_acc } else { f_dec };
-    let f_pos = if v <= 0.0 { a } else { f_moving };
-    let f_rest = if v > 0.0 { -b } else { 0.0 };
-    if vt <= 0.0 {
-        (f_rest, 0.0)
+    let f_pos = if v <= T::ZERO { a } else { f_moving };
+    let f_rest = if v > T::ZERO { -b } else { T::ZERO };
+    if vt <= T::ZERO {
+        (f_rest, T::ZERO)
     } else {
         (f_pos, vt)
     }
@@ -106,51 +196,51 @@ fn free_accel(a: f64, b: f64, theta0: f64, v: f64, v_r: f64, p: f64) -> (f64, f6
 /// for the stop line `line` (`stopping`), or free (then it is the free law's `f` as it is: the
 /// certified free law stays within the hard cap, and the speed is positive where it is used):
 /// the stop law of [`crate::law::EdmLaw`] (`stop`) with selects instead of branches, the
-/// smaller one binding, then the safety net. Returns it and whether the free law decided it.
+/// smaller one binding, then the safety net. `s_line` is `line − x`. Returns it and whether
+/// the free law decided it.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn stop_accel(
-    b: f64,
-    inv_b: f64,
-    margin: f64,
-    f: f64,
-    v: f64,
-    x: f64,
-    line: f64,
+fn stop_accel<T: Real>(
+    b: T,
+    inv_b: T,
+    margin: T,
+    f: T,
+    v: T,
+    s_line: T,
     stopping: bool,
-) -> (f64, bool) {
-    let s_line = line - x;
+) -> (T, bool) {
     let s = s_line - margin;
     // One division: the far branch's `v²/2s` or the near one's `v²/s_line`, whichever is used.
-    let far_mode = s > S_MIN_M;
-    let q = v * v / if far_mode { 2.0 * s } else { s_line };
+    let far_mode = s > T::S_MIN;
+    let q = v * v / if far_mode { T::TWO * s } else { s_line };
     let far = -q * q * inv_b;
-    let need = if s_line > S_MIN_M { q } else { f64::INFINITY };
+    let need = if s_line > T::S_MIN { q } else { T::INFINITY };
     let near = -need.max(b);
     let g = if far_mode { far } else { near };
-    let g = if v <= 0.0 { 0.0 } else { g };
+    let g = if v <= T::ZERO { T::ZERO } else { g };
     let binds = stopping & (g < f);
     let f = if binds { g } else { f };
-    let f = if f < -HARD_DECEL_CAP_MPS2 {
-        -HARD_DECEL_CAP_MPS2
+    let f = if f < -T::CAP { -T::CAP } else { f };
+    let f = if f > T::CAP { T::CAP } else { f };
+    let f = if (v <= T::ZERO) & (f < T::ZERO) {
+        T::ZERO
     } else {
         f
     };
-    let f = if f > HARD_DECEL_CAP_MPS2 {
-        HARD_DECEL_CAP_MPS2
-    } else {
-        f
-    };
-    let f = if (v <= 0.0) & (f < 0.0) { 0.0 } else { f };
     (f, !binds)
 }
 
 /// Fit RMSE (m/s, as [`crate::EdmFit::rmse`] defines it) of each parameter set on `fit`,
 /// written to `out` (same length as `params`).
-pub(crate) fn rmse_many(fit: &FitRun<'_>, params: &[EdmParams], out: &mut [f64]) {
+pub(crate) fn rmse_many(
+    fit: &FitRun<'_>,
+    params: &[EdmParams],
+    precision: Precision,
+    out: &mut [f64],
+) {
     assert_eq!(params.len(), out.len(), "one output per parameter set");
     for (p, o) in params.chunks(LANES).zip(out.chunks_mut(LANES)) {
-        rmse_chunk(fit, p, o);
+        rmse_chunk(fit, p, precision, o);
     }
 }
 
@@ -158,7 +248,7 @@ pub(crate) fn rmse_many(fit: &FitRun<'_>, params: &[EdmParams], out: &mut [f64])
 /// the baseline and picked at run time (the `multiversion` crate), so that the kernel
 /// ([`free_step`], inlined) and the per-lane bookkeeping around it vectorise alike.
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512dq+avx512vl", "x86_64+avx2+fma",))]
-fn rmse_chunk<'a>(fit: &FitRun<'a>, params: &[EdmParams], out: &mut [f64]) {
+fn rmse_chunk<'a>(fit: &FitRun<'a>, params: &[EdmParams], precision: Precision, out: &mut [f64]) {
     let n = params.len();
     debug_assert!(n <= LANES && n == out.len());
     if n == 0 {
@@ -206,6 +296,7 @@ fn rmse_chunk<'a>(fit: &FitRun<'a>, params: &[EdmParams], out: &mut [f64]) {
         inv_b: std::array::from_fn(|i| 1.0 / lane(i).b()),
         margin: std::array::from_fn(|i| lane(i).stop_margin_m()),
     };
+    let law32 = law.to_f32();
 
     let mut sum = [0.0f64; LANES];
     let mut free = [0usize; LANES];
@@ -248,7 +339,10 @@ fn rmse_chunk<'a>(fit: &FitRun<'a>, params: &[EdmParams], out: &mut [f64]) {
         #[cfg(test)]
         let clock = profile::lap(clock, |c| &mut c.certify_ns);
         if any_free {
-            free_step(&law, &table, &mut seg, &mut io, t, dt, n);
+            match precision {
+                Precision::F64 => free_step(&law, &table, &mut seg, &mut io, t, dt, n),
+                Precision::F32 => free_step_f32(&law32, &table, &mut seg, &mut io, t, dt, n),
+            }
         }
         // Kernel steps taken, handed back (the step would come to rest: the engine takes it
         // from the state before), held; the engine's lanes.
@@ -538,7 +632,7 @@ struct FreeIo {
 /// [`crate::fastmath`]).
 #[inline(always)]
 fn free_step(
-    law: &LawLanes,
+    law: &LawLanes<f64>,
     table: &Table,
     seg: &mut [usize; LANES],
     io: &mut FreeIo,
@@ -576,8 +670,7 @@ fn free_step(
             law.margin[i],
             f,
             v[i],
-            x[i],
-            io.line[i],
+            io.line[i] - x[i],
             io.stopping[i],
         );
         vp[i] = v[i] + h * f0[i];
@@ -600,8 +693,7 @@ fn free_step(
             law.margin[i],
             f,
             vp[i],
-            xp[i],
-            io.line[i],
+            io.line[i] - xp[i],
             io.stopping[i],
         );
         let am = 0.5 * (f0[i] + f1);
@@ -623,10 +715,124 @@ fn free_step(
     }
 }
 
+/// [`free_step`] with the laws in `f32` ([`Precision::F32`]): the lookups, the positions and
+/// the Heun updates of the speed stay in `f64` (positions reach kilometres over thousands of
+/// steps, and speeds integrate thousands of small increments); the speeds, references and
+/// distances to the line enter the laws rounded to `f32`, and the accelerations come back
+/// exact in `f64`. The `f32` loops hold no `f64` value, so they vectorise at twice the lanes.
+#[inline(always)]
+fn free_step_f32(
+    law: &LawLanes<f32>,
+    table: &Table,
+    seg: &mut [usize; LANES],
+    io: &mut FreeIo,
+    t: f64,
+    h: f64,
+    n: usize,
+) {
+    let n = n.min(LANES);
+    let by_x = table.by_x;
+    let (x, v) = (&io.x, &io.v);
+    let mut s = [0.0; LANES];
+    let mut vr = [0.0; LANES];
+    for i in 0..n {
+        s[i] = if by_x { x[i] } else { t };
+    }
+    reference_lanes(table, seg, &io.active, &s, &mut vr, n);
+    // The laws' inputs in f32.
+    let (mut v32, mut vr32, mut sl32) = ([0.0f32; LANES], [0.0f32; LANES], [0.0f32; LANES]);
+    for i in 0..n {
+        v32[i] = v[i] as f32;
+        vr32[i] = vr[i] as f32;
+        sl32[i] = (io.line[i] - x[i]) as f32;
+    }
+    let (mut num, mut den) = ([1.0f32; LANES], [1.0f32; LANES]);
+    let (mut raised, mut p) = ([0.0f32; LANES], [1.0f32; LANES]);
+    for i in 0..n {
+        // The update's departing rule: released once the advisory asks for the launch speed.
+        let d = io.departing[i] & !(by_x & (vr32[i] - law.theta0[i] >= law.launch[i]));
+        io.departing1[i] = d;
+        (num[i], den[i], raised[i]) = free_ratio(law.theta0[i], law.launch[i], v32[i], vr32[i], d);
+    }
+    for i in 0..n {
+        p[i] = crate::fastmath::pow_ratio_f32(num[i], den[i], law.delta[i]);
+    }
+    let mut f0 = [0.0f32; LANES];
+    let mut free0 = [true; LANES];
+    for i in 0..n {
+        let f = free_accel(law.a[i], law.b[i], law.theta0[i], v32[i], raised[i], p[i]).0;
+        (f0[i], free0[i]) = stop_accel(
+            law.b[i],
+            law.inv_b[i],
+            law.margin[i],
+            f,
+            v32[i],
+            sl32[i],
+            io.stopping[i],
+        );
+    }
+    let (mut vp, mut xp) = ([0.0; LANES], [0.0; LANES]);
+    for i in 0..n {
+        vp[i] = v[i] + h * f64::from(f0[i]);
+        xp[i] = x[i] + 0.5 * h * (v[i] + vp[i]);
+        s[i] = if by_x { xp[i] } else { t + h };
+    }
+    reference_lanes(table, seg, &io.active, &s, &mut vr, n);
+    for i in 0..n {
+        v32[i] = vp[i] as f32;
+        vr32[i] = vr[i] as f32;
+        sl32[i] = (io.line[i] - xp[i]) as f32;
+    }
+    for i in 0..n {
+        (num[i], den[i], raised[i]) = free_ratio(
+            law.theta0[i],
+            law.launch[i],
+            v32[i],
+            vr32[i],
+            io.departing1[i],
+        );
+    }
+    for i in 0..n {
+        p[i] = crate::fastmath::pow_ratio_f32(num[i], den[i], law.delta[i]);
+    }
+    let mut f1 = [0.0f32; LANES];
+    let mut free1 = [true; LANES];
+    let mut target = [0.0f32; LANES];
+    for i in 0..n {
+        let (f, tg) = free_accel(law.a[i], law.b[i], law.theta0[i], v32[i], raised[i], p[i]);
+        (f1[i], free1[i]) = stop_accel(
+            law.b[i],
+            law.inv_b[i],
+            law.margin[i],
+            f,
+            v32[i],
+            sl32[i],
+            io.stopping[i],
+        );
+        target[i] = tg;
+    }
+    for i in 0..n {
+        let am = 0.5 * (f64::from(f0[i]) + f64::from(f1[i]));
+        let v1 = v[i] + h * am;
+        let target = f64::from(target[i]);
+        // The free law never crosses its equilibrium within a step (see the engine's Heun).
+        let crossed = free0[i] & free1[i] & ((v[i] - target) * (v1 - target) < 0.0);
+        let v1c = if crossed { target } else { v1 };
+        let x1 = x[i] + 0.5 * h * (v[i] + v1c);
+        let rests = (v1c < REST_SPEED_MPS)
+            & (v1c < v[i])
+            & ((target < REST_SPEED_MPS) | (io.line[i] - x1 <= STOP_ZONE_M));
+        let short = !io.stopping[i] | (x[i] < io.line[i]);
+        io.ok[i] = (vp[i] > 0.0) & (v1 > 0.0) & !rests & short;
+        io.v1[i] = v1c;
+        io.x1[i] = x1;
+    }
+}
+
 #[cfg(test)]
 mod tests {
     //! The lockstep evaluator against the scalar engine, on random routes and parameters.
-    use super::{FitRun, rmse_many};
+    use super::{FitRun, Precision, rmse_many};
     use crate::engine::{Engine, Sink, Start};
     use crate::law::EdmLaw;
     use crate::reference::{AdvisoryRef, slopes};
@@ -839,7 +1045,7 @@ mod tests {
                 slopes: &sl,
                 run,
             };
-            rmse_many(&fit, &params, out);
+            rmse_many(&fit, &params, Precision::F64, out);
             let c = super::profile::take();
             let engine: u64 = c.engine.iter().sum();
             let kernel = c.free + c.held;
@@ -852,7 +1058,7 @@ mod tests {
             let reps = 5;
             let t = std::time::Instant::now();
             for _ in 0..reps {
-                rmse_many(&fit, &params, out);
+                rmse_many(&fit, &params, Precision::F64, out);
             }
             print_profile(what, params.len(), reps, t.elapsed().as_nanos());
         };
@@ -896,7 +1102,7 @@ mod tests {
                 run: &run,
             };
             let mut got = vec![0.0; params.len()];
-            rmse_many(&fit, &params, &mut got);
+            rmse_many(&fit, &params, Precision::F64, &mut got);
             let exact = EdmFit::new(&route, &adv, &run, base);
             for (p, &g) in params.iter().zip(&got) {
                 let want = scalar_fast(&route, &adv, &run, p);
@@ -913,7 +1119,7 @@ mod tests {
                 );
                 // Alone or among others: the same bits.
                 let mut one = [0.0];
-                rmse_many(&fit, std::slice::from_ref(p), &mut one);
+                rmse_many(&fit, std::slice::from_ref(p), Precision::F64, &mut one);
                 assert_eq!(one[0].to_bits(), g.to_bits());
             }
             free_lane_steps += run.len();
@@ -925,5 +1131,61 @@ mod tests {
             c.free > c.stop && c.stop > 0 && c.held > 0 && c.engine.iter().all(|&e| e > 0),
             "{c:?}"
         );
+    }
+
+    /// The `f32` laws against the `f64` evaluator (which equals the scalar engine bit for bit,
+    /// above) on the same 30 random routes × 13 random genomes: tolerances on the costs'
+    /// relative differences. A yellow caught or missed can change one cost by a large amount,
+    /// so the bound on the worst differences is loose and the bound on the typical one tight.
+    #[test]
+    fn lockstep_f32_is_near_the_f64_costs() {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let base = crate::calibration("moderate").expect("known").params;
+        let mut rel = Vec::new();
+        for case in 0..30 {
+            let route = random_route(&mut rng);
+            let advisory_cal = ["moderate", "brisk", "gentle"][case % 3];
+            let cal = crate::calibration(advisory_cal).expect("known").params;
+            let shown = crate::advisory_for_route(&route, &cal, 0.1).expect("advisory");
+            let driver = random_params(&mut rng, &base);
+            let run = crate::simulate_run(&route, &shown, &driver, &SimOptions::default())
+                .expect("a recorded run");
+            let adv = if case % 2 == 0 {
+                shown.clone()
+            } else {
+                crate::advisory_from_run(&run, AdvisoryBasis::Time).expect("time advisory")
+            };
+            let params: Vec<EdmParams> = (0..13).map(|_| random_params(&mut rng, &base)).collect();
+            let sl = slopes(&adv);
+            let fit = FitRun {
+                route: &route,
+                advisory: &adv,
+                slopes: &sl,
+                run: &run,
+            };
+            let (mut c64, mut c32) = (vec![0.0; params.len()], vec![0.0; params.len()]);
+            rmse_many(&fit, &params, Precision::F64, &mut c64);
+            rmse_many(&fit, &params, Precision::F32, &mut c32);
+            for (p, (&a, &b)) in params.iter().zip(c64.iter().zip(&c32)) {
+                assert!(b.is_finite(), "case {case}: f32 cost {b}, {p:?}");
+                rel.push((b - a).abs() / a.max(0.1));
+                // Alone or among others: the same bits in f32 too.
+                let mut one = [0.0];
+                rmse_many(&fit, std::slice::from_ref(p), Precision::F32, &mut one);
+                assert_eq!(one[0].to_bits(), b.to_bits());
+            }
+        }
+        rel.sort_by(f64::total_cmp);
+        let q = |f: f64| rel[((rel.len() - 1) as f64 * f) as usize];
+        println!(
+            "f32 vs f64, relative cost difference: median {:.2e}, 90 % {:.2e}, 99 % {:.2e}, max {:.2e}",
+            q(0.5),
+            q(0.9),
+            q(0.99),
+            q(1.0)
+        );
+        assert!(q(0.5) <= 1e-6, "median {:e}", q(0.5));
+        assert!(q(0.9) <= 1e-5, "90 % {:e}", q(0.9));
+        assert!(q(1.0) <= 2e-2, "max {:e}", q(1.0));
     }
 }
