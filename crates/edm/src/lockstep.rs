@@ -731,6 +731,9 @@ fn free_step_f32(
     n: usize,
 ) {
     let n = n.min(LANES);
+    // The loops of f32 only run over whole vectors of 16 (the lanes past `n` compute values
+    // nobody reads): a population of 40 would otherwise leave 8 lanes to the scalar remainder.
+    let w = (n.div_ceil(16) * 16).min(LANES);
     let by_x = table.by_x;
     let (x, v) = (&io.x, &io.v);
     let mut s = [0.0; LANES];
@@ -748,18 +751,18 @@ fn free_step_f32(
     }
     let (mut num, mut den) = ([1.0f32; LANES], [1.0f32; LANES]);
     let (mut raised, mut p) = ([0.0f32; LANES], [1.0f32; LANES]);
-    for i in 0..n {
+    for i in 0..w {
         // The update's departing rule: released once the advisory asks for the launch speed.
         let d = io.departing[i] & !(by_x & (vr32[i] - law.theta0[i] >= law.launch[i]));
         io.departing1[i] = d;
         (num[i], den[i], raised[i]) = free_ratio(law.theta0[i], law.launch[i], v32[i], vr32[i], d);
     }
-    for i in 0..n {
+    for i in 0..w {
         p[i] = crate::fastmath::pow_ratio_f32(num[i], den[i], law.delta[i]);
     }
     let mut f0 = [0.0f32; LANES];
     let mut free0 = [true; LANES];
-    for i in 0..n {
+    for i in 0..w {
         let f = free_accel(law.a[i], law.b[i], law.theta0[i], v32[i], raised[i], p[i]).0;
         (f0[i], free0[i]) = stop_accel(
             law.b[i],
@@ -783,7 +786,7 @@ fn free_step_f32(
         vr32[i] = vr[i] as f32;
         sl32[i] = (io.line[i] - xp[i]) as f32;
     }
-    for i in 0..n {
+    for i in 0..w {
         (num[i], den[i], raised[i]) = free_ratio(
             law.theta0[i],
             law.launch[i],
@@ -792,13 +795,13 @@ fn free_step_f32(
             io.departing1[i],
         );
     }
-    for i in 0..n {
+    for i in 0..w {
         p[i] = crate::fastmath::pow_ratio_f32(num[i], den[i], law.delta[i]);
     }
     let mut f1 = [0.0f32; LANES];
     let mut free1 = [true; LANES];
     let mut target = [0.0f32; LANES];
-    for i in 0..n {
+    for i in 0..w {
         let (f, tg) = free_accel(law.a[i], law.b[i], law.theta0[i], v32[i], raised[i], p[i]);
         (f1[i], free1[i]) = stop_accel(
             law.b[i],
