@@ -138,7 +138,7 @@ struct LawLanes<T> {
 
 impl LawLanes<f64> {
     /// The same constants rounded to `f32` (`1/b` from the rounded `b`'s `f64` inverse).
-    fn to_f32(&self) -> LawLanes<f32> {
+    fn rounded_to_f32(&self) -> LawLanes<f32> {
         let r = |a: &[f64; LANES]| std::array::from_fn(|i| a[i] as f32);
         LawLanes {
             a: r(&self.a),
@@ -240,7 +240,12 @@ pub(crate) fn rmse_many(
 ) {
     assert_eq!(params.len(), out.len(), "one output per parameter set");
     for (p, o) in params.chunks(LANES).zip(out.chunks_mut(LANES)) {
-        rmse_chunk(fit, p, precision, o);
+        // One compiled evaluator per precision, so that each keeps its own registers and
+        // inlining (the other kernel is not in its body).
+        match precision {
+            Precision::F64 => rmse_chunk::<false>(fit, p, o),
+            Precision::F32 => rmse_chunk::<true>(fit, p, o),
+        }
     }
 }
 
@@ -248,7 +253,7 @@ pub(crate) fn rmse_many(
 /// the baseline and picked at run time (the `multiversion` crate), so that the kernel
 /// ([`free_step`], inlined) and the per-lane bookkeeping around it vectorise alike.
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512dq+avx512vl", "x86_64+avx2+fma",))]
-fn rmse_chunk<'a>(fit: &FitRun<'a>, params: &[EdmParams], precision: Precision, out: &mut [f64]) {
+fn rmse_chunk<'a, const F32: bool>(fit: &FitRun<'a>, params: &[EdmParams], out: &mut [f64]) {
     let n = params.len();
     debug_assert!(n <= LANES && n == out.len());
     if n == 0 {
@@ -296,7 +301,7 @@ fn rmse_chunk<'a>(fit: &FitRun<'a>, params: &[EdmParams], precision: Precision, 
         inv_b: std::array::from_fn(|i| 1.0 / lane(i).b()),
         margin: std::array::from_fn(|i| lane(i).stop_margin_m()),
     };
-    let law32 = law.to_f32();
+    let law32 = law.rounded_to_f32();
 
     let mut sum = [0.0f64; LANES];
     let mut free = [0usize; LANES];
@@ -339,9 +344,10 @@ fn rmse_chunk<'a>(fit: &FitRun<'a>, params: &[EdmParams], precision: Precision, 
         #[cfg(test)]
         let clock = profile::lap(clock, |c| &mut c.certify_ns);
         if any_free {
-            match precision {
-                Precision::F64 => free_step(&law, &table, &mut seg, &mut io, t, dt, n),
-                Precision::F32 => free_step_f32(&law32, &table, &mut seg, &mut io, t, dt, n),
+            if F32 {
+                free_step_f32(&law32, &table, &mut seg, &mut io, t, dt, n);
+            } else {
+                free_step(&law, &table, &mut seg, &mut io, t, dt, n);
             }
         }
         // Kernel steps taken, handed back (the step would come to rest: the engine takes it
