@@ -23,6 +23,12 @@
 //! equals, bit for bit, the scalar engine's with the fast-power law ([`EdmLaw::fast`]), and
 //! does not depend on which other genomes share the chunk. Against the default law (exact
 //! integer powers, `f64::powf`) it differs by the power's rounding only (tested).
+//!
+//! That is [`Precision::F64`]. [`Precision::F32`] evaluates the kernel's laws in `f32` (twice
+//! the lanes per vector, cheaper powers and divisions) and keeps the state, the Heun updates
+//! and the lookups in `f64`; its costs are within the tolerances of the test
+//! `lockstep_f32_is_near_the_f64_costs` of the `f64` ones, and still do not depend on the
+//! chunk.
 
 use traces::{Advisory, Route, Run};
 
