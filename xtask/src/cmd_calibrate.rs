@@ -68,6 +68,29 @@ pub struct CalibrateArgs {
     /// (generations + 1)) from the same initial genomes, for comparison
     #[arg(long, value_enum, default_value_t = OptimizerArg::Ga)]
     optimizer: OptimizerArg,
+    /// Lane arithmetic of the optimiser's costs: the laws in f32 with each run's best genome
+    /// re-scored in f64 (the default, edm::CALIBRATION_PRECISION), or f64 throughout (bit for
+    /// bit the scalar engine's); docs/calibrate.md.
+    #[arg(long, value_enum, default_value_t = PrecisionArg::F32)]
+    precision: PrecisionArg,
+}
+
+/// `--precision`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PrecisionArg {
+    /// Every lane in f64.
+    F64,
+    /// The laws in f32, the state in f64; the reported fit re-scored in f64 (the default).
+    F32,
+}
+
+impl From<PrecisionArg> for edm::Precision {
+    fn from(p: PrecisionArg) -> Self {
+        match p {
+            PrecisionArg::F64 => Self::F64,
+            PrecisionArg::F32 => Self::F32,
+        }
+    }
 }
 
 /// `--optimizer`.
@@ -179,6 +202,7 @@ struct Fitter<'a> {
     /// `None`: each run against its own advisory, rebuilt with `basis`.
     limit: Option<Advisory>,
     basis: AdvisoryBasis,
+    precision: edm::Precision,
 }
 
 impl<'a> Fitter<'a> {
@@ -216,6 +240,7 @@ impl<'a> Fitter<'a> {
             generations,
             limit,
             basis: a.basis.into(),
+            precision: a.precision.into(),
         })
     }
 
@@ -260,6 +285,7 @@ impl<'a> Fitter<'a> {
                 &self.optimizer,
                 seed,
                 first,
+                self.precision,
                 &mut progress,
             );
             progress.finish();
