@@ -68,19 +68,18 @@ pub struct CalibrateArgs {
     /// (generations + 1)) from the same initial genomes, for comparison
     #[arg(long, value_enum, default_value_t = OptimizerArg::Ga)]
     optimizer: OptimizerArg,
-    /// Lane arithmetic of the optimiser's costs: the laws in f32 with each run's best genome
-    /// re-scored in f64 (the default, edm::CALIBRATION_PRECISION), or f64 throughout (bit for
-    /// bit the scalar engine's); docs/calibrate.md.
-    #[arg(long, value_enum, default_value_t = PrecisionArg::F32)]
+    /// Lane arithmetic of the optimiser's costs: f64 (bit for bit the scalar engine's), or the
+    /// laws in f32 with each run's best genome re-scored in f64 (docs/calibrate.md).
+    #[arg(long, value_enum, default_value_t = PrecisionArg::F64)]
     precision: PrecisionArg,
 }
 
 /// `--precision`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum PrecisionArg {
-    /// Every lane in f64.
+    /// Every lane in f64 (the default).
     F64,
-    /// The laws in f32, the state in f64; the reported fit re-scored in f64 (the default).
+    /// The laws in f32, the state in f64; the reported fit re-scored in f64.
     F32,
 }
 

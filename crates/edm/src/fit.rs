@@ -265,13 +265,6 @@ pub fn calibrate_pairs(
     calibrate_pairs_with(route, pairs, base, &optimizer, seed, observer)
 }
 
-/// The lane arithmetic of the optimiser's costs in [`calibrate_runs`], [`calibrate_pairs`] and
-/// [`calibrate_pairs_with`]: the laws in `f32` ([`crate::Precision::F32`]), each run's best
-/// genome re-scored in `f64`. On the 71-run study it takes two thirds of the CPU time of `f64`
-/// lanes for the same mean fit RMSE and parameter distribution (`docs/calibrate.md`,
-/// "Measured, fourth round").
-pub const CALIBRATION_PRECISION: crate::Precision = crate::Precision::F32;
-
 /// [`calibrate_pairs`] with any optimiser of `calibrate` (CMA-ES, say); the same seeds.
 pub fn calibrate_pairs_with(
     route: &Route,
@@ -288,7 +281,7 @@ pub fn calibrate_pairs_with(
         optimizer,
         seed,
         0,
-        CALIBRATION_PRECISION,
+        crate::Precision::default(),
         observer,
     )
 }
