@@ -937,6 +937,30 @@ mod tests {
         .expect("a valid random route")
     }
 
+    /// Case `case` of the random comparisons: a random route, a run driven on it by a random
+    /// driver with one of three calibrations' advisories, the advisory to fit against (half the
+    /// cases the one rebuilt over time) and 13 random genomes.
+    fn random_case(
+        rng: &mut ChaCha8Rng,
+        case: usize,
+        base: &EdmParams,
+    ) -> (Route, Advisory, Run, Vec<EdmParams>) {
+        let route = random_route(rng);
+        let advisory_cal = ["moderate", "brisk", "gentle"][case % 3];
+        let cal = crate::calibration(advisory_cal).expect("known").params;
+        let shown = crate::advisory_for_route(&route, &cal, 0.1).expect("advisory");
+        let driver = random_params(rng, base);
+        let run = crate::simulate_run(&route, &shown, &driver, &SimOptions::default())
+            .expect("a recorded run");
+        let adv = if case.is_multiple_of(2) {
+            shown
+        } else {
+            crate::advisory_from_run(&run, AdvisoryBasis::Time).expect("time advisory")
+        };
+        let params = (0..13).map(|_| random_params(rng, base)).collect();
+        (route, adv, run, params)
+    }
+
     fn random_params(rng: &mut ChaCha8Rng, base: &EdmParams) -> EdmParams {
         let genome: Vec<f64> = gene_bounds()
             .iter()
@@ -1095,20 +1119,7 @@ mod tests {
         let base = crate::calibration("moderate").expect("known").params;
         let mut free_lane_steps = 0usize;
         for case in 0..30 {
-            let route = random_route(&mut rng);
-            let advisory_cal = ["moderate", "brisk", "gentle"][case % 3];
-            let cal = crate::calibration(advisory_cal).expect("known").params;
-            let shown = crate::advisory_for_route(&route, &cal, 0.1).expect("advisory");
-            let driver = random_params(&mut rng, &base);
-            let run = crate::simulate_run(&route, &shown, &driver, &SimOptions::default())
-                .expect("a recorded run");
-            // Half the cases fit against the advisory rebuilt over time.
-            let adv = if case % 2 == 0 {
-                shown.clone()
-            } else {
-                crate::advisory_from_run(&run, AdvisoryBasis::Time).expect("time advisory")
-            };
-            let params: Vec<EdmParams> = (0..13).map(|_| random_params(&mut rng, &base)).collect();
+            let (route, adv, run, params) = random_case(&mut rng, case, &base);
             let sl = slopes(&adv);
             let fit = FitRun {
                 route: &route,
@@ -1158,19 +1169,7 @@ mod tests {
         let base = crate::calibration("moderate").expect("known").params;
         let mut rel = Vec::new();
         for case in 0..30 {
-            let route = random_route(&mut rng);
-            let advisory_cal = ["moderate", "brisk", "gentle"][case % 3];
-            let cal = crate::calibration(advisory_cal).expect("known").params;
-            let shown = crate::advisory_for_route(&route, &cal, 0.1).expect("advisory");
-            let driver = random_params(&mut rng, &base);
-            let run = crate::simulate_run(&route, &shown, &driver, &SimOptions::default())
-                .expect("a recorded run");
-            let adv = if case % 2 == 0 {
-                shown.clone()
-            } else {
-                crate::advisory_from_run(&run, AdvisoryBasis::Time).expect("time advisory")
-            };
-            let params: Vec<EdmParams> = (0..13).map(|_| random_params(&mut rng, &base)).collect();
+            let (route, adv, run, params) = random_case(&mut rng, case, &base);
             let sl = slopes(&adv);
             let fit = FitRun {
                 route: &route,

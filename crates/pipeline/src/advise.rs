@@ -313,19 +313,34 @@ pub struct StudyDriver {
     pub seed: u64,
 }
 
-impl DriverModel for StudyDriver {
-    type Error = dataset::DatasetError;
-    fn drive(&self, route: &Route, advisory: &Advisory) -> std::result::Result<Run, Self::Error> {
+impl StudyDriver {
+    /// The drive of this seed, its run-level traits passed through `edit` once drawn (the same
+    /// random stream either way); `suffix` ends the run id.
+    fn drive_edited(
+        &self,
+        route: &Route,
+        advisory: &Advisory,
+        edit: impl FnOnce(&mut DriverTraits),
+        suffix: &str,
+    ) -> std::result::Result<Run, dataset::DatasetError> {
         let mut rng = ChaCha8Rng::seed_from_u64(self.seed);
-        let traits = self.population.draw_run(&self.traits, &mut rng);
+        let mut traits = self.population.draw_run(&self.traits, &mut rng);
+        edit(&mut traits);
         let setup = DriveSetup {
             route,
             advisory,
             dt_s: DT_S,
             max_duration_s: MAX_DRIVE_S,
         };
-        let id = format!("{}-s{}", self.driver_id, self.seed);
+        let id = format!("{}-s{}{suffix}", self.driver_id, self.seed);
         dataset::study::drive(&setup, &traits, &id, &self.driver_id, &mut rng)
+    }
+}
+
+impl DriverModel for StudyDriver {
+    type Error = dataset::DatasetError;
+    fn drive(&self, route: &Route, advisory: &Advisory) -> std::result::Result<Run, Self::Error> {
+        self.drive_edited(route, advisory, |_| {}, "")
     }
 }
 
@@ -429,23 +444,15 @@ struct Ablated<'a> {
 impl DriverModel for Ablated<'_> {
     type Error = dataset::DatasetError;
     fn drive(&self, route: &Route, advisory: &Advisory) -> std::result::Result<Run, Self::Error> {
-        let d = self.driver;
-        let mut rng = ChaCha8Rng::seed_from_u64(d.seed);
-        let mut traits = d.population.draw_run(&d.traits, &mut rng);
-        if self.no_noise {
-            traits.attention_sd_mps = 0.0;
-        }
-        if self.no_offset {
-            traits.offset_mps = 0.0;
-        }
-        let setup = DriveSetup {
-            route,
-            advisory,
-            dt_s: DT_S,
-            max_duration_s: MAX_DRIVE_S,
+        let edit = |t: &mut DriverTraits| {
+            if self.no_noise {
+                t.attention_sd_mps = 0.0;
+            }
+            if self.no_offset {
+                t.offset_mps = 0.0;
+            }
         };
-        let id = format!("{}-s{}-ablated", d.driver_id, d.seed);
-        dataset::study::drive(&setup, &traits, &id, &d.driver_id, &mut rng)
+        self.driver.drive_edited(route, advisory, edit, "-ablated")
     }
 }
 
