@@ -245,6 +245,8 @@ fn recorded_runs_get_a_rebuilt_advisory_and_unique_ids() {
     let runs: Vec<traces::Run> = data.bare_runs().cloned().collect();
     let rec = StudyData::from_recorded(data.route.clone(), runs.clone(), "file").expect("recorded");
     assert_eq!(rec.runs.len(), runs.len());
+    // Only the virtual study can be replayed: recorded runs have no oracle.
+    assert!(data.truth.is_some() && rec.truth.is_none());
     assert!(
         rec.runs
             .iter()
