@@ -67,6 +67,7 @@ pub enum AdviseCmd {
 
 /// Arguments of `advise evaluate`.
 #[derive(Debug, Args)]
+#[command(group(clap::ArgGroup::new("oracle_kind").args(["oracle_designers", "truth_designers"])))]
 pub struct EvaluateArgs {
     /// The reduced (quick) study instead of the full one.
     #[arg(long)]
@@ -87,8 +88,12 @@ pub struct EvaluateArgs {
     /// participants' own stochastic drivers, on seeds disjoint from the evaluation's.
     #[arg(long, conflicts_with = "designer_noise_seeds")]
     oracle_designers: bool,
-    /// Seeds per held-out participant of `--oracle-designers`, 1–128.
-    #[arg(long, default_value_t = pipeline::advise::ORACLE_SEEDS, requires = "oracle_designers")]
+    /// ORACLE on the designers' side, an upper bound: design with the training participants'
+    /// own stochastic drivers (what a perfect driver model of them could give).
+    #[arg(long, conflicts_with = "designer_noise_seeds")]
+    truth_designers: bool,
+    /// Seeds per participant of `--oracle-designers` or `--truth-designers`, 1–128.
+    #[arg(long, default_value_t = pipeline::advise::ORACLE_SEEDS, requires = "oracle_kind")]
     oracle_seeds: u64,
     /// Also write the diagnostic loss split under eco and human-aware (held-out drives by
     /// light stop, and with the noise or offset switched off) to `advise.md`.
@@ -202,12 +207,17 @@ fn drivers(list: &str) -> anyhow::Result<Vec<EdmDriver>> {
         .collect()
 }
 
-/// The stage's options from the flags: the EDM designers unless `--oracle-designers`.
+/// The stage's options from the flags: the EDM designers unless `--oracle-designers` or
+/// `--truth-designers`.
 fn stage_options(e: &EvaluateArgs) -> pipeline::advise::StageOptions {
     use pipeline::advise::Designers;
     pipeline::advise::StageOptions {
         designers: if e.oracle_designers {
             Designers::Oracle {
+                seeds: e.oracle_seeds,
+            }
+        } else if e.truth_designers {
+            Designers::TrainingTruth {
                 seeds: e.oracle_seeds,
             }
         } else {
@@ -298,5 +308,14 @@ mod tests {
         // The seed count alone does not turn the oracle on, and the oracle is not noisy EDMs.
         assert!(parse(&["--oracle-seeds", "5"]).is_err());
         assert!(parse(&["--oracle-designers", "--designer-noise-seeds", "2"]).is_err());
+        // The training participants' own drivers: the same seed count, never with the oracle
+        // of the held-out side or with noisy EDMs.
+        let e = parse(&["--truth-designers", "--oracle-seeds", "7"]).expect("parse");
+        assert_eq!(
+            stage_options(&e).designers,
+            Designers::TrainingTruth { seeds: 7 }
+        );
+        assert!(parse(&["--truth-designers", "--oracle-designers"]).is_err());
+        assert!(parse(&["--truth-designers", "--designer-noise-seeds", "2"]).is_err());
     }
 }

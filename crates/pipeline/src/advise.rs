@@ -93,6 +93,15 @@ pub enum Designers {
         /// Seeds per held-out participant, 1–[`MAX_ORACLE_SEEDS`].
         seeds: u64,
     },
+    /// **ORACLE on the designers' side, an upper bound**: the *training* participants' own
+    /// stochastic drivers (those whose EDMs design by default), `seeds` draws each on the
+    /// oracle's seeds. What a driver model that captured the training participants perfectly
+    /// could give the held-out ones; it shares nothing with the evaluators but the population.
+    /// Needs the virtual study.
+    TrainingTruth {
+        /// Seeds per training participant, 1–[`MAX_ORACLE_SEEDS`].
+        seeds: u64,
+    },
 }
 
 impl Default for Designers {
@@ -891,7 +900,7 @@ pub fn run_opts(
         .collect::<Result<Vec<_>>>()?;
     let noise_seeds = match opts.designers {
         Designers::Edm { noise_seeds } => noise_seeds,
-        Designers::Oracle { .. } => 0,
+        Designers::Oracle { .. } | Designers::TrainingTruth { .. } => 0,
     };
     let edm_designers: Vec<EdmDriver> = edm_designers
         .into_iter()
@@ -933,6 +942,24 @@ pub fn run_opts(
                 .into_iter()
                 .map(|d| DesignDriver::Oracle(Box::new(d)))
                 .collect()
+        }
+        Designers::TrainingTruth { seeds } => {
+            let Some(population) = study else {
+                return Err(empty(
+                    "the training participants' own drivers need the virtual study's participants",
+                ));
+            };
+            let training: BTreeSet<String> = seen_drivers.iter().cloned().collect();
+            oracle_designers_of(
+                &data.participants,
+                &training,
+                population,
+                plan.seed(),
+                seeds,
+            )?
+            .into_iter()
+            .map(|d| DesignDriver::Oracle(Box::new(d)))
+            .collect()
         }
     };
     if designers.is_empty() {

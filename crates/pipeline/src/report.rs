@@ -463,14 +463,23 @@ pub fn advise_section(s: &mut String, a: &crate::advise::AdviseResults) {
         .designers
         .iter()
         .any(|d| d.starts_with(crate::advise::ORACLE_PREFIX));
+    // The oracle's drivers are the held-out participants' own, or (`--truth-designers`) the
+    // training participants'.
+    let whose = if a.designers.iter().all(|d| {
+        d.strip_prefix(crate::advise::ORACLE_PREFIX)
+            .is_some_and(|id| a.held_out.iter().any(|h| h == id))
+    }) {
+        "the held-out participants' own stochastic drivers"
+    } else {
+        "the training participants' own stochastic drivers"
+    };
     if oracle {
         // An oracle run must never read as a design method: say so before any number.
         let _ = writeln!(
             s,
             "**ORACLE (an upper bound, not a design method):** the human-aware advisories are \
-             designed with the held-out participants' own stochastic drivers ({}), on seeds \
-             disjoint from the evaluation's; the `designers` columns are those oracle \
-             drives.\n",
+             designed with {whose} ({}), on seeds disjoint from the evaluation's; the \
+             `designers` columns are those oracle drives.\n",
             a.designers.join(", ")
         );
     }
@@ -482,7 +491,7 @@ pub fn advise_section(s: &mut String, a: &crate::advise::AdviseResults) {
          (mean energy and time, stops and red crossings, RMS tracking error, gap to perfect \
          following). See docs/advisory.md.\n",
         if oracle {
-            "the held-out participants' own drivers (ORACLE)".to_owned()
+            format!("{whose} (ORACLE)")
         } else {
             format!(
                 "the EDMs fitted to the {} runs of the training participants",

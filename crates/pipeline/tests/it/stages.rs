@@ -644,3 +644,58 @@ fn a_bad_hybrid_bound_is_refused_by_its_field() {
         }
     }
 }
+
+/// `Designers::TrainingTruth`: the designers (listed once each, however many seeds) are the
+/// study drivers of exactly the participants whose EDMs design by default (every participant
+/// with a run outside the test set), never a held-out one; the held-out evaluation is the
+/// default stage's.
+#[test]
+fn truth_designers_are_the_training_participants_own_drivers() {
+    use pipeline::advise::{Designers, ORACLE_PREFIX, StageOptions};
+    let (o, _) = outcome();
+    let (plan, data, learning) = stages_1_2();
+    let opts = StageOptions {
+        designers: Designers::TrainingTruth { seeds: 2 },
+        loss_split: false,
+    };
+    let design = advisory::Design::default();
+    let truth = pipeline::advise::run_opts(
+        &plan,
+        &data,
+        &learning,
+        &o.calibration,
+        None,
+        &design,
+        &opts,
+    )
+    .expect("truth designers");
+    let default = o.results.advise.as_ref().expect("the default stage");
+    let r = &truth.results;
+    assert_eq!(r.held_out, default.held_out);
+    let mut training: Vec<String> = default
+        .designers
+        .iter()
+        .map(|run| run.split('-').next().expect("driver").to_owned())
+        .collect();
+    training.dedup();
+    let expected: Vec<String> = training
+        .iter()
+        .map(|d| format!("{ORACLE_PREFIX}{d}"))
+        .collect();
+    assert_eq!(r.designers, expected);
+    assert!(r.designers.iter().all(|d| {
+        let id = d.strip_prefix(ORACLE_PREFIX).expect("prefix");
+        !r.held_out.iter().any(|h| h == id)
+    }));
+    // The evaluation does not depend on the designers: eco's held-out drives are the same.
+    for (t, d) in r.vehicles.iter().zip(&default.vehicles) {
+        let eco = |v: &pipeline::advise::VehicleAdvice| {
+            v.rows
+                .iter()
+                .find(|x| x.advisory == "eco")
+                .expect("eco")
+                .held_out_kwh_per_100km
+        };
+        assert_eq!(eco(t), eco(d));
+    }
+}
