@@ -203,7 +203,7 @@ pub struct AdaptationRow {
     /// The same, adapted, m/s.
     pub adapted_drive_rmse: f64,
     /// The virtual study's own driver as the forecaster of the other run (`None` for recorded
-    /// runs).
+    /// runs, and for a kept run that is not the one generated).
     pub oracle: Option<OracleRow>,
 }
 
@@ -233,8 +233,9 @@ pub struct AdaptationResults {
     pub worst_change: f64,
     /// Mean relative change of the in-sample ceiling ([`AdaptationRow::ceiling_rmse`]).
     pub ceiling_mean_change: f64,
-    /// Mean relative change of the oracle ([`OracleRow::run`]) against the population model:
-    /// the most any forecaster could gain (`None` for recorded runs).
+    /// Mean relative change of the oracle ([`OracleRow::run`]) against the population model,
+    /// over the participants that have one: the most any forecaster could gain (`None` for
+    /// recorded runs).
     pub oracle_mean_change: Option<f64>,
     /// Mean relative change of [`OracleRow::participant`] against [`OracleRow::population`]:
     /// what knowing the participant's habits is worth when everything else is known.
@@ -1108,14 +1109,15 @@ fn significant_gain(population: &[f64], adapted: &[f64]) -> bool {
 /// The oracle's 5-s speed RMSE on the windows `set` of one run (`run`, at the model rate, and
 /// `sr`, the recording it was resampled from): every window's origin is its last history
 /// sample, the futures are read at the model rate's horizon steps, and the targets are the
-/// model-rate speeds the forecasters are scored against, m/s.
+/// model-rate speeds the forecasters are scored against, m/s. `None` when the recording is not
+/// the run the study generated (a planted fault that was kept).
 fn oracle_rmse(
     truth: &dataset::study::GroundTruth,
     route: &traces::Route,
     sr: &crate::data::StudyRun,
     run: &Run,
     set: &WindowSet,
-) -> Result<OracleRow> {
+) -> Result<Option<OracleRow>> {
     let (history, horizon) = (set.spec.history, set.spec.horizon);
     let raw_dt = sr.run.dt_s();
     let ratio = (run.dt_s() / raw_dt).round() as usize;
@@ -1129,21 +1131,15 @@ fn oracle_rmse(
     }
     let horizons: Vec<usize> = (1..=horizon).map(|h| h * ratio).collect();
     use dataset::study::Knowledge;
-    let rmse = |knowledge: Knowledge| -> Result<f64> {
+    let rmse = |knowledge: Knowledge| -> std::result::Result<Option<f64>, dataset::DatasetError> {
         let cfg = dataset::study::OracleConfigRaw {
             paths: ORACLE_PATHS,
             seed: ORACLE_SEED,
             knowledge,
         }
         .check()?;
-        let f = truth
-            .forecast(route, &sr.advisory, &sr.run, &origins, &horizons, &cfg)
-            .map_err(|e| PipelineError::from(e).in_run(Stage::Adaptation, run.run_id()))?;
-        let mse = f.limit_mse(&actual).ok_or_else(|| PipelineError::Empty {
-            stage: Stage::Adaptation,
-            what: format!("no oracle windows in run {}", run.run_id()),
-        })?;
-        Ok(mse.sqrt())
+        let f = truth.forecast(route, &sr.advisory, &sr.run, &origins, &horizons, &cfg)?;
+        Ok(f.limit_mse(&actual).map(f64::sqrt))
     };
     let (own, (participant, population)) = rayon::join(
         || rmse(Knowledge::Run),
@@ -1154,11 +1150,34 @@ fn oracle_rmse(
             )
         },
     );
-    Ok(OracleRow {
-        run: own?,
-        participant: participant?,
-        population: population?,
-    })
+    oracle_outcome(run.run_id(), own, participant, population)
+}
+
+/// One oracle result per knowledge ([`OracleRow`]'s order) → the row: `None` when the run's
+/// replay does not match its recording (a kept run that is not the one generated, say a
+/// planted fault the outlier rule let through: the other participants still have theirs);
+/// any other error is the stage's.
+fn oracle_outcome(
+    run_id: &str,
+    own: std::result::Result<Option<f64>, dataset::DatasetError>,
+    participant: std::result::Result<Option<f64>, dataset::DatasetError>,
+    population: std::result::Result<Option<f64>, dataset::DatasetError>,
+) -> Result<Option<OracleRow>> {
+    match (own, participant, population) {
+        (Err(dataset::DatasetError::ReplayMismatch { .. }), _, _) => Ok(None),
+        (Err(e), _, _) | (_, Err(e), _) | (_, _, Err(e)) => {
+            Err(PipelineError::from(e).in_run(Stage::Adaptation, run_id))
+        }
+        (Ok(Some(run)), Ok(Some(participant)), Ok(Some(population))) => Ok(Some(OracleRow {
+            run,
+            participant,
+            population,
+        })),
+        _ => Err(PipelineError::Empty {
+            stage: Stage::Adaptation,
+            what: format!("no oracle windows in run {run_id}"),
+        }),
+    }
 }
 
 /// Runs the adaptation stage on the uncertainty stage's population model (one progress unit
@@ -1264,7 +1283,7 @@ pub fn adaptation(
             population_drive_rmse: drive(model)?,
             adapted_drive_rmse: drive(&adapted.model)?,
             oracle: match &data.truth {
-                Some(truth) => Some(oracle_rmse(truth, &data.route, sr, eval_1hz, &other)?),
+                Some(truth) => oracle_rmse(truth, &data.route, sr, eval_1hz, &other)?,
                 None => None,
             },
         });
@@ -1287,11 +1306,11 @@ pub fn adaptation(
         .map(|r| r.ceiling_rmse / r.population_rmse - 1.0)
         .sum::<f64>()
         / rows.len() as f64;
+    // Over the participants that have an oracle (all of a virtual study's, unless a kept run
+    // is not the one generated).
     let mean_of = |f: &dyn Fn(&AdaptationRow) -> Option<f64>| {
-        rows.iter()
-            .map(f)
-            .sum::<Option<f64>>()
-            .map(|s| s / rows.len() as f64)
+        let v: Vec<f64> = rows.iter().filter_map(f).collect();
+        (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
     };
     let oracle_mean_change = mean_of(&|r| r.oracle.map(|o| o.run / r.population_rmse - 1.0));
     let habits_mean_change = mean_of(&|r| r.oracle.map(|o| o.participant / o.population - 1.0));
@@ -1593,6 +1612,9 @@ pub fn report_section(
                     100.0 * (r.ceiling_rmse / r.population_rmse - 1.0)
                 ),
             ];
+            if oracle && r.oracle.is_none() {
+                row.extend(["–", "–", "–"].map(str::to_owned));
+            }
             if let Some(o) = r.oracle {
                 row.push(format!(
                     "{} ({:+.1} %)",
@@ -1637,6 +1659,20 @@ pub fn report_section(
             100.0 * m,
             100.0 * h
         );
+        let missing: Vec<&str> = a
+            .participants
+            .iter()
+            .filter(|r| r.oracle.is_none())
+            .map(|r| r.driver.as_str())
+            .collect();
+        if !missing.is_empty() {
+            let _ = writeln!(
+                s,
+                "No oracle for {}: the scored run does not replay from the study's seed (a \
+                 spoiled run the outlier rule kept); the means are over the others.\n",
+                missing.join(", ")
+            );
+        }
     }
     let _ = writeln!(s, "Targets:\n");
     targets_list(s, &a.targets);
@@ -1644,9 +1680,48 @@ pub fn report_section(
 
 #[cfg(test)]
 mod tests {
-    //! The choice of ACI's step size on the calibration folds, and the adaptation guard's test.
+    //! The choice of ACI's step size on the calibration folds, the adaptation guard's test, and
+    //! the oracle's outcomes.
 
     use super::*;
+
+    #[test]
+    fn a_run_that_does_not_replay_has_no_oracle_and_other_errors_stop_the_stage() {
+        let mismatch = || {
+            Err(dataset::DatasetError::ReplayMismatch {
+                run_id: "p01-r2".into(),
+                step: 7,
+                what: "spoiled".into(),
+            })
+        };
+        let row = oracle_outcome("p01-r2", Ok(Some(0.1)), Ok(Some(0.2)), Ok(Some(0.3))).unwrap();
+        assert_eq!(
+            row,
+            Some(OracleRow {
+                run: 0.1,
+                participant: 0.2,
+                population: 0.3
+            })
+        );
+        assert_eq!(
+            oracle_outcome("p01-r2", mismatch(), mismatch(), mismatch()).unwrap(),
+            None
+        );
+        let config = || {
+            Err(dataset::DatasetError::Config {
+                field: "oracle.paths".into(),
+                value: 1.0,
+                reason: "must lie in 2..=4096",
+            })
+        };
+        let e = oracle_outcome("p01-r2", Ok(Some(0.1)), config(), Ok(Some(0.3))).unwrap_err();
+        assert!(
+            e.to_string().contains("p01-r2") && e.to_string().contains("oracle.paths"),
+            "{e}"
+        );
+        let e = oracle_outcome("p01-r2", Ok(None), Ok(Some(0.2)), Ok(Some(0.3))).unwrap_err();
+        assert!(e.to_string().contains("no oracle windows"), "{e}");
+    }
 
     /// Two runs of `n` one-step windows, one per driver (fold 0 then fold 1), centre 0, whose
     /// absolute errors are the golden-ratio sequence `frac(0.5 + i·0.618…)` (evenly spread over
