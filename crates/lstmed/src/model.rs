@@ -113,6 +113,48 @@ impl Lstmed {
         self.prob.as_ref()
     }
 
+    /// The model whose weights are `(1 − alpha)·self + alpha·other`, with `self`'s
+    /// probabilistic head: weight-space interpolation between a model and one fine-tuned from
+    /// it (WiSE-FT, Wortsman et al., CVPR 2022), which keeps part of a fine-tuning's gain and
+    /// hedges against a gain the fine-tuning data does not share. `other` must have the same
+    /// network geometry, sample step, decoder inputs, window geometry and scaler (a fine-tuned
+    /// copy does; its training settings may differ, and `self`'s are kept); `alpha` lies in
+    /// `[0, 1]` (0: `self`'s weights, 1: `other`'s, bit for bit).
+    pub fn interpolate(&self, other: &Lstmed, alpha: f64) -> Result<Self> {
+        if !(0.0..=1.0).contains(&alpha) {
+            return Err(LstmedError::Config {
+                field: "alpha",
+                reason: format!("{alpha} is not in [0, 1]"),
+            });
+        }
+        let same = self.arch == other.arch
+            && self.cfg.sample_step_s() == other.cfg.sample_step_s()
+            && self.cfg.decoder_known() == other.cfg.decoder_known()
+            && self.spec == other.spec
+            && self.scaler == other.scaler;
+        if !same {
+            return Err(LstmedError::Data(
+                "interpolated models must share their network, windows and scaler".into(),
+            ));
+        }
+        let mut weights = self.weights.clone();
+        let a = alpha as f32;
+        for (w, o) in weights
+            .vectors_mut()
+            .into_iter()
+            .zip(other.weights.vectors())
+        {
+            for (x, y) in w.iter_mut().zip(o) {
+                *x = (1.0 - a) * *x + a * y;
+            }
+        }
+        let m = Self::new(self.cfg.clone(), self.spec, self.scaler.clone(), weights)?;
+        match &self.prob {
+            Some(head) => m.with_prob_head(head.clone()),
+            None => Ok(m),
+        }
+    }
+
     /// The model without its probabilistic head.
     pub fn without_prob_head(mut self) -> Self {
         self.prob = None;

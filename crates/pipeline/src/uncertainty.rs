@@ -61,6 +61,10 @@ pub const ORACLE_PATHS: usize = 64;
 /// Seed of the oracle's futures.
 pub const ORACLE_SEED: u64 = 0x5EED_0AC1;
 
+/// Weight of the fine-tuned weights in an adapted model, the rest the population model's
+/// (`Lstmed::interpolate`, WiSE-FT): measured in docs/lstmed.md, "Adaptation to one driver".
+pub const ADAPT_BLEND: f64 = 0.5;
+
 /// Learning rates tried per participant; the held-back end of the first run picks one.
 pub const ADAPT_LRS: [f64; 3] = [1e-4, 3e-4, 1e-3];
 /// `Φ⁻¹(0.75)`: the half-width of a unit Gaussian's central 50 % interval.
@@ -1239,6 +1243,10 @@ pub fn adaptation(
         if hb_adapted >= hb_population || !significant_gain(&hb_errors, &errors) {
             adapted.kept_population = true;
             adapted.model = model.clone();
+        } else {
+            // A significant gain on the first run may still be that run's (its advisory's):
+            // half the fine-tuning's step in weight space keeps part of it and risks half.
+            adapted.model = model.interpolate(&adapted.model, ADAPT_BLEND)?;
         }
         let other = set.select(&of(ke));
         let rmse = |m: &Lstmed| speed_rmse(m, &other);
@@ -1551,7 +1559,9 @@ pub fn report_section(
         "The population model fine-tuned on each test participant's first run (learning rate \
          from {ADAPT_LRS:?} picked by the speed RMSE on the run's held-back end, its last 25 %; \
          the population model kept unless the gain there is significant: blocks of \
-         {GUARD_BLOCK} windows, one-sided at 5 %), scored on the participant's \
+         {GUARD_BLOCK} windows, one-sided at 5 %; an adapted model is the population \
+         weights moved {ADAPT_BLEND} of the way to the fine-tuned ones), scored on the \
+         participant's \
          other run: 5-s speed RMSE (protocol 2) and the closed-loop drive's speed RMSE \
          (protocol 3), m/s. The held-back column is what the guard saw: population → adapted \
          speed RMSE on the first run's held-back end.\n"

@@ -409,3 +409,79 @@ fn the_in_sample_ceiling_fits_the_run_it_is_scored_on() {
         Err(LstmedError::Data(_))
     ));
 }
+
+/// Weight interpolation: 0 is the first model and 1 the second, bit for bit; 0.5 is the
+/// midpoint of every weight; the head is the first's; a bad weight or another geometry is an
+/// error.
+#[test]
+fn interpolation_runs_from_one_model_to_the_other() {
+    let (trained, one) = population_and_driver();
+    let pop = &trained.model;
+    let tuned = lstmed::adapt_in_sample(
+        pop,
+        &AdaptConfigRaw {
+            epochs: 3,
+            lr: 1e-2,
+            ..AdaptConfigRaw::default()
+        }
+        .check()
+        .unwrap(),
+        &one,
+    )
+    .unwrap();
+    assert_ne!(tuned.weights(), pop.weights());
+    assert_eq!(
+        pop.interpolate(&tuned, 0.0).unwrap().weights(),
+        pop.weights()
+    );
+    assert_eq!(
+        pop.interpolate(&tuned, 1.0).unwrap().weights(),
+        tuned.weights()
+    );
+    let mid = pop.interpolate(&tuned, 0.5).unwrap();
+    for ((m, a), b) in mid
+        .weights()
+        .vectors()
+        .iter()
+        .zip(pop.weights().vectors())
+        .zip(tuned.weights().vectors())
+    {
+        for ((m, a), b) in m.iter().zip(a.iter()).zip(b.iter()) {
+            assert!((m - 0.5 * (a + b)).abs() <= 1e-6 * (a.abs() + b.abs()).max(1e-6));
+        }
+    }
+    assert_eq!(mid.prob_head(), pop.prob_head());
+    let pop_mse = lstmed::scaled_mse(pop, &one).unwrap();
+    let tuned_mse = lstmed::scaled_mse(&tuned, &one).unwrap();
+    let mid_mse = lstmed::scaled_mse(&mid, &one).unwrap();
+    assert!(
+        mid_mse < pop_mse && tuned_mse < mid_mse,
+        "{pop_mse} {mid_mse} {tuned_mse}"
+    );
+    for alpha in [-0.1, 1.1, f64::NAN] {
+        assert!(matches!(
+            pop.interpolate(&tuned, alpha),
+            Err(lstmed::LstmedError::Config { field: "alpha", .. })
+        ));
+    }
+}
+
+/// Models of another geometry cannot be interpolated.
+#[test]
+fn interpolation_refuses_another_network() {
+    let (trained, _) = population_and_driver();
+    let other = random_model(
+        &lstmed::LstmedConfigRaw {
+            n_e: 12,
+            n_d: 12,
+            ..tiny_raw()
+        }
+        .check()
+        .unwrap(),
+        3,
+    );
+    assert!(matches!(
+        trained.model.interpolate(&other, 0.5),
+        Err(lstmed::LstmedError::Data(_))
+    ));
+}
