@@ -2,6 +2,7 @@
 //! residual pushes through a red light or a stop sign, same inputs give the same drive, and
 //! bad settings are refused by name.
 
+use crate::scene;
 use edm::{SimOptions, Start, State};
 use hybrid::{HybridConfigRaw, HybridError, squash};
 use lstmed::internals::stream_rng;
@@ -9,16 +10,6 @@ use lstmed::params::{Architecture, Weights};
 use lstmed::{Lstmed, LstmedConfigRaw};
 use traces::learn::{AccelInput, MinMaxScaler, WindowSpec};
 use traces::sanity::{DriveRules, drive_violations};
-use traces::{Advisory, Route, RouteSpec};
-
-fn fixture_route() -> Route {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../fixtures/route.toml");
-    let text = std::fs::read_to_string(path).expect("fixtures/route.toml");
-    toml::from_str::<RouteSpec>(&text)
-        .expect("route parses")
-        .check()
-        .expect("valid")
-}
 
 /// A randomly initialised model (10 s history, 5 s horizon, 1 Hz): its forecasts are
 /// nonsense, which is what the bound and the stop authority must survive.
@@ -46,13 +37,6 @@ fn random_model(seed: u64) -> Lstmed {
         max: [20.0, 3.0, 500.0, 20.0, 3.0, 10.0],
     };
     Lstmed::new(cfg, spec, scaler, w).expect("model")
-}
-
-fn scene() -> (Route, Advisory, edm::EdmParams) {
-    let route = fixture_route();
-    let p = edm::calibration("moderate").expect("named").params;
-    let adv = edm::advisory_for_route(&route, &p, 0.1).expect("advisory");
-    (route, adv, p)
 }
 
 #[test]

@@ -4,6 +4,7 @@
 //! worse than the backbone alone), a batch equals one call per drive, and bad settings are
 //! refused by field name.
 
+use crate::scene;
 use edm::{SimOptions, Start, State};
 use hybrid::residual::{
     Features, N_FEATURES, Sample, TrainConfigRaw, fit, forecast_trained, rmse_in_position,
@@ -12,24 +13,8 @@ use hybrid::residual::{
 use hybrid::{
     DriveJob, HybridError, ResidualNet, Scheme, TrainRun, drive_trained, drive_trained_many,
 };
+use traces::RunRules;
 use traces::sanity::{DriveRules, drive_violations};
-use traces::{Advisory, Route, RouteSpec, RunRules};
-
-fn fixture_route() -> Route {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../fixtures/route.toml");
-    let text = std::fs::read_to_string(path).expect("fixtures/route.toml");
-    toml::from_str::<RouteSpec>(&text)
-        .expect("route parses")
-        .check()
-        .expect("valid")
-}
-
-fn scene() -> (Route, Advisory, edm::EdmParams) {
-    let route = fixture_route();
-    let p = edm::calibration("moderate").expect("named").params;
-    let adv = edm::advisory_for_route(&route, &p, 0.1).expect("advisory");
-    (route, adv, p)
-}
 
 #[test]
 fn a_zero_network_is_the_edm_bit_for_bit() {
