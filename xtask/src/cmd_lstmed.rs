@@ -257,7 +257,7 @@ fn adapt(a: &AdaptArgs) -> anyhow::Result<()> {
     let dt = model.config().sample_step_s();
     let r = traces::derive::resample(run, dt, &traces::RunRules::default())
         .with_context(|| format!("resampling {}", run.run_id()))?;
-    let mut set = traces::learn::WindowSet::build(&[&r], *model.spec())?;
+    let mut set = traces::learn::WindowSet::build(&[&r], None, *model.spec())?;
     model.scaler().scale_set(&mut set);
     let adapted = lstmed::adapt(&model, &cfg, &set)
         .with_context(|| format!("{}: run {}", a.data.display(), run.run_id()))?;

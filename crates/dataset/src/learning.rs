@@ -450,7 +450,7 @@ impl LearningData {
                 whole_run_parts(&runs, split, spec)?
             }
         };
-        let test = scaled(WindowSet::build(&pick(&split.test), spec)?, &scaler);
+        let test = scaled(WindowSet::build(&pick(&split.test), None, spec)?, &scaler);
         Ok(Self {
             config: *config,
             runs,
@@ -472,7 +472,7 @@ fn whole_run_parts(
     let pick = |idx: &[usize]| -> Vec<&Run> { idx.iter().map(|&i| &runs[i]).collect() };
     let scaler = fit_scaler(&pick(&split.train), spec)?;
     let windows = |idx: &[usize]| -> Result<WindowSet, DatasetError> {
-        let mut set = WindowSet::build(&pick(idx), spec)?;
+        let mut set = WindowSet::build(&pick(idx), None, spec)?;
         scaler.scale_set(&mut set);
         Ok(set)
     };
@@ -505,7 +505,7 @@ fn tail_split(
     spec: WindowSpec,
     val_fraction: f64,
 ) -> Result<TailSplit, DatasetError> {
-    let all = WindowSet::build(train, spec)?;
+    let all = WindowSet::build(train, None, spec)?;
     let boundary: Vec<usize> = train
         .iter()
         .map(|r| {
@@ -583,7 +583,7 @@ fn fit_prefixes(
 
 /// The one scaler fit of this module, so that every split reads the features the same way.
 fn fit_scaler(runs: &[&Run], spec: WindowSpec) -> Result<MinMaxScaler, DatasetError> {
-    Ok(MinMaxScaler::fit_for(runs, &spec)?)
+    Ok(MinMaxScaler::fit_for(runs, None, &spec)?)
 }
 
 /// The first `n` (≥ 2) samples of `run`, fed to the same scaler fit as whole runs rather than

@@ -57,8 +57,8 @@ fn main() -> Result<(), Box<dyn Error>> {
         d_tl_cap_m: 500.0,
         accel: AccelInput::Recorded,
     };
-    let scaler = MinMaxScaler::fit_for(&refs, &spec)?;
-    let raw = WindowSet::build(&refs, spec)?;
+    let scaler = MinMaxScaler::fit_for(&refs, None, &spec)?;
+    let raw = WindowSet::build(&refs, None, spec)?;
     let mut scaled = raw.clone();
     scaler.scale_set(&mut scaled);
     println!("{} windows from {} runs", raw.len(), runs.len());

@@ -45,8 +45,8 @@
 //!     d_tl_cap_m: 500.0,
 //!     accel: AccelInput::Recorded,
 //! };
-//! let scaler = MinMaxScaler::fit_for(&refs, &spec).unwrap();
-//! let raw = WindowSet::build(&refs, spec).unwrap();
+//! let scaler = MinMaxScaler::fit_for(&refs, None, &spec).unwrap();
+//! let raw = WindowSet::build(&refs, None, spec).unwrap();
 //! let mut scaled = raw.clone();
 //! scaler.scale_set(&mut scaled);
 //!

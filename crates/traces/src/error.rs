@@ -271,6 +271,33 @@ pub enum TraceError {
     /// Learning data is malformed or inconsistent.
     #[error("learning data: {0}")]
     Learn(String),
+    /// A window spec reads the SPaT input but was given no route to read it from.
+    #[error(
+        "run {run}: the window spec reads the SPaT input (spat_cap_s), which needs the route's signal programs; none was given"
+    )]
+    SpatNeedsRoute {
+        /// Run id.
+        run: String,
+    },
+    /// The route's lights do not match a run's recorded light channels, so the SPaT input
+    /// computed from the route would describe other lights or another clock.
+    #[error(
+        "run {run}, row {row}, column tl_phase: the trace says {trace} at t = {t_s} s, x = {x_m} m, but the route's light ahead is {route}: the route or its clock is not this run's (SPaT input)"
+    )]
+    SpatMismatch {
+        /// Run id.
+        run: String,
+        /// Row (from 1).
+        row: usize,
+        /// Time of the sample, s.
+        t_s: f64,
+        /// Position of the sample, m.
+        x_m: f64,
+        /// The trace's phase (`none` when no light is ahead).
+        trace: &'static str,
+        /// What the route gives there (`none` when no light is ahead).
+        route: &'static str,
+    },
 }
 
 /// Matches every variant that names a row, binding it (by reference) to `$row`: the one list
@@ -286,7 +313,8 @@ macro_rules! with_row {
             | Self::UnevenStep { row: $row, .. }
             | Self::ErrorInconsistent { row: $row, .. }
             | Self::BadPhase { row: $row, .. }
-            | Self::LightMismatch { row: $row, .. } => Some($out),
+            | Self::LightMismatch { row: $row, .. }
+            | Self::SpatMismatch { row: $row, .. } => Some($out),
             _ => None,
         }
     };
@@ -319,7 +347,7 @@ impl TraceError {
             | Self::TimeNotIncreasing { .. }
             | Self::UnevenStep { .. } => Some("t_s"),
             Self::ErrorInconsistent { .. } => Some("err_mps"),
-            Self::BadPhase { .. } => Some("tl_phase"),
+            Self::BadPhase { .. } | Self::SpatMismatch { .. } => Some("tl_phase"),
             Self::LightMismatch { .. } => Some("d_tl_m"),
             _ => None,
         }

@@ -2,10 +2,13 @@
 //!
 //! Features, in this order (the paper's `x_t`): speed, acceleration, distance to the next light
 //! (capped; the cap also stands for "no light ahead"), advisory speed, light phase code, tracking
-//! error. Targets (`y_t`): speed and tracking error. The "known" channels are what a connected
-//! vehicle knows of the horizon in advance: the advisory and the phase.
+//! error; and, only when the spec asks for it ([`WindowSpec::spat_cap_s`]), the time until the
+//! light ahead changes phase (SPaT), read from the route's signal programs. Targets (`y_t`):
+//! speed and tracking error. The "known" channels are what a connected vehicle knows of the
+//! horizon in advance: the advisory and the phase.
 //!
-//! Arrays are flat `f32`, row-major: inputs `[n, history, 6]`, targets `[n, horizon, 2]`, known
+//! Arrays are flat `f32`, row-major: inputs `[n, history, n_inputs]` (`n_inputs` is
+//! [`WindowSpec::n_inputs`]: 6, or 7 with SPaT), targets `[n, horizon, 2]`, known
 //! `[n, horizon, 2]`. Window `i` covers samples `start .. start + history` of its run as history
 //! and `start + history .. start + history + horizon` as horizon: the first target sample
 //! directly follows the last history sample.
@@ -16,22 +19,28 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::{Phase, Run, TraceError};
+use crate::{LightState, Phase, Route, Run, TraceError};
 
-/// Number of input features.
+/// Number of input features of the paper's configuration (no SPaT input).
 pub const N_INPUTS: usize = 6;
+/// Most input features a spec can read: the paper's six and the SPaT input.
+pub const MAX_INPUTS: usize = 7;
+/// One sample's features; a spec reads the first [`WindowSpec::n_inputs`] of them (the SPaT
+/// slot is 0 when the spec does not read it).
+pub type FeatureRow = [f64; MAX_INPUTS];
 /// Number of predicted features.
 pub const N_OUTPUTS: usize = 2;
 /// Number of channels known over the horizon in advance.
 pub const N_KNOWN: usize = 2;
-/// Input feature names, in order.
-pub const INPUT_NAMES: [&str; N_INPUTS] = [
+/// Input feature names, in order (a spec without SPaT reads the first six).
+pub const INPUT_NAMES: [&str; MAX_INPUTS] = [
     "v_mps",
     "a_mps2",
     "d_tl_m",
     "v_ref_mps",
     "tl_phase",
     "err_mps",
+    "t_tl_change_s",
 ];
 /// Index of speed among the inputs.
 pub const F_V: usize = 0;
@@ -45,6 +54,10 @@ pub const F_VREF: usize = 3;
 pub const F_PHASE: usize = 4;
 /// Index of the tracking error among the inputs.
 pub const F_ERR: usize = 5;
+/// Index of the SPaT input (time until the light ahead changes phase, s), when read.
+pub const F_SPAT: usize = 6;
+/// Largest SPaT cap a spec accepts, s (an hour: far beyond any signal cycle).
+pub const MAX_SPAT_CAP_S: f64 = 3600.0;
 /// Which input feature each output is (speed, error).
 pub const OUTPUT_FEATURES: [usize; N_OUTPUTS] = [F_V, F_ERR];
 /// Which input feature each known channel is (advisory, phase).
@@ -119,6 +132,7 @@ fn accel_of_specs_without_it() -> AccelInput {
 /// | `stride` | samples between consecutive window starts | samples | 1 | ≥ 1 |
 /// | `d_tl_cap_m` | distances to a light beyond this (and "no light ahead") read as this | m | 500 | finite, > 0 |
 /// | `accel` | what the acceleration input is ([`AccelInput`]) | — | `recorded` | `recorded`, `backward_difference` |
+/// | `spat_cap_s` | the SPaT input: time until the light ahead changes phase, capped at this (the cap also stands for "no light ahead"); absent: no SPaT input (the paper's) | s | absent | finite, > 0, ≤ 3600 |
 ///
 /// The fields are public for compatibility (model files and callers build the struct
 /// directly); [`WindowSpec::new`] and [`WindowSpec::check`] return a checked spec, and every
@@ -137,6 +151,12 @@ pub struct WindowSpec {
     /// What the acceleration input is; `recorded` when a stored spec lacks the field.
     #[serde(default = "accel_of_specs_without_it")]
     pub accel: AccelInput,
+    /// The SPaT input's cap, s: when present, a seventh input is the time until the light
+    /// ahead changes phase, at most this (and this when no light is ahead), computed from the
+    /// route's fixed-time programs. Absent (the paper's configuration, and every model file
+    /// written before the input existed): six inputs.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub spat_cap_s: Option<f64>,
 }
 
 impl Default for WindowSpec {
@@ -147,6 +167,7 @@ impl Default for WindowSpec {
             stride: 1,
             d_tl_cap_m: 500.0,
             accel: AccelInput::Recorded,
+            spat_cap_s: None,
         }
     }
 }
@@ -166,6 +187,7 @@ impl WindowSpec {
             stride,
             d_tl_cap_m,
             accel: AccelInput::Recorded,
+            spat_cap_s: None,
         }
         .check()
     }
@@ -176,8 +198,18 @@ impl WindowSpec {
         Self { accel, ..self }
     }
 
+    /// The same spec with the SPaT input capped at `cap_s` (`None`: without it), checked.
+    pub fn with_spat(self, cap_s: Option<f64>) -> Result<Self, TraceError> {
+        Self {
+            spat_cap_s: cap_s,
+            ..self
+        }
+        .check()
+    }
+
     /// Checks the geometry and returns the spec, validated: history, horizon and stride
-    /// ≥ 1, the cap finite and > 0.
+    /// ≥ 1, the distance cap finite and > 0, the SPaT cap (if any) finite, > 0 and ≤
+    /// [`MAX_SPAT_CAP_S`].
     pub fn check(&self) -> Result<Self, TraceError> {
         if self.history == 0 || self.horizon == 0 || self.stride == 0 {
             return Err(TraceError::Learn(
@@ -185,7 +217,56 @@ impl WindowSpec {
             ));
         }
         check_cap(self.d_tl_cap_m)?;
+        if let Some(c) = self.spat_cap_s
+            && !(c.is_finite() && c > 0.0 && c <= MAX_SPAT_CAP_S)
+        {
+            return Err(TraceError::Learn(format!(
+                "spat_cap_s must be finite with 0 < spat_cap_s ≤ {MAX_SPAT_CAP_S}, got {c}"
+            )));
+        }
         Ok(*self)
+    }
+
+    /// Number of input features this spec reads: [`N_INPUTS`], plus one with SPaT.
+    #[inline]
+    pub fn n_inputs(&self) -> usize {
+        N_INPUTS + usize::from(self.spat_cap_s.is_some())
+    }
+
+    /// The names of the inputs this spec reads, in order.
+    pub fn input_names(&self) -> &'static [&'static str] {
+        &INPUT_NAMES[..self.n_inputs()]
+    }
+
+    /// The feature row of one sample under this spec: `a_mps2` is the acceleration input
+    /// already chosen ([`AccelInput::value`]), `light` the state of the light ahead (needed
+    /// only for the SPaT input; `None`, or a spec without SPaT, leaves the SPaT slot at the
+    /// cap or 0). Windows and closed-loop rollouts both go through it.
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    pub fn row(
+        &self,
+        v_mps: f64,
+        a_mps2: f64,
+        d_tl_m: Option<f64>,
+        v_ref_mps: f64,
+        phase: Phase,
+        err_mps: f64,
+        light: Option<LightState>,
+    ) -> FeatureRow {
+        let mut r = feature_row(
+            v_mps,
+            a_mps2,
+            d_tl_m,
+            v_ref_mps,
+            phase,
+            err_mps,
+            self.d_tl_cap_m,
+        );
+        if let Some(cap) = self.spat_cap_s {
+            r[F_SPAT] = light.map_or(cap, |l| l.time_to_change_s.min(cap));
+        }
+        r
     }
 
     /// Samples a window spans.
@@ -194,25 +275,96 @@ impl WindowSpec {
     }
 
     /// The feature vector of every sample of `run` under this spec: distances capped at
-    /// `d_tl_cap_m`, the acceleration input as `accel` says. What [`WindowSet::build`] and
-    /// [`MinMaxScaler::fit_for`] read, and what a model trained on them must be fed.
-    pub fn features(&self, run: &Run) -> Vec<[f64; N_INPUTS]> {
+    /// `d_tl_cap_m`, the acceleration input as `accel` says, and with `spat_cap_s` the time
+    /// until the light ahead changes phase from `route`'s programs. What [`WindowSet::build`]
+    /// and [`MinMaxScaler::fit_for`] read, and what a model trained on them must be fed.
+    ///
+    /// `route` is read only by a spec with SPaT, which needs it
+    /// ([`TraceError::SpatNeedsRoute`]) and checks it against the run's own light channels
+    /// ([`check_spat_sample`]): a route or clock that is not the run's is refused
+    /// ([`TraceError::SpatMismatch`]), never read as a wrong countdown.
+    pub fn features(
+        &self,
+        run: &Run,
+        route: Option<&Route>,
+    ) -> Result<Vec<FeatureRow>, TraceError> {
+        let route = match (self.spat_cap_s, route) {
+            (None, _) => None,
+            (Some(_), Some(r)) => Some(r),
+            (Some(_), None) => {
+                return Err(TraceError::SpatNeedsRoute {
+                    run: run.run_id().to_string(),
+                });
+            }
+        };
         let c = run.channels();
         (0..run.len())
             .map(|i| {
                 let prev = i.checked_sub(1).map(|j| (c.t_s[j], c.v_mps[j]));
-                feature_row(
+                let light = match route {
+                    Some(r) => check_spat_sample(run, i, r)?,
+                    None => None,
+                };
+                Ok(self.row(
                     c.v_mps[i],
                     self.accel.value(prev, c.t_s[i], c.v_mps[i], c.a_mps2[i]),
                     c.d_tl_m[i],
                     c.v_ref_mps[i],
                     c.tl_phase[i],
                     c.err_mps[i],
-                    self.d_tl_cap_m,
-                )
+                    light,
+                ))
             })
             .collect()
     }
+}
+
+/// The state of the light ahead at sample `i` of `run` by `route`'s programs, checked against
+/// the run's recorded light channels.
+///
+/// A sample agrees with the route when its light channels (`d_tl_m` present or not,
+/// `tl_phase`) equal the route's at this sample's `(x, t)` or at the previous sample's: a
+/// resampled run takes the light channels of the latest original sample at or before each
+/// new time, which lies between the two. Anything else means the route or its clock is not
+/// the run's.
+pub fn check_spat_sample(
+    run: &Run,
+    i: usize,
+    route: &Route,
+) -> Result<Option<LightState>, TraceError> {
+    let c = run.channels();
+    let phase_of = |j: usize| {
+        route
+            .light_state_ahead(c.x_m[j], c.t_s[j])
+            .map_or(Phase::None, |(_, s)| s.phase)
+    };
+    let here = route.light_state_ahead(c.x_m[i], c.t_s[i]);
+    let route_phase = here.map_or(Phase::None, |(_, s)| s.phase);
+    let trace = c.tl_phase[i];
+    let agrees = route_phase == trace
+        || i.checked_sub(1).is_some_and(|j| {
+            // The previous sample's light at either time: the one-step window of a resample.
+            phase_of(j) == trace
+                || route
+                    .light_state_ahead(c.x_m[j], c.t_s[i])
+                    .map_or(Phase::None, |(_, s)| s.phase)
+                    == trace
+                || route
+                    .light_state_ahead(c.x_m[i], c.t_s[j])
+                    .map_or(Phase::None, |(_, s)| s.phase)
+                    == trace
+        });
+    if !agrees {
+        return Err(TraceError::SpatMismatch {
+            run: run.run_id().to_string(),
+            row: i + 1,
+            t_s: c.t_s[i],
+            x_m: c.x_m[i],
+            trace: trace.name(),
+            route: route_phase.name(),
+        });
+    }
+    Ok(here.map(|(_, s)| s))
 }
 
 /// The distance cap must be a positive distance: a NaN or negative cap would turn every
@@ -240,7 +392,7 @@ pub fn feature_row(
     phase: Phase,
     err_mps: f64,
     d_tl_cap_m: f64,
-) -> [f64; N_INPUTS] {
+) -> FeatureRow {
     [
         v_mps,
         a_mps2,
@@ -248,19 +400,22 @@ pub fn feature_row(
         v_ref_mps,
         f64::from(phase.code()),
         err_mps,
+        0.0,
     ]
 }
 
 /// The feature vector of every sample of a run with the recorded acceleration
-/// ([`AccelInput::Recorded`]) and distances capped at `d_tl_cap_m`. For a spec's own choice
-/// use [`WindowSpec::features`]; this form stays for callers that only have a cap.
-pub fn features(run: &Run, d_tl_cap_m: f64) -> Vec<[f64; N_INPUTS]> {
+/// ([`AccelInput::Recorded`]), distances capped at `d_tl_cap_m` and no SPaT input. For a
+/// spec's own choice use [`WindowSpec::features`]; this form stays for callers that only have
+/// a cap.
+pub fn features(run: &Run, d_tl_cap_m: f64) -> Vec<FeatureRow> {
     WindowSpec {
         d_tl_cap_m,
         accel: AccelInput::Recorded,
         ..WindowSpec::default()
     }
-    .features(run)
+    .features(run, None)
+    .expect("a spec without SPaT reads no route")
 }
 
 /// Where a window comes from.
@@ -277,7 +432,7 @@ pub struct WindowOrigin {
 pub struct WindowSet {
     /// Geometry.
     pub spec: WindowSpec,
-    /// Inputs `[n, history, N_INPUTS]`.
+    /// Inputs `[n, history, spec.n_inputs()]`.
     pub x: Vec<f32>,
     /// Targets `[n, horizon, N_OUTPUTS]`.
     pub y: Vec<f32>,
@@ -289,8 +444,13 @@ pub struct WindowSet {
 
 impl WindowSet {
     /// Cuts every run into windows of `spec` (features by [`WindowSpec::features`], so the
-    /// acceleration input follows `spec.accel`); runs shorter than one window give none.
-    pub fn build(runs: &[&Run], spec: WindowSpec) -> Result<Self, TraceError> {
+    /// acceleration input follows `spec.accel`, and a spec with SPaT reads it from `route`,
+    /// the runs' route); runs shorter than one window give none.
+    pub fn build(
+        runs: &[&Run],
+        route: Option<&Route>,
+        spec: WindowSpec,
+    ) -> Result<Self, TraceError> {
         let spec = spec.check()?;
         let mut set = Self {
             spec,
@@ -299,8 +459,9 @@ impl WindowSet {
             known: Vec::new(),
             origin: Vec::new(),
         };
+        let ni = spec.n_inputs();
         for (r, run) in runs.iter().enumerate() {
-            let f = spec.features(run);
+            let f = spec.features(run, route)?;
             if f.len() < spec.span() {
                 continue;
             }
@@ -308,7 +469,7 @@ impl WindowSet {
                 let hist = &f[start..start + spec.history];
                 let hor = &f[start + spec.history..start + spec.span()];
                 set.x
-                    .extend(hist.iter().flat_map(|s| s.iter().map(|&v| v as f32)));
+                    .extend(hist.iter().flat_map(|s| s[..ni].iter().map(|&v| v as f32)));
                 set.y.extend(
                     hor.iter()
                         .flat_map(|s| OUTPUT_FEATURES.iter().map(|&k| s[k] as f32)),
@@ -333,9 +494,9 @@ impl WindowSet {
         self.origin.is_empty()
     }
 
-    /// Inputs of window `i`, `[history, N_INPUTS]`.
+    /// Inputs of window `i`, `[history, spec.n_inputs()]`.
     pub fn x_of(&self, i: usize) -> &[f32] {
-        let n = self.spec.history * N_INPUTS;
+        let n = self.spec.history * self.spec.n_inputs();
         &self.x[i * n..(i + 1) * n]
     }
 
@@ -355,7 +516,7 @@ impl WindowSet {
     pub fn select(&self, idx: &[usize]) -> Self {
         let mut out = Self {
             spec: self.spec,
-            x: Vec::with_capacity(idx.len() * self.spec.history * N_INPUTS),
+            x: Vec::with_capacity(idx.len() * self.spec.history * self.spec.n_inputs()),
             y: Vec::with_capacity(idx.len() * self.spec.horizon * N_OUTPUTS),
             known: Vec::with_capacity(idx.len() * self.spec.horizon * N_KNOWN),
             origin: Vec::with_capacity(idx.len()),
@@ -372,21 +533,30 @@ impl WindowSet {
 
 /// Per-feature min–max scaling to `[0, 1]`, fit on training data only.
 ///
-/// Outputs and known channels are scaled with the input feature they are
-/// ([`OUTPUT_FEATURES`], [`KNOWN_FEATURES`]). A feature that is constant in the training data
-/// (to rounding) gets a unit range, so it maps to 0 instead of dividing by zero.
+/// One range per input feature of the spec it was fit for (6, or 7 with SPaT). Outputs and
+/// known channels are scaled with the input feature they are ([`OUTPUT_FEATURES`],
+/// [`KNOWN_FEATURES`]). A feature that is constant in the training data (to rounding) gets a
+/// unit range, so it maps to 0 instead of dividing by zero.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MinMaxScaler {
     /// Minimum of each input feature in the training data.
-    pub min: [f64; N_INPUTS],
+    pub min: Vec<f64>,
     /// Maximum of each input feature in the training data.
-    pub max: [f64; N_INPUTS],
+    pub max: Vec<f64>,
 }
 
 impl MinMaxScaler {
-    /// A scaler from stored ranges (a model file): every bound finite and `min ≤ max`.
-    pub fn new(min: [f64; N_INPUTS], max: [f64; N_INPUTS]) -> Result<Self, TraceError> {
-        for k in 0..N_INPUTS {
+    /// A scaler from stored ranges (a model file): [`N_INPUTS`] or [`MAX_INPUTS`] bounds on
+    /// each side, every bound finite and `min ≤ max`.
+    pub fn new(min: Vec<f64>, max: Vec<f64>) -> Result<Self, TraceError> {
+        if min.len() != max.len() || !(N_INPUTS..=MAX_INPUTS).contains(&min.len()) {
+            return Err(TraceError::Learn(format!(
+                "scaler ranges must have {N_INPUTS} or {MAX_INPUTS} bounds on each side, got {} and {}",
+                min.len(),
+                max.len()
+            )));
+        }
+        for k in 0..min.len() {
             if !(min[k].is_finite() && max[k].is_finite() && min[k] <= max[k]) {
                 return Err(TraceError::Learn(format!(
                     "scaler range of {} must be finite with min ≤ max, got [{}, {}]",
@@ -406,22 +576,28 @@ impl MinMaxScaler {
             accel: AccelInput::Recorded,
             ..WindowSpec::default()
         };
-        Self::fit_for(runs, &spec)
+        Self::fit_for(runs, None, &spec)
     }
 
     /// Fits on the samples of `runs` as `spec` computes their features
     /// ([`WindowSpec::features`]): the cap (finite, > 0) and the acceleration input of the
-    /// windows the scaler will scale. The geometry (history, horizon, stride) is not used.
-    pub fn fit_for(runs: &[&Run], spec: &WindowSpec) -> Result<Self, TraceError> {
+    /// windows the scaler will scale, and with SPaT the runs' `route`. The geometry (history,
+    /// horizon, stride) is not used.
+    pub fn fit_for(
+        runs: &[&Run],
+        route: Option<&Route>,
+        spec: &WindowSpec,
+    ) -> Result<Self, TraceError> {
         if runs.is_empty() {
             return Err(TraceError::Learn("cannot fit a scaler on no runs".into()));
         }
-        check_cap(spec.d_tl_cap_m)?;
-        let mut min = [f64::INFINITY; N_INPUTS];
-        let mut max = [f64::NEG_INFINITY; N_INPUTS];
+        let spec = spec.check()?;
+        let ni = spec.n_inputs();
+        let mut min = vec![f64::INFINITY; ni];
+        let mut max = vec![f64::NEG_INFINITY; ni];
         for run in runs {
-            for s in spec.features(run) {
-                for k in 0..N_INPUTS {
+            for s in spec.features(run, route)? {
+                for k in 0..ni {
                     min[k] = min[k].min(s[k]);
                     max[k] = max[k].max(s[k]);
                 }
@@ -449,13 +625,21 @@ impl MinMaxScaler {
         s * self.range(k) + self.min[k]
     }
 
-    /// Scales a whole window set in place.
+    /// Number of input features this scaler has ranges for.
+    pub fn n_inputs(&self) -> usize {
+        self.min.len()
+    }
+
+    /// Scales a whole window set in place. The set's spec must read as many inputs as this
+    /// scaler has ranges ([`MinMaxScaler::n_inputs`]).
     pub fn scale_set(&self, set: &mut WindowSet) {
-        scale_rows(
-            &mut set.x,
-            &std::array::from_fn::<_, N_INPUTS, _>(|k| k),
-            |k, v| self.scale(k, v),
+        assert_eq!(
+            set.spec.n_inputs(),
+            self.n_inputs(),
+            "a scaler scales windows of the spec it was fit for"
         );
+        let all: [usize; MAX_INPUTS] = std::array::from_fn(|k| k);
+        scale_rows(&mut set.x, &all[..self.n_inputs()], |k, v| self.scale(k, v));
         scale_rows(&mut set.y, &OUTPUT_FEATURES, |k, v| self.scale(k, v));
         scale_rows(&mut set.known, &KNOWN_FEATURES, |k, v| self.scale(k, v));
     }

@@ -404,6 +404,14 @@ impl Route {
         }
     }
 
+    /// Distance to the next light at `x` and its state at `t` (phase and time to the next
+    /// change, as a connected vehicle reads them from the light's signal phase and timing
+    /// messages); `None` past the last light.
+    pub fn light_state_ahead(&self, x: f64, t: f64) -> Option<(f64, LightState)> {
+        self.next_signal_after(x)
+            .map(|(_, s)| (s.x_m - x, s.state_at(t)))
+    }
+
     /// A cursor answering [`Self::speed_limit_at`] and [`Self::light_ahead`] with the same
     /// results in amortised O(1) per query when queries move forward (as along a run).
     pub fn cursor(&self) -> RouteCursor<'_> {

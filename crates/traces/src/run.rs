@@ -57,6 +57,16 @@ impl Phase {
         }
     }
 
+    /// The phase's name in lower case (`none`, `green`, `yellow`, `red`), for messages.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::None => "none",
+            Self::Green => "green",
+            Self::Yellow => "yellow",
+            Self::Red => "red",
+        }
+    }
+
     /// Parses a stored code.
     pub fn from_code(code: i64) -> Option<Self> {
         match code {

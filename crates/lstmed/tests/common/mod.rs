@@ -73,7 +73,7 @@ pub fn spec() -> WindowSpec {
 pub fn scaled_set(runs: &[Run]) -> (WindowSet, MinMaxScaler) {
     let refs: Vec<&Run> = runs.iter().collect();
     let scaler = MinMaxScaler::fit(&refs, 500.0).unwrap();
-    let mut set = WindowSet::build(&refs, spec()).unwrap();
+    let mut set = WindowSet::build(&refs, None, spec()).unwrap();
     scaler.scale_set(&mut set);
     (set, scaler)
 }
@@ -83,8 +83,8 @@ pub fn scaled_set(runs: &[Run]) -> (WindowSet, MinMaxScaler) {
 pub fn scaled_set_with(runs: &[Run], accel: AccelInput) -> (WindowSet, MinMaxScaler) {
     let refs: Vec<&Run> = runs.iter().collect();
     let spec = spec().with_accel(accel);
-    let scaler = MinMaxScaler::fit_for(&refs, &spec).unwrap();
-    let mut set = WindowSet::build(&refs, spec).unwrap();
+    let scaler = MinMaxScaler::fit_for(&refs, None, &spec).unwrap();
+    let mut set = WindowSet::build(&refs, None, spec).unwrap();
     scaler.scale_set(&mut set);
     (set, scaler)
 }

@@ -100,10 +100,10 @@ fn rolling_forecast_reads_the_models_accel_input() {
     let run = synthetic_run(0, 40, 0.3, 0.0, 3);
     let fc = rolling_forecast(&bd, &run).unwrap();
     let want = bd
-        .predict_set(&WindowSet::build(&[&run], spec).unwrap())
+        .predict_set(&WindowSet::build(&[&run], None, spec).unwrap())
         .unwrap();
     let other = rec
-        .predict_set(&WindowSet::build(&[&run], *rec.spec()).unwrap())
+        .predict_set(&WindowSet::build(&[&run], None, *rec.spec()).unwrap())
         .unwrap();
     let got: Vec<f32> = fc
         .iter()

@@ -72,7 +72,7 @@ fn rolling_forecast_matches_the_window_set() {
     let fc = rolling_forecast(&model, &run).unwrap();
     let span = cfg.history() + cfg.horizon();
     assert_eq!(fc.len(), run.len() - span + 1);
-    let set = WindowSet::build(&[&run], common::spec()).unwrap();
+    let set = WindowSet::build(&[&run], None, common::spec()).unwrap();
     let y = model.predict_set(&set).unwrap();
     for (i, f) in fc.iter().enumerate() {
         assert_eq!(f.start, i);

@@ -348,7 +348,7 @@ fn population_and_driver() -> (lstmed::Trained, traces::learn::WindowSet) {
     .unwrap();
     let driver = [synthetic_run(9, 120, 0.8, 1.5, 7)];
     let refs: Vec<&traces::Run> = driver.iter().collect();
-    let mut one = traces::learn::WindowSet::build(&refs, common::spec()).unwrap();
+    let mut one = traces::learn::WindowSet::build(&refs, None, common::spec()).unwrap();
     trained.model.scaler().scale_set(&mut one);
     (trained, one)
 }

@@ -215,7 +215,7 @@ fn learns_a_damped_response_to_step_advisories() {
         .map(|i| common::synthetic_run(100 + i, 80, 0.3, 0.0, 9))
         .collect();
     let refs: Vec<&traces::Run> = test_runs.iter().collect();
-    let raw = WindowSet::build(&refs, common::spec()).unwrap();
+    let raw = WindowSet::build(&refs, None, common::spec()).unwrap();
     let (rmse, baseline) = speed_rmse(&t.model, &raw);
     assert!(
         rmse < 0.6 * baseline,
@@ -447,7 +447,7 @@ fn sweep_trains_the_grid_in_order_with_cropped_history() {
     let (train_set, scaler) = scaled_set(&synthetic_runs(6, 8));
     let refs_val = synthetic_runs(2, 9);
     let refs: Vec<&traces::Run> = refs_val.iter().collect();
-    let mut val = WindowSet::build(&refs, common::spec()).unwrap();
+    let mut val = WindowSet::build(&refs, None, common::spec()).unwrap();
     scaler.scale_set(&mut val);
     let base = LstmedConfigRaw {
         epochs: 3,

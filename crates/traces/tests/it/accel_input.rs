@@ -3,7 +3,8 @@
 //! run; windows and the scaler follow the spec's choice.
 
 use traces::learn::{
-    AccelInput, F_A, MinMaxScaler, N_INPUTS, WindowSet, WindowSpec, feature_row, features,
+    AccelInput, F_A, FeatureRow, MinMaxScaler, N_INPUTS, WindowSet, WindowSpec, feature_row,
+    features,
 };
 use traces::{Channels, Phase, Run, RunRules};
 
@@ -37,7 +38,7 @@ fn hand_made_run() -> Run {
 
 /// The features as `features` computed them before the acceleration choice existed: the
 /// recorded channel as the acceleration input.
-fn todays_features(run: &Run, cap: f64) -> Vec<[f64; N_INPUTS]> {
+fn todays_features(run: &Run, cap: f64) -> Vec<FeatureRow> {
     let c = run.channels();
     (0..run.len())
         .map(|i| {
@@ -48,12 +49,13 @@ fn todays_features(run: &Run, cap: f64) -> Vec<[f64; N_INPUTS]> {
                 c.v_ref_mps[i],
                 f64::from(c.tl_phase[i].code()),
                 c.err_mps[i],
+                0.0,
             ]
         })
         .collect()
 }
 
-fn bits(rows: &[[f64; N_INPUTS]]) -> Vec<u64> {
+fn bits(rows: &[FeatureRow]) -> Vec<u64> {
     rows.iter().flatten().map(|v| v.to_bits()).collect()
 }
 
@@ -61,12 +63,12 @@ fn bits(rows: &[[f64; N_INPUTS]]) -> Vec<u64> {
 fn backward_difference_features_of_a_hand_made_run() {
     let run = hand_made_run();
     let spec = WindowSpec::default().with_accel(AccelInput::BackwardDifference);
-    let f = spec.features(&run);
+    let f = spec.features(&run, None).unwrap();
     let a: Vec<f64> = f.iter().map(|r| r[F_A]).collect();
     // (v[i] − v[i−1]) / 0.5 s, and 0 at the first sample.
     assert_eq!(a, [0.0, 2.0, 1.0, 0.0, -2.0]);
     // Every other feature is the recorded one's.
-    let rec = WindowSpec::default().features(&run);
+    let rec = WindowSpec::default().features(&run, None).unwrap();
     for (b, r) in f.iter().zip(&rec) {
         for k in (0..N_INPUTS).filter(|&k| k != F_A) {
             assert_eq!(b[k].to_bits(), r[k].to_bits());
@@ -74,10 +76,14 @@ fn backward_difference_features_of_a_hand_made_run() {
     }
     assert_eq!(
         f[0],
-        [2.0, 0.0, 500.0, 3.0, 3.0, -1.0],
+        [2.0, 0.0, 500.0, 3.0, 3.0, -1.0, 0.0],
         "capped distance, red = 3"
     );
-    assert_eq!(f[4], [2.5, -2.0, 500.0, 4.0, 0.0, -1.5], "no light = cap");
+    assert_eq!(
+        f[4],
+        [2.5, -2.0, 500.0, 4.0, 0.0, -1.5, 0.0],
+        "no light = cap; no SPaT input, its slot 0"
+    );
 }
 
 #[test]
@@ -111,7 +117,10 @@ fn recorded_keeps_todays_features_windows_and_scaler_bit_for_bit() {
     let run = hand_made_run();
     let want = todays_features(&run, 500.0);
     assert_eq!(bits(&features(&run, 500.0)), bits(&want));
-    assert_eq!(bits(&WindowSpec::default().features(&run)), bits(&want));
+    assert_eq!(
+        bits(&WindowSpec::default().features(&run, None).unwrap()),
+        bits(&want)
+    );
     let c = run.channels();
     for (i, w) in want.iter().enumerate() {
         let row = feature_row(
@@ -127,18 +136,18 @@ fn recorded_keeps_todays_features_windows_and_scaler_bit_for_bit() {
     }
     // Windows of 2 + 1 samples: the inputs are today's rows as f32.
     let spec = WindowSpec::new(2, 1, 1, 500.0).unwrap();
-    let set = WindowSet::build(&[&run], spec).unwrap();
+    let set = WindowSet::build(&[&run], None, spec).unwrap();
     assert_eq!(set.len(), 3);
     for (i, o) in set.origin.iter().enumerate() {
         let x: Vec<f32> = want[o.start..o.start + 2]
             .iter()
-            .flatten()
+            .flat_map(|r| &r[..N_INPUTS])
             .map(|&v| v as f32)
             .collect();
         assert_eq!(set.x_of(i), &x[..]);
     }
     let s = MinMaxScaler::fit(&[&run], 500.0).unwrap();
-    assert_eq!(s, MinMaxScaler::fit_for(&[&run], &spec).unwrap());
+    assert_eq!(s, MinMaxScaler::fit_for(&[&run], None, &spec).unwrap());
     assert_eq!((s.min[F_A], s.max[F_A]), (-0.4, 1.1));
 }
 
@@ -148,7 +157,7 @@ fn windows_and_scaler_follow_the_backward_difference() {
     let spec = WindowSpec::new(2, 1, 1, 500.0)
         .unwrap()
         .with_accel(AccelInput::BackwardDifference);
-    let set = WindowSet::build(&[&run], spec).unwrap();
+    let set = WindowSet::build(&[&run], None, spec).unwrap();
     assert_eq!(set.spec.accel, AccelInput::BackwardDifference);
     // History accelerations of windows starting at 0, 1, 2: the backward difference of the
     // whole run, so a window not starting at the run's start sees its predecessor's speed.
@@ -157,9 +166,9 @@ fn windows_and_scaler_follow_the_backward_difference() {
         .collect();
     assert_eq!(a, [vec![0.0, 2.0], vec![2.0, 1.0], vec![1.0, 0.0]]);
     // Targets and known channels do not involve the acceleration.
-    let rec = WindowSet::build(&[&run], spec.with_accel(AccelInput::Recorded)).unwrap();
+    let rec = WindowSet::build(&[&run], None, spec.with_accel(AccelInput::Recorded)).unwrap();
     assert_eq!((&set.y, &set.known), (&rec.y, &rec.known));
-    let s = MinMaxScaler::fit_for(&[&run], &spec).unwrap();
+    let s = MinMaxScaler::fit_for(&[&run], None, &spec).unwrap();
     assert_eq!((s.min[F_A], s.max[F_A]), (-2.0, 2.0));
     let r = MinMaxScaler::fit(&[&run], 500.0).unwrap();
     for k in (0..N_INPUTS).filter(|&k| k != F_A) {
@@ -170,5 +179,5 @@ fn windows_and_scaler_follow_the_backward_difference() {
         d_tl_cap_m: -1.0,
         ..spec
     };
-    assert!(MinMaxScaler::fit_for(&[&run], &bad).is_err());
+    assert!(MinMaxScaler::fit_for(&[&run], None, &bad).is_err());
 }

@@ -1,7 +1,7 @@
 //! Parameter checks of the learning module: `WindowSpec::check`/`new` return the checked spec,
 //! `MinMaxScaler::new`/`fit` reject ranges and caps that would turn features into garbage.
 
-use traces::learn::{MinMaxScaler, N_INPUTS, WindowSet, WindowSpec};
+use traces::learn::{MAX_INPUTS, MinMaxScaler, N_INPUTS, WindowSet, WindowSpec};
 use traces::{Channels, Phase, Run, RunRules, TraceError};
 
 /// 71 s at 10 m/s, 1 Hz, no light.
@@ -58,29 +58,55 @@ fn window_spec_rejects_empty_windows_and_bad_caps() {
         d_tl_cap_m: f64::NAN,
         ..WindowSpec::default()
     };
-    assert!(learn_error(WindowSet::build(&[&run], bad)).starts_with("d_tl_cap_m"));
-    let ok = WindowSet::build(&[&run], WindowSpec::default()).unwrap();
+    assert!(learn_error(WindowSet::build(&[&run], None, bad)).starts_with("d_tl_cap_m"));
+    let ok = WindowSet::build(&[&run], None, WindowSpec::default()).unwrap();
     assert_eq!(ok.len(), 71 - 35 + 1);
 }
 
 #[test]
 fn scaler_new_takes_only_ordered_finite_ranges() {
-    let min = [0.0; N_INPUTS];
-    let max = [1.0, 2.0, 500.0, 30.0, 3.0, 5.0];
-    let s = MinMaxScaler::new(min, max).unwrap();
-    assert_eq!((s.min, s.max), (min, max));
+    let min = vec![0.0; N_INPUTS];
+    let max = vec![1.0, 2.0, 500.0, 30.0, 3.0, 5.0];
+    let s = MinMaxScaler::new(min.clone(), max.clone()).unwrap();
+    assert_eq!((&s.min, &s.max), (&min, &max));
+    assert_eq!(s.n_inputs(), N_INPUTS);
     assert_eq!(s.scale(2, 250.0), 0.5);
     // A constant feature (min = max) is allowed: it maps to 0.
-    assert_eq!(MinMaxScaler::new(max, max).unwrap().scale(1, 2.0), 0.0);
-    let mut swapped = max;
+    assert_eq!(
+        MinMaxScaler::new(max.clone(), max.clone())
+            .unwrap()
+            .scale(1, 2.0),
+        0.0
+    );
+    let mut swapped = max.clone();
     swapped[1] = -1.0;
     assert_eq!(
-        learn_error(MinMaxScaler::new(min, swapped)),
+        learn_error(MinMaxScaler::new(min.clone(), swapped)),
         "scaler range of a_mps2 must be finite with min ≤ max, got [0, -1]"
     );
-    let mut nan = min;
+    let mut nan = min.clone();
     nan[5] = f64::NAN;
-    assert!(learn_error(MinMaxScaler::new(nan, max)).contains("err_mps"));
+    assert!(learn_error(MinMaxScaler::new(nan, max.clone())).contains("err_mps"));
+    // Seven ranges (with the SPaT input) are a scaler; the SPaT range is named.
+    let mut min7 = min.clone();
+    min7.push(0.0);
+    let mut max7 = max.clone();
+    max7.push(60.0);
+    assert_eq!(
+        MinMaxScaler::new(min7.clone(), max7).unwrap().n_inputs(),
+        MAX_INPUTS
+    );
+    assert!(learn_error(MinMaxScaler::new(min7.clone(), vec![-1.0; 7])).contains("v_mps"));
+    let mut bad7 = vec![1.0; 7];
+    bad7[6] = -1.0;
+    assert!(learn_error(MinMaxScaler::new(min7, bad7)).contains("t_tl_change_s"));
+    // Any other count, or sides of different lengths, is refused.
+    for (lo, hi) in [(5, 5), (8, 8), (6, 7)] {
+        assert_eq!(
+            learn_error(MinMaxScaler::new(vec![0.0; lo], vec![1.0; hi])),
+            format!("scaler ranges must have 6 or 7 bounds on each side, got {lo} and {hi}")
+        );
+    }
 }
 
 #[test]

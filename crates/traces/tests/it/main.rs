@@ -5,3 +5,4 @@ mod accel_input;
 mod learn_params;
 mod model;
 mod sanity;
+mod spat;

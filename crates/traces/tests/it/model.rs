@@ -188,7 +188,7 @@ fn resample_to_one_hertz_picks_samples() {
 fn windows_follow_history_directly() {
     let run = resample(&ramp_run(1201), 1.0, &RunRules::default()).unwrap();
     let spec = WindowSpec::default();
-    let set = WindowSet::build(&[&run], spec).unwrap();
+    let set = WindowSet::build(&[&run], None, spec).unwrap();
     // 121 samples, span 35: 87 windows at stride 1.
     assert_eq!(set.len(), 121 - 35 + 1);
     let f = features(&run, spec.d_tl_cap_m);
@@ -219,7 +219,7 @@ fn scaler_maps_training_range_to_unit() {
     assert!((s.scale(0, s.max[0]) - 1.0).abs() < 1e-12);
     // The advisory is constant: unit range, maps to 0, no division by zero.
     assert_eq!(s.scale(3, 6.0), 0.0);
-    let mut set = WindowSet::build(&[&run], WindowSpec::default()).unwrap();
+    let mut set = WindowSet::build(&[&run], None, WindowSpec::default()).unwrap();
     s.scale_set(&mut set);
     let bad: Vec<_> = set
         .x
