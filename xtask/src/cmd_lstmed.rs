@@ -74,6 +74,11 @@ pub struct DataArgs {
     /// Seed of the split and of training.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Add the SPaT input: the time until the light ahead changes phase, from the route
+    /// file's programs (needs --route), capped at this many seconds, in (0, 3600] (the flag
+    /// alone: 60). Off by default, as in the paper.
+    #[arg(long, num_args = 0..=1, default_missing_value = "60", value_parser = crate::cmd_ranges::spat_cap)]
+    spat: Option<f64>,
     /// Most epochs, 1–100000 (default: the model's default, 60).
     #[arg(long, value_parser = count::<1, 100_000>)]
     epochs: Option<usize>,
@@ -177,18 +182,24 @@ fn load(data: &PathBuf, route: Option<&PathBuf>) -> anyhow::Result<(Option<Route
     Ok((route, runs))
 }
 
-fn prepare(d: &DataArgs, history_s: f64) -> anyhow::Result<LearningData> {
-    let (_, runs) = load(&d.data, d.route.as_ref())?;
+/// The learning data of `d`, and its route if one was given.
+fn prepare(d: &DataArgs, history_s: f64) -> anyhow::Result<(LearningData, Option<Route>)> {
+    if d.spat.is_some() && d.route.is_none() {
+        anyhow::bail!("--spat reads the lights' programs from the route file: give --route");
+    }
+    let (route, runs) = load(&d.data, d.route.as_ref())?;
     let cfg = LearningConfigRaw {
         history_s,
         split: SplitSpec::Run {
             n_test: d.n_test,
             n_val: d.n_val,
         },
+        spat_cap_s: d.spat,
         ..LearningConfigRaw::default()
     }
     .check()?;
-    Ok(LearningData::prepare(&runs, &cfg, d.seed)?)
+    let learn = LearningData::prepare(&runs, route.as_ref(), &cfg, d.seed)?;
+    Ok((learn, route))
 }
 
 /// Runs an lstmed subcommand.
@@ -246,7 +257,7 @@ fn adapt(a: &AdaptArgs) -> anyhow::Result<()> {
     }
     .check()?;
     let model = Lstmed::load(&a.model)?;
-    let (_, runs) = load(&a.data, a.route.as_ref())?;
+    let (route, runs) = load(&a.data, a.route.as_ref())?;
     let [run] = &runs[..] else {
         anyhow::bail!(
             "{}: {} runs; adapt takes exactly one run of one driver",
@@ -257,7 +268,7 @@ fn adapt(a: &AdaptArgs) -> anyhow::Result<()> {
     let dt = model.config().sample_step_s();
     let r = traces::derive::resample(run, dt, &traces::RunRules::default())
         .with_context(|| format!("resampling {}", run.run_id()))?;
-    let mut set = traces::learn::WindowSet::build(&[&r], None, *model.spec())?;
+    let mut set = traces::learn::WindowSet::build(&[&r], route.as_ref(), *model.spec())?;
     model.scaler().scale_set(&mut set);
     let adapted = lstmed::adapt(&model, &cfg, &set)
         .with_context(|| format!("{}: run {}", a.data.display(), run.run_id()))?;
@@ -343,7 +354,7 @@ fn train(a: &TrainArgs) -> anyhow::Result<()> {
         ..base
     }
     .check()?;
-    let learn = prepare(&a.data, history_s)?;
+    let (learn, route) = prepare(&a.data, history_s)?;
     let trained = train_with_progress(
         &cfg,
         &learn,
@@ -369,7 +380,7 @@ fn train(a: &TrainArgs) -> anyhow::Result<()> {
     let mut pred = Vec::new();
     let mut act = Vec::new();
     for &i in &learn.split.test {
-        for f in lstmed::rolling_forecast(&trained.model, &learn.runs[i])? {
+        for f in lstmed::rolling_forecast(&trained.model, &learn.runs[i], route.as_ref())? {
             for (k, s) in f.steps.iter().enumerate() {
                 pred.push(s[0]);
                 act.push(
@@ -480,9 +491,12 @@ fn predict(a: &PredictArgs) -> anyhow::Result<()> {
         let iv = if levels.is_empty() {
             Vec::new()
         } else {
-            lstmed::rolling_intervals(&model, &r)?
+            lstmed::rolling_intervals(&model, &r, route.as_ref())?
         };
-        for (fi, f) in lstmed::rolling_forecast(&model, &r)?.iter().enumerate() {
+        for (fi, f) in lstmed::rolling_forecast(&model, &r, route.as_ref())?
+            .iter()
+            .enumerate()
+        {
             for (k, s) in f.steps.iter().enumerate() {
                 if let Some(w) = iv.get(fi) {
                     for (j, lh) in w[k].iter().enumerate() {
@@ -568,7 +582,7 @@ fn sweep(a: &SweepArgs) -> anyhow::Result<()> {
         ),
     )?;
     // Windows cut at the longest history; shorter models drop the oldest samples.
-    let learn = prepare(&a.data, max_hist as f64 * base.sample_step_s)?;
+    let (learn, _) = prepare(&a.data, max_hist as f64 * base.sample_step_s)?;
     let progress = std::sync::Mutex::new(crate::progress::Reporter::new());
     if let Ok(mut p) = progress.lock() {
         p.begin("sweep", (grid.len() * base.epochs) as u64);

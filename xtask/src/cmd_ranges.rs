@@ -91,6 +91,11 @@ pub fn unit_interval(s: &str) -> Result<f64, String> {
     real_in(s, 0.0, false, 1.0)
 }
 
+/// A SPaT cap in (0, `traces::learn::MAX_SPAT_CAP_S`] s.
+pub fn spat_cap(s: &str) -> Result<f64, String> {
+    real_in(s, 0.0, true, traces::learn::MAX_SPAT_CAP_S)
+}
+
 /// A fine-tuning rate of `lstmed adapt` in (0, 0.1].
 pub fn adapt_lr(s: &str) -> Result<f64, String> {
     real_in(s, 0.0, true, 0.1)

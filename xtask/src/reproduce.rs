@@ -44,6 +44,11 @@ pub struct ReproduceArgs {
     /// its speeds, exactly as its closed-loop rollout computes it).
     #[arg(long, value_enum, default_value_t = Accel::Recorded)]
     accel: Accel,
+    /// Give the LSTM the SPaT input: the time until the light ahead changes phase, from the
+    /// route's programs, capped at this many seconds in (0, 3600] (the flag alone: 60). Off by
+    /// default, as in the paper; its measured effect is in docs/lstmed.md.
+    #[arg(long, num_args = 0..=1, default_missing_value = "60", value_parser = crate::cmd_ranges::spat_cap)]
+    spat: Option<f64>,
     /// Noise on the LSTM's training inputs (scaled units; 0, the paper's setting, by default);
     /// its measured effect is in docs/lstmed.md.
     #[arg(long, default_value_t = 0.0)]
@@ -181,6 +186,7 @@ pub fn plan_of(a: &ReproduceArgs) -> PlanRaw {
             Accel::Recorded => traces::learn::AccelInput::Recorded,
             Accel::BackwardDifference => traces::learn::AccelInput::BackwardDifference,
         },
+        spat_cap_s: a.spat,
         ..base
     }
 }
@@ -204,6 +210,9 @@ pub fn run(a: &ReproduceArgs) -> anyhow::Result<std::process::ExitCode> {
         }
         if a.accel != Accel::Recorded {
             drop.push("--accel".to_owned());
+        }
+        if a.spat.is_some() {
+            drop.push("--spat".to_owned());
         }
         if a.dad_rounds > 0 {
             drop.push("--dad-rounds".to_owned());

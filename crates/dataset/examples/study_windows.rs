@@ -55,7 +55,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         ..LearningConfigRaw::default()
     }
     .check()?;
-    let data = LearningData::prepare(&runs, &learning, seed)?;
+    let data = LearningData::prepare(&runs, None, &learning, seed)?;
     println!(
         "windows: {} train ({} runs), {} validation ({} run), {} test ({} run)",
         data.train.len(),

@@ -18,7 +18,7 @@ use rand::seq::index;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 use traces::learn::{MinMaxScaler, WindowSet, WindowSpec};
-use traces::{Channels, Run, RunRules, derive};
+use traces::{Channels, Route, Run, RunRules, derive};
 
 use crate::DatasetError;
 
@@ -217,6 +217,11 @@ pub struct LearningConfigRaw {
     /// What the acceleration input is: `recorded` (the run's `a_mps2` channel) or
     /// `backward_difference` (of the model-rate speeds, as a closed-loop rollout computes it).
     pub accel: traces::learn::AccelInput,
+    /// The SPaT input's cap, s (`WindowSpec::spat_cap_s`): absent, the paper's six inputs;
+    /// present, a seventh input (the time until the light ahead changes phase, from the
+    /// route's programs), which [`LearningData::prepare`] then needs the route for.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub spat_cap_s: Option<f64>,
 }
 
 impl Default for LearningConfigRaw {
@@ -233,6 +238,7 @@ impl Default for LearningConfigRaw {
                 n_val: 6,
             },
             accel: w.accel,
+            spat_cap_s: None,
         }
     }
 }
@@ -265,7 +271,13 @@ impl LearningConfigRaw {
             steps("stride_s", self.stride_s)?,
             self.d_tl_cap_m,
         )?
-        .with_accel(self.accel);
+        .with_accel(self.accel)
+        .with_spat(self.spat_cap_s)
+        .map_err(|_| DatasetError::Config {
+            field: "learning.spat_cap_s".into(),
+            value: self.spat_cap_s.unwrap_or(f64::NAN),
+            reason: "must be finite with 0 < spat_cap_s ≤ 3600",
+        })?;
         let n_test = match self.split {
             SplitSpec::Run { n_test, .. }
             | SplitSpec::Participant { n_test, .. }
@@ -408,7 +420,14 @@ impl LearningData {
     /// run: the validation block stays unseen like a validation run under [`SplitSpec::Run`],
     /// so early stopping measures the model on samples that shaped nothing, not even the
     /// feature ranges.
-    pub fn prepare(runs: &[Run], config: &LearningConfig, seed: u64) -> Result<Self, DatasetError> {
+    ///
+    /// `route` is the runs' route, read only by a spec with the SPaT input (which needs it).
+    pub fn prepare(
+        runs: &[Run],
+        route: Option<&Route>,
+        config: &LearningConfig,
+        seed: u64,
+    ) -> Result<Self, DatasetError> {
         let runs = resample_runs(runs, config.dt_s)?;
         let spec = config.windows;
         let pick = |idx: &[usize]| -> Vec<&Run> { idx.iter().map(|&i| &runs[i]).collect() };
@@ -422,9 +441,9 @@ impl LearningData {
                 val_fraction,
             } => {
                 let outer = split_by_run(&runs, n_test, seed)?;
-                let tail = tail_split(&pick(&outer.train), spec, val_fraction)?;
+                let tail = tail_split(&pick(&outer.train), route, spec, val_fraction)?;
                 let val_tail = tail.cut.iter().map(|&(r, _)| outer.train[r]).collect();
-                let scaler = fit_prefixes(&runs, &outer.train, &tail.cut, spec)?;
+                let scaler = fit_prefixes(&runs, &outer.train, &tail.cut, route, spec)?;
                 let split = LearningSplit {
                     train: outer.train,
                     val: Vec::new(),
@@ -440,17 +459,17 @@ impl LearningData {
                     check_count("validation runs", n, pool.len())?;
                     Ok(split_pool(pool, n, &mut rng_for(seed, VAL_STREAM)))
                 })?;
-                whole_run_parts(&runs, split, spec)?
+                whole_run_parts(&runs, split, route, spec)?
             }
             SplitSpec::Participant { n_test, n_val } => {
                 let outer = split_by_participant(&runs, n_test, seed)?;
                 let split = validation(outer, n_val, |pool, n| {
                     split_participants(&runs, pool, n, &mut rng_for(seed, VAL_STREAM))
                 })?;
-                whole_run_parts(&runs, split, spec)?
+                whole_run_parts(&runs, split, route, spec)?
             }
         };
-        let test = scaled(WindowSet::build(&pick(&split.test), None, spec)?, &scaler);
+        let test = scaled(WindowSet::build(&pick(&split.test), route, spec)?, &scaler);
         Ok(Self {
             config: *config,
             runs,
@@ -467,12 +486,13 @@ impl LearningData {
 fn whole_run_parts(
     runs: &[Run],
     split: LearningSplit,
+    route: Option<&Route>,
     spec: WindowSpec,
 ) -> Result<(LearningSplit, MinMaxScaler, WindowSet, WindowSet), DatasetError> {
     let pick = |idx: &[usize]| -> Vec<&Run> { idx.iter().map(|&i| &runs[i]).collect() };
-    let scaler = fit_scaler(&pick(&split.train), spec)?;
+    let scaler = fit_scaler(&pick(&split.train), route, spec)?;
     let windows = |idx: &[usize]| -> Result<WindowSet, DatasetError> {
-        let mut set = WindowSet::build(&pick(idx), None, spec)?;
+        let mut set = WindowSet::build(&pick(idx), route, spec)?;
         scaler.scale_set(&mut set);
         Ok(set)
     };
@@ -502,10 +522,11 @@ enum Side {
 /// Cuts the windows of `train` runs at each run's validation block ([`SplitSpec::RunTail`]).
 fn tail_split(
     train: &[&Run],
+    route: Option<&Route>,
     spec: WindowSpec,
     val_fraction: f64,
 ) -> Result<TailSplit, DatasetError> {
-    let all = WindowSet::build(train, None, spec)?;
+    let all = WindowSet::build(train, route, spec)?;
     let boundary: Vec<usize> = train
         .iter()
         .map(|r| {
@@ -565,6 +586,7 @@ fn fit_prefixes(
     runs: &[Run],
     train: &[usize],
     cut: &[(usize, usize)],
+    route: Option<&Route>,
     spec: WindowSpec,
 ) -> Result<MinMaxScaler, DatasetError> {
     let heads = cut
@@ -578,12 +600,16 @@ fn fit_prefixes(
             Err(_) => &runs[i],
         });
     }
-    fit_scaler(&fitted, spec)
+    fit_scaler(&fitted, route, spec)
 }
 
 /// The one scaler fit of this module, so that every split reads the features the same way.
-fn fit_scaler(runs: &[&Run], spec: WindowSpec) -> Result<MinMaxScaler, DatasetError> {
-    Ok(MinMaxScaler::fit_for(runs, None, &spec)?)
+fn fit_scaler(
+    runs: &[&Run],
+    route: Option<&Route>,
+    spec: WindowSpec,
+) -> Result<MinMaxScaler, DatasetError> {
+    Ok(MinMaxScaler::fit_for(runs, route, &spec)?)
 }
 
 /// The first `n` (≥ 2) samples of `run`, fed to the same scaler fit as whole runs rather than

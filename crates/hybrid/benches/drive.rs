@@ -47,8 +47,8 @@ fn model() -> Lstmed {
     let cfg = LstmedConfigRaw::default().check().expect("default config");
     let weights = Weights::init(&Architecture::new(&cfg), &mut stream_rng(3, 0));
     let scaler = MinMaxScaler {
-        min: [0.0, -3.0, 0.0, 0.0, 0.0, -10.0],
-        max: [30.0, 3.0, 500.0, 30.0, 3.0, 10.0],
+        min: vec![0.0, -3.0, 0.0, 0.0, 0.0, -10.0],
+        max: vec![30.0, 3.0, 500.0, 30.0, 3.0, 10.0],
     };
     Lstmed::new(cfg, WindowSpec::default(), scaler, weights).expect("model")
 }

@@ -34,8 +34,8 @@ use edm::{EdmParams, SimOptions, Start, Trajectory};
 use lstmed::Lstmed;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
-use traces::learn::{AccelInput, N_INPUTS, N_KNOWN, feature_row};
-use traces::{Advisory, Route, Run};
+use traces::learn::{FeatureRow, N_KNOWN, WindowSpec};
+use traces::{Advisory, Phase, Route, Run};
 
 /// Everything that can go wrong in a hybrid drive or forecast.
 #[derive(Debug, Error)]
@@ -211,9 +211,8 @@ struct Closed<'a> {
     per: usize,
     dt: f64,
     bound: f64,
-    accel: AccelInput,
-    d_cap: f64,
-    feats: Vec<[f64; N_INPUTS]>,
+    spec: WindowSpec,
+    feats: Vec<FeatureRow>,
     prev: Option<(f64, f64)>,
     window: Vec<f32>,
     known: Vec<f32>,
@@ -230,12 +229,15 @@ impl Closed<'_> {
         // The acceleration channel: the backbone's instantaneous command, as a recording's
         // channel is the vehicle's acceleration at the sample (`AccelInput::Recorded`); a
         // model reading the backward difference computes it from the speeds.
-        let a_in = self.accel.value(self.prev, t, v, a_edm);
+        let a_in = self.spec.accel.value(self.prev, t, v, a_edm);
         self.prev = Some((t, v));
         let v_ref = self.advisory.at(t, x);
-        let (d, phase) = self.route.light_ahead(x, t);
-        self.feats
-            .push(feature_row(v, a_in, d, v_ref, phase, v - v_ref, self.d_cap));
+        let light = self.route.light_state_ahead(x, t);
+        let (d, phase) = (light.map(|l| l.0), light.map_or(Phase::None, |l| l.1.phase));
+        self.feats.push(
+            self.spec
+                .row(v, a_in, d, v_ref, phase, v - v_ref, light.map(|l| l.1)),
+        );
         let h = self.model.spec().history;
         let n = self.feats.len();
         if n < h || self.error.is_some() {
@@ -244,7 +246,7 @@ impl Closed<'_> {
         }
         for (dst, src) in self
             .window
-            .chunks_exact_mut(N_INPUTS)
+            .chunks_exact_mut(self.spec.n_inputs())
             .zip(&self.feats[n - h..])
         {
             for (d, s) in dst.iter_mut().zip(src) {
@@ -299,11 +301,10 @@ pub fn drive(
         per,
         dt,
         bound: cfg.bound_mps2(),
-        accel: spec.accel,
-        d_cap: spec.d_tl_cap_m,
+        spec: *spec,
         feats: Vec::new(),
         prev: None,
-        window: vec![0.0; spec.history * N_INPUTS],
+        window: vec![0.0; spec.history * spec.n_inputs()],
         known: vec![0.0; known],
         r: 0.0,
         stats: ResidualStats::default(),

@@ -42,8 +42,8 @@ fn bench(c: &mut Criterion) {
         let arch = Architecture::new(&cfg);
         let weights = Weights::init(&arch, &mut stream_rng(3, 0));
         let scaler = MinMaxScaler {
-            min: [0.0; 6],
-            max: [1.0; 6],
+            min: vec![0.0; 6],
+            max: vec![1.0; 6],
         };
         let model =
             Lstmed::new(cfg.clone(), WindowSpec::default(), scaler, weights).expect("model");

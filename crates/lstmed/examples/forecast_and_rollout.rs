@@ -56,6 +56,7 @@ fn main() -> Result<(), Box<dyn Error>> {
         stride: 1,
         d_tl_cap_m: 500.0,
         accel: AccelInput::Recorded,
+        spat_cap_s: None,
     };
     let scaler = MinMaxScaler::fit_for(&refs, None, &spec)?;
     let raw = WindowSet::build(&refs, None, spec)?;

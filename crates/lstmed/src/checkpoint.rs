@@ -136,7 +136,7 @@ pub(crate) fn read_dir(dir: &Path) -> Result<(RunId, Progress)> {
             ),
         });
     }
-    let arch = Architecture::new(&cfg);
+    let arch = Architecture::with_inputs(&cfg, file.window.n_inputs());
     let t_path = dir.join(CHECKPOINT_TENSORS);
     let bytes = read(&t_path)?;
     let st = parse_safetensors(&bytes, &t_path)?;

@@ -115,7 +115,7 @@ pub fn dad_windows(
         )));
     }
     let (h, p) = (spec.history, spec.horizon);
-    let ni = traces::learn::N_INPUTS;
+    let ni = spec.n_inputs();
     let (no, nk) = (recorded.y.len() / recorded.origin.len().max(1) / p, {
         recorded.known.len() / recorded.origin.len().max(1) / p
     });
@@ -155,7 +155,7 @@ pub fn dad_windows(
                 origin: Vec::new(),
             };
             // The rolled run's features, windowed and scaled as training does.
-            let feats = spec.features(&rolled);
+            let feats = spec.features(&rolled, Some(route))?;
             for k in 1..=c.steps {
                 if k + h > feats.len() {
                     break;
@@ -164,7 +164,7 @@ pub fn dad_windows(
                     continue;
                 };
                 for row in &feats[k..k + h] {
-                    set.x.extend(row.iter().map(|&v| v as f32));
+                    set.x.extend(row[..ni].iter().map(|&v| v as f32));
                 }
                 set.y
                     .extend_from_slice(&recorded.y[j * p * no..(j + 1) * p * no]);

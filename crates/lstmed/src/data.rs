@@ -1,7 +1,7 @@
 //! Training windows checked against a configuration and cropped to its history.
 
 use rand::{Rng, RngCore};
-use traces::learn::{F_A, F_ERR, F_V, N_INPUTS, N_KNOWN, N_OUTPUTS, WindowSet, WindowSpec};
+use traces::learn::{F_A, F_ERR, F_V, N_KNOWN, N_OUTPUTS, WindowSet, WindowSpec};
 
 use crate::graph::Batch;
 use crate::{LstmedConfig, LstmedError, Result};
@@ -12,7 +12,7 @@ pub(crate) struct Windows {
     pub n: usize,
     pub history: usize,
     pub horizon: usize,
-    /// `[n, history, 6]`.
+    /// `[n, history, spec.n_inputs()]`.
     pub x: Vec<f32>,
     /// `[n, horizon, 2]`.
     pub y: Vec<f32>,
@@ -31,6 +31,7 @@ impl Windows {
     pub fn from_set(set: &WindowSet, cfg: &LstmedConfig) -> Result<Self> {
         let n = set.len();
         let (h_set, hz) = (set.spec.history, set.spec.horizon);
+        let ni = set.spec.n_inputs();
         if hz != cfg.horizon() {
             return Err(LstmedError::WindowMismatch {
                 what: "horizon",
@@ -46,7 +47,7 @@ impl Windows {
             });
         }
         for (what, len, per) in [
-            ("x", set.x.len(), h_set * N_INPUTS),
+            ("x", set.x.len(), h_set * ni),
             ("y", set.y.len(), hz * N_OUTPUTS),
             ("known", set.known.len(), hz * N_KNOWN),
         ] {
@@ -61,12 +62,12 @@ impl Windows {
                 return Err(LstmedError::Data(format!("`{what}`[{i}] is not finite")));
             }
         }
-        let skip = (h_set - cfg.history()) * N_INPUTS;
+        let skip = (h_set - cfg.history()) * ni;
         let x = if skip == 0 {
             set.x.clone()
         } else {
             set.x
-                .chunks_exact(h_set * N_INPUTS)
+                .chunks_exact(h_set * ni)
                 .flat_map(|w| w[skip..].iter().copied())
                 .collect()
         };
@@ -85,7 +86,12 @@ impl Windows {
         })
     }
 
-    /// No windows, with the geometry of `cfg`.
+    /// Input features per sample (the spec's: 6, or 7 with SPaT).
+    pub fn n_inputs(&self) -> usize {
+        self.spec.n_inputs()
+    }
+
+    /// No windows, with the geometry of `cfg` and the paper's inputs.
     pub fn empty(cfg: &LstmedConfig) -> Self {
         Self {
             n: 0,
@@ -132,8 +138,9 @@ impl Windows {
         sigma: f64,
         rng: Option<&mut dyn RngCore>,
     ) -> Result<Batch> {
+        let ni = self.n_inputs();
         let (xl, yl, kl) = (
-            self.history * N_INPUTS,
+            self.history * ni,
             self.horizon * N_OUTPUTS,
             self.horizon * N_KNOWN,
         );
@@ -152,7 +159,7 @@ impl Windows {
         {
             // The channels the model itself drives in closed loop; distance, advisory and
             // phase come from the route and the display, so they stay exact.
-            for row in x.chunks_exact_mut(N_INPUTS) {
+            for row in x.chunks_exact_mut(ni) {
                 for f in [F_V, F_A, F_ERR] {
                     row[f] += (sigma * gaussian(rng)) as f32;
                 }
@@ -164,6 +171,7 @@ impl Windows {
             y,
             idx.len(),
             self.history,
+            ni,
             use_known,
         )?)
     }

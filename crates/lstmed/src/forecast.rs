@@ -6,9 +6,7 @@
 //! with — exactly so in a rollout for `AccelInput::BackwardDifference`, only approximately for
 //! `AccelInput::Recorded` (see [`rollout`]).
 
-use traces::learn::{
-    AccelInput, KNOWN_FEATURES, N_INPUTS, N_KNOWN, N_OUTPUTS, WindowSpec, feature_row,
-};
+use traces::learn::{FeatureRow, KNOWN_FEATURES, N_KNOWN, N_OUTPUTS, WindowSpec};
 use traces::{Advisory, Channels, Phase, Route, Run, RunRules};
 
 use crate::{Lstmed, LstmedError, Result};
@@ -47,21 +45,27 @@ fn check_step_s(m: f64, dt_s: f64) -> Result<()> {
 /// Forecasts at every sample of `run` (already at the model's rate) whose history and horizon
 /// both lie inside the run, from the recorded history and the recorded advisory and phase of
 /// the horizon — the windows `WindowSet::build` would cut with stride 1, with the features of
-/// the model's spec (`WindowSpec::features`: its distance cap and acceleration input). A run
-/// shorter than one window gives none.
-pub fn rolling_forecast(model: &Lstmed, run: &Run) -> Result<Vec<Forecast>> {
+/// the model's spec (`WindowSpec::features`: its distance cap, acceleration input and, for a
+/// model with the SPaT input, the countdown of the lights of `route`, the run's route; other
+/// models read no route). A run shorter than one window gives none.
+pub fn rolling_forecast(model: &Lstmed, run: &Run, route: Option<&Route>) -> Result<Vec<Forecast>> {
     check_step(model, run.dt_s())?;
     let spec = model.spec();
     let (h, p) = (spec.history, spec.horizon);
-    let f = spec.features(run);
+    let f = spec.features(run, route)?;
     if f.len() < h + p {
         return Ok(Vec::new());
     }
     let n = f.len() - (h + p) + 1;
-    let mut x = Vec::with_capacity(n * h * N_INPUTS);
+    let ni = spec.n_inputs();
+    let mut x = Vec::with_capacity(n * h * ni);
     let mut known = Vec::with_capacity(n * p * N_KNOWN);
     for s in 0..n {
-        x.extend(f[s..s + h].iter().flat_map(|r| r.iter().map(|&v| v as f32)));
+        x.extend(
+            f[s..s + h]
+                .iter()
+                .flat_map(|r| r[..ni].iter().map(|&v| v as f32)),
+        );
         known.extend(
             f[s + h..s + h + p]
                 .iter()
@@ -99,9 +103,8 @@ pub enum SeedHistory<'a> {
 /// Accumulates samples and their features.
 struct Trace {
     ch: Channels,
-    feats: Vec<[f64; N_INPUTS]>,
-    d_cap: f64,
-    accel: AccelInput,
+    feats: Vec<FeatureRow>,
+    spec: WindowSpec,
 }
 
 impl Trace {
@@ -111,7 +114,8 @@ impl Trace {
     /// `AccelInput::Recorded` that is `a` itself.
     fn push(&mut self, route: &Route, advisory: &Advisory, t: f64, x: f64, v: f64, a: f64) {
         let v_ref = advisory.at(t, x);
-        let (d, phase) = route.light_ahead(x, t);
+        let light = route.light_state_ahead(x, t);
+        let (d, phase) = (light.map(|l| l.0), light.map_or(Phase::None, |l| l.1.phase));
         let err = v - v_ref;
         let prev = self
             .ch
@@ -119,7 +123,7 @@ impl Trace {
             .last()
             .copied()
             .zip(self.ch.v_mps.last().copied());
-        let a_in = self.accel.value(prev, t, v, a);
+        let a_in = self.spec.accel.value(prev, t, v, a);
         self.ch.t_s.push(t);
         self.ch.x_m.push(x);
         self.ch.v_mps.push(v);
@@ -129,8 +133,10 @@ impl Trace {
         self.ch.d_tl_m.push(d);
         self.ch.tl_phase.push(phase);
         self.ch.err_mps.push(err);
-        self.feats
-            .push(feature_row(v, a_in, d, v_ref, phase, err, self.d_cap));
+        self.feats.push(
+            self.spec
+                .row(v, a_in, d, v_ref, phase, err, light.map(|l| l.1)),
+        );
     }
 }
 
@@ -270,8 +276,7 @@ fn drive(
     let mut tr = Trace {
         ch: Channels::with_capacity(h + steps),
         feats: Vec::with_capacity(h + steps),
-        d_cap: spec.d_tl_cap_m,
-        accel: spec.accel,
+        spec: *spec,
     };
     let (run_id, t0) = match seed {
         SeedHistory::Recorded(run) => {
@@ -299,7 +304,8 @@ fn drive(
     };
     let length = route.length_m();
     let mut clamped_steps = 0;
-    let mut window = vec![0.0f32; h * N_INPUTS];
+    let ni = spec.n_inputs();
+    let mut window = vec![0.0f32; h * ni];
     let mut known = vec![0.0f32; if decoder_known { p * N_KNOWN } else { 0 }];
     for step in 0..steps {
         let n = tr.feats.len();
@@ -307,7 +313,7 @@ fn drive(
         if x >= length {
             break;
         }
-        for (dst, src) in window.chunks_exact_mut(N_INPUTS).zip(&tr.feats[n - h..]) {
+        for (dst, src) in window.chunks_exact_mut(ni).zip(&tr.feats[n - h..]) {
             for (d, s) in dst.iter_mut().zip(src) {
                 *d = *s as f32;
             }
@@ -348,6 +354,7 @@ mod tests {
     use traces::{AdvisoryBasis, RouteSpec, ZoneSpec};
 
     use super::*;
+    use traces::learn::AccelInput;
 
     const H: usize = 4;
 
@@ -425,7 +432,9 @@ mod tests {
     }
 
     fn column(w: &[f32], k: usize) -> Vec<f32> {
-        w.chunks_exact(N_INPUTS).map(|r| r[k]).collect()
+        w.chunks_exact(traces::learn::N_INPUTS)
+            .map(|r| r[k])
+            .collect()
     }
 
     #[test]
@@ -466,8 +475,8 @@ mod tests {
         let (rolled, windows) = replay(&run, &spec);
         assert_eq!(rolled.channels().v_mps, run.channels().v_mps);
         assert_eq!(windows.len(), run.len() - H);
-        let trained = spec.features(&run);
-        let own = spec.features(&rolled);
+        let trained = spec.features(&run, None).unwrap();
+        let own = spec.features(&rolled, None).unwrap();
         for (s, w) in windows.iter().enumerate() {
             let rows = &trained[s..s + H];
             for k in [F_V, F_A] {
@@ -475,7 +484,11 @@ mod tests {
                 assert_eq!(column(w, k), want, "window {s}, feature {k}");
             }
             // Every feature of the window is the rolled run's own, as training would cut it.
-            let want: Vec<f32> = own[s..s + H].iter().flatten().map(|&v| v as f32).collect();
+            let want: Vec<f32> = own[s..s + H]
+                .iter()
+                .flat_map(|r| &r[..traces::learn::N_INPUTS])
+                .map(|&v| v as f32)
+                .collect();
             assert_eq!(w, &want, "window {s}");
         }
         // By hand: the seed starts at rest with 0, then (v[i] − v[i−1]) / 1 s.
@@ -503,8 +516,12 @@ mod tests {
         assert_eq!(a, [-1.5, -1.5, -0.5, 0.0]);
         assert_eq!(trained, [-1.5, -0.5, 0.0, 0.5]);
         // The rolled run's channel is what was fed, so its own features still match.
-        let own = spec.features(&rolled);
-        let want: Vec<f32> = own[n - H..n].iter().flatten().map(|&v| v as f32).collect();
+        let own = spec.features(&rolled, None).unwrap();
+        let want: Vec<f32> = own[n - H..n]
+            .iter()
+            .flat_map(|r| &r[..traces::learn::N_INPUTS])
+            .map(|&v| v as f32)
+            .collect();
         assert_eq!(last, &want);
     }
 }

@@ -3,7 +3,7 @@
 
 use candle_core::{Device, Tensor};
 use rand::Rng;
-use traces::learn::{F_ERR, F_V, N_INPUTS};
+use traces::learn::{F_ERR, F_V};
 
 use crate::ops::{DecoderInputs, lstm_decoder, lstm_encoder};
 use crate::params::Architecture;
@@ -13,7 +13,7 @@ use crate::params::Architecture;
 pub(crate) struct Batch {
     /// Windows in the batch.
     pub n: usize,
-    /// Inputs `[n, history, 6]`.
+    /// Inputs `[n, history, inputs]`.
     pub x: Tensor,
     /// Last observed (speed, error) `[n, 2]`.
     pub first: Vec<f32>,
@@ -24,26 +24,28 @@ pub(crate) struct Batch {
 }
 
 impl Batch {
-    /// Builds a batch from flat arrays: `x` `[n, history, 6]`, `known` `[n, horizon, 2]`
+    /// Builds a batch from flat arrays: `x` `[n, history, inputs]`, `known` `[n, horizon, 2]`
     /// (ignored unless `use_known`), `y` `[n, horizon, 2]` or empty.
+    #[allow(clippy::too_many_arguments)]
     pub fn new(
         x: Vec<f32>,
         known: &[f32],
         y: Vec<f32>,
         n: usize,
         history: usize,
+        inputs: usize,
         use_known: bool,
     ) -> candle_core::Result<Self> {
         let first = x
-            .chunks_exact(history * N_INPUTS)
+            .chunks_exact(history * inputs)
             .flat_map(|w| {
-                let last = &w[(history - 1) * N_INPUTS..];
+                let last = &w[(history - 1) * inputs..];
                 [last[F_V], last[F_ERR]]
             })
             .collect();
         Ok(Self {
             n,
-            x: Tensor::from_vec(x, (n, history, N_INPUTS), &Device::Cpu)?,
+            x: Tensor::from_vec(x, (n, history, inputs), &Device::Cpu)?,
             first,
             known: use_known.then(|| known.to_vec()),
             y,

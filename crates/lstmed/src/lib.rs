@@ -44,6 +44,7 @@
 //!     stride: 1,
 //!     d_tl_cap_m: 500.0,
 //!     accel: AccelInput::Recorded,
+//!     spat_cap_s: None,
 //! };
 //! let scaler = MinMaxScaler::fit_for(&refs, None, &spec).unwrap();
 //! let raw = WindowSet::build(&refs, None, spec).unwrap();

@@ -3,7 +3,7 @@
 
 use candle_core::{Device, Tensor};
 use traces::learn::{
-    F_ERR, F_V, KNOWN_FEATURES, MinMaxScaler, N_INPUTS, N_KNOWN, N_OUTPUTS, WindowSet, WindowSpec,
+    F_ERR, F_V, KNOWN_FEATURES, MinMaxScaler, N_KNOWN, N_OUTPUTS, WindowSet, WindowSpec,
 };
 
 use crate::graph::{Batch, forward};
@@ -20,7 +20,7 @@ pub(crate) fn check_scaler(scaler: &MinMaxScaler) -> Result<()> {
     if scaler.min.iter().chain(&scaler.max).any(|v| !v.is_finite()) {
         return Err(LstmedError::Data("scaler holds a non-finite bound".into()));
     }
-    if let Some(k) = (0..N_INPUTS).find(|&k| scaler.min[k] > scaler.max[k]) {
+    if let Some(k) = (0..scaler.n_inputs()).find(|&k| scaler.min[k] > scaler.max[k]) {
         return Err(LstmedError::Data(format!(
             "scaler range of {}: min {} > max {}",
             traces::learn::INPUT_NAMES[k],
@@ -69,7 +69,7 @@ impl Lstmed {
                 found: spec.horizon,
             });
         }
-        let arch = Architecture::new(&cfg);
+        let arch = Architecture::with_inputs(&cfg, spec.n_inputs());
         let lens = [arch.encoder.len, arch.decoder.len, arch.bridge_len];
         for (name, (v, n)) in ["encoder", "decoder", "bridge"]
             .iter()
@@ -88,6 +88,14 @@ impl Lstmed {
             }
         }
         check_scaler(&scaler)?;
+        if scaler.n_inputs() != spec.n_inputs() {
+            return Err(LstmedError::Data(format!(
+                "the scaler has ranges for {} inputs, the window spec reads {} ({:?})",
+                scaler.n_inputs(),
+                spec.n_inputs(),
+                spec.input_names()
+            )));
+        }
         let plain = PlainNet::new(&arch, &weights);
         Ok(Self {
             cfg,
@@ -171,7 +179,7 @@ impl Lstmed {
     ) -> Result<(Vec<f32>, Vec<f32>)> {
         self.check_batch(x, known, n)?;
         let (xl, kl, h) = (
-            self.cfg.history() * N_INPUTS,
+            self.cfg.history() * self.spec.n_inputs(),
             self.known_len(),
             self.cfg.horizon(),
         );
@@ -190,7 +198,7 @@ impl Lstmed {
             } else {
                 &[][..]
             };
-            let last = &xi[xl - N_INPUTS..];
+            let last = &xi[xl - self.spec.n_inputs()..];
             self.plain
                 .forecast_into(xi, ki, [last[F_V], last[F_ERR]], o, Some(zi));
         }
@@ -231,15 +239,16 @@ impl Lstmed {
         }
     }
 
-    /// Checks a batch of `n` windows: `x` `[n, history, 6]`, `known` `[n, horizon, 2]` (may
+    /// Checks a batch of `n` windows: `x` `[n, history, inputs]`, `known` `[n, horizon, 2]` (may
     /// be empty when the decoder takes no known channels).
     fn check_batch(&self, x: &[f32], known: &[f32], n: usize) -> Result<()> {
-        let xl = self.cfg.history() * N_INPUTS;
+        let xl = self.cfg.history() * self.spec.n_inputs();
         if x.len() != n * xl {
             return Err(LstmedError::Data(format!(
-                "{} input values for {n} windows of [{}, {N_INPUTS}]",
+                "{} input values for {n} windows of [{}, {}]",
                 x.len(),
-                self.cfg.history()
+                self.cfg.history(),
+                self.spec.n_inputs()
             )));
         }
         let kl = self.cfg.horizon() * N_KNOWN;
@@ -256,7 +265,7 @@ impl Lstmed {
         Ok(())
     }
 
-    /// Forecast of one window in scaled units by the plain-Rust path: `x` `[history, 6]`,
+    /// Forecast of one window in scaled units by the plain-Rust path: `x` `[history, inputs]`,
     /// `known` `[horizon, 2]` (may be empty without `decoder_known`). Returns `[horizon, 2]`.
     pub fn predict_scaled(&self, x: &[f32], known: &[f32]) -> Result<Vec<f32>> {
         self.predict_scaled_batch_plain(x, known, 1)
@@ -271,7 +280,7 @@ impl Lstmed {
     ) -> Result<Vec<f32>> {
         self.check_batch(x, known, n)?;
         let (xl, kl, yl) = (
-            self.cfg.history() * N_INPUTS,
+            self.cfg.history() * self.spec.n_inputs(),
             self.known_len(),
             self.cfg.horizon() * N_OUTPUTS,
         );
@@ -284,7 +293,7 @@ impl Lstmed {
             } else {
                 &[][..]
             };
-            let last = &xi[xl - N_INPUTS..];
+            let last = &xi[xl - self.spec.n_inputs()..];
             self.plain.forecast(xi, ki, [last[F_V], last[F_ERR]], o);
         }
         Ok(out)
@@ -295,7 +304,7 @@ impl Lstmed {
     pub fn predict_scaled_batch(&self, x: &[f32], known: &[f32], n: usize) -> Result<Vec<f32>> {
         self.check_batch(x, known, n)?;
         let (xl, yl) = (
-            self.cfg.history() * N_INPUTS,
+            self.cfg.history() * self.spec.n_inputs(),
             self.cfg.horizon() * N_OUTPUTS,
         );
         let kl = self.cfg.horizon() * N_KNOWN;
@@ -318,6 +327,7 @@ impl Lstmed {
                 Vec::new(),
                 m,
                 self.cfg.history(),
+                self.spec.n_inputs(),
                 self.cfg.decoder_known(),
             )?;
             let pred = forward(&self.arch, [&enc, &dec, &br], &batch, None)?;
@@ -327,11 +337,12 @@ impl Lstmed {
         Ok(out)
     }
 
-    /// Scales raw windows: `x` `[n, history, 6]` and `known` `[n, horizon, 2]` in SI units.
+    /// Scales raw windows: `x` `[n, history, inputs]` and `known` `[n, horizon, 2]` in SI units.
     pub(crate) fn scale_inputs(&self, x: &[f32], known: &[f32]) -> (Vec<f32>, Vec<f32>) {
+        let ni = self.spec.n_inputs();
         let xs = x
-            .chunks_exact(N_INPUTS)
-            .flat_map(|r| (0..N_INPUTS).map(move |k| self.scaler.scale(k, f64::from(r[k])) as f32))
+            .chunks_exact(ni)
+            .flat_map(|r| (0..ni).map(move |k| self.scaler.scale(k, f64::from(r[k])) as f32))
             .collect();
         let ks = known
             .chunks_exact(N_KNOWN)
@@ -345,7 +356,7 @@ impl Lstmed {
         (xs, ks)
     }
 
-    /// Forecast of one window in raw (SI) units: `history` `[history, 6]` features in
+    /// Forecast of one window in raw (SI) units: `history` `[history, inputs]` features in
     /// [`traces::learn::INPUT_NAMES`] order, `known` the advisory and phase code of each horizon
     /// step `[horizon, 2]` (may be empty without `decoder_known`). Returns (speed m/s, error
     /// m/s) per horizon step. Plain-Rust path.
@@ -354,7 +365,7 @@ impl Lstmed {
         Ok(y.chunks_exact(N_OUTPUTS).map(|r| [r[0], r[1]]).collect())
     }
 
-    /// Forecasts of `n` raw windows (`[n, history, 6]`, `[n, horizon, 2]`) in raw units,
+    /// Forecasts of `n` raw windows (`[n, history, inputs]`, `[n, horizon, 2]`) in raw units,
     /// `[n, horizon, 2]`, through the candle graph.
     pub fn predict_batch(&self, x: &[f32], known: &[f32], n: usize) -> Result<Vec<f32>> {
         self.predict_batch_with(x, known, n, true)

@@ -10,7 +10,8 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 use traces::learn::{
-    AccelInput, F_DTL, INPUT_NAMES, MinMaxScaler, N_INPUTS, OUTPUT_FEATURES, WindowSpec,
+    AccelInput, F_DTL, F_SPAT, INPUT_NAMES, MAX_SPAT_CAP_S, MinMaxScaler, N_INPUTS,
+    OUTPUT_FEATURES, WindowSpec,
 };
 
 use crate::atomic::{read, recover, write_dir_owning};
@@ -81,6 +82,16 @@ struct StoredWindow {
     /// wrong one is reported by field rather than as a JSON error.
     #[serde(default, deserialize_with = "present")]
     accel: Option<serde_json::Value>,
+    /// The SPaT input's cap; absent in files without the input (all written before it).
+    #[serde(default)]
+    spat_cap_s: Option<f64>,
+}
+
+impl StoredWindow {
+    /// Input features the stored window reads (6, or 7 with SPaT), before its checks.
+    fn n_inputs(&self) -> usize {
+        N_INPUTS + usize::from(self.spat_cap_s.is_some())
+    }
 }
 
 /// A present field as `Some`, `null` included (absent fields take the `default`, `None`).
@@ -142,21 +153,22 @@ fn check_names(path: &Path, field: &str, found: &[String], expected: &[String]) 
     }
 }
 
-/// A scaler of [`N_INPUTS`] finite bounds with `min ≤ max` for every feature; a reversed range
-/// would turn every scaled value around without any error downstream.
-fn check_scaler(path: &Path, s: &StoredScaler) -> Result<MinMaxScaler> {
-    let mut bounds = [[0.0; N_INPUTS]; 2];
+/// A scaler of `ni` finite bounds (the window's inputs) with `min ≤ max` for every feature; a
+/// reversed range would turn every scaled value around without any error downstream.
+fn check_scaler(path: &Path, s: &StoredScaler, ni: usize) -> Result<MinMaxScaler> {
+    let mut bounds = [vec![0.0; ni], vec![0.0; ni]];
     for ((name, list), out) in [("min", &s.min), ("max", &s.max)]
         .into_iter()
         .zip(&mut bounds)
     {
-        if list.len() != N_INPUTS {
+        if list.len() != ni {
             return Err(bad(
                 path,
                 format!("scaler.{name}"),
                 format!(
-                    "{} values, this build has {N_INPUTS} features {INPUT_NAMES:?}",
-                    list.len()
+                    "{} values, the window reads {ni} features {:?}",
+                    list.len(),
+                    &INPUT_NAMES[..ni]
                 ),
             ));
         }
@@ -178,7 +190,7 @@ fn check_scaler(path: &Path, s: &StoredScaler) -> Result<MinMaxScaler> {
         }
     }
     let [min, max] = bounds;
-    if let Some(k) = (0..N_INPUTS).find(|&k| min[k] > max[k]) {
+    if let Some(k) = (0..ni).find(|&k| min[k] > max[k]) {
         return Err(bad(
             path,
             format!("scaler.min[{k}]"),
@@ -250,12 +262,32 @@ fn check_window(
             ),
         ));
     }
+    if let Some(cap) = w.spat_cap_s {
+        if !(cap.is_finite() && cap > 0.0 && cap <= MAX_SPAT_CAP_S) {
+            return Err(bad(
+                path,
+                "window.spat_cap_s",
+                format!("{cap} must be finite with 0 < spat_cap_s ≤ {MAX_SPAT_CAP_S}"),
+            ));
+        }
+        if scaler.max[F_SPAT] > cap {
+            return Err(bad(
+                path,
+                "window.spat_cap_s",
+                format!(
+                    "{cap} s is below the scaler's t_tl_change_s max {} s: the scaler was fitted with another cap",
+                    scaler.max[F_SPAT]
+                ),
+            ));
+        }
+    }
     Ok(WindowSpec {
         history: w.history,
         horizon: w.horizon,
         stride: w.stride,
         d_tl_cap_m: w.d_tl_cap_m,
         accel: check_accel(path, w.accel.as_ref())?,
+        spat_cap_s: w.spat_cap_s,
     })
 }
 
@@ -326,7 +358,12 @@ impl Lstmed {
             config: self.config().raw().clone(),
             window: *self.spec(),
             scaler: self.scaler().clone(),
-            inputs: INPUT_NAMES.iter().map(|s| (*s).to_owned()).collect(),
+            inputs: self
+                .spec()
+                .input_names()
+                .iter()
+                .map(|s| (*s).to_owned())
+                .collect(),
             outputs: output_names(),
             weights_fnv1a64: Fnv::hex(&bytes),
         };
@@ -401,7 +438,8 @@ impl Lstmed {
                 format!("{:?}, this build reads {MODEL_KIND:?}", file.model),
             ));
         }
-        let inputs: Vec<String> = INPUT_NAMES.iter().map(|s| (*s).to_owned()).collect();
+        let ni = file.window.n_inputs();
+        let inputs: Vec<String> = INPUT_NAMES[..ni].iter().map(|s| (*s).to_owned()).collect();
         check_names(&cfg_path, "inputs", &file.inputs, &inputs)?;
         check_names(&cfg_path, "outputs", &file.outputs, &output_names())?;
         check_config_present(&cfg_path, &value["config"])?;
@@ -411,9 +449,9 @@ impl Lstmed {
             }
             e => e,
         })?;
-        let scaler = check_scaler(&cfg_path, &file.scaler)?;
+        let scaler = check_scaler(&cfg_path, &file.scaler, ni)?;
         let window = check_window(&cfg_path, &file.window, &cfg, &scaler)?;
-        let arch = Architecture::new(&cfg);
+        let arch = Architecture::with_inputs(&cfg, window.n_inputs());
         let w_path = dir.join(WEIGHTS_FILE);
         let bytes = read(&w_path)?;
         let st = parse_safetensors(&bytes, &w_path)?;

@@ -135,7 +135,7 @@ pub struct BridgeOffsets {
 /// The whole network's geometry, derived from a configuration.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Architecture {
-    /// Encoder stack over the 6 input features.
+    /// Encoder stack over the input features (6, or 7 with the SPaT input).
     pub encoder: StackLayout,
     /// Decoder stack over 2 or 4 inputs, with the 2-output head.
     pub decoder: StackLayout,
@@ -150,9 +150,15 @@ pub struct Architecture {
 }
 
 impl Architecture {
-    /// The geometry of `cfg`.
+    /// The geometry of `cfg` over the paper's six inputs ([`N_INPUTS`]).
     pub fn new(cfg: &LstmedConfig) -> Self {
-        let encoder = StackLayout::new(N_INPUTS, cfg.n_e(), cfg.layers(), None);
+        Self::with_inputs(cfg, N_INPUTS)
+    }
+
+    /// The geometry of `cfg` over `inputs` input features: a window spec's
+    /// `WindowSpec::n_inputs` (6, or 7 with SPaT).
+    pub fn with_inputs(cfg: &LstmedConfig, inputs: usize) -> Self {
+        let encoder = StackLayout::new(inputs, cfg.n_e(), cfg.layers(), None);
         let decoder = StackLayout::new(
             cfg.decoder_inputs(),
             cfg.n_d(),
@@ -182,6 +188,11 @@ impl Architecture {
             history: cfg.history(),
             horizon: cfg.horizon(),
         }
+    }
+
+    /// Input features of the encoder.
+    pub fn inputs(&self) -> usize {
+        self.encoder.layers[0].input
     }
 
     /// Encoder units.

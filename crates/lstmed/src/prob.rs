@@ -578,9 +578,13 @@ pub(crate) fn check_head(head: &ProbHead, n_d: usize, horizon: usize) -> Result<
 pub type StepIntervals = Vec<Vec<[f64; 2]>>;
 
 /// Calibrated intervals of the forecasts [`crate::rolling_forecast`] makes along `run` (same
-/// windows, same order): one [`StepIntervals`] per forecast. Refuses a model without a head or
-/// with an uncalibrated one.
-pub fn rolling_intervals(model: &Lstmed, run: &traces::Run) -> Result<Vec<StepIntervals>> {
+/// windows, same order; `route`, the run's, is read only by a model with the SPaT input): one
+/// [`StepIntervals`] per forecast. Refuses a model without a head or with an uncalibrated one.
+pub fn rolling_intervals(
+    model: &Lstmed,
+    run: &traces::Run,
+    route: Option<&traces::Route>,
+) -> Result<Vec<StepIntervals>> {
     let head = model
         .prob_head()
         .ok_or_else(|| LstmedError::Data("the model has no probabilistic head".into()))?;
@@ -591,15 +595,20 @@ pub fn rolling_intervals(model: &Lstmed, run: &traces::Run) -> Result<Vec<StepIn
     }
     let spec = model.spec();
     let (h, p) = (spec.history, spec.horizon);
-    let f = spec.features(run);
+    let f = spec.features(run, route)?;
     if f.len() < h + p {
         return Ok(Vec::new());
     }
     let n = f.len() - (h + p) + 1;
-    let mut x = Vec::with_capacity(n * h * traces::learn::N_INPUTS);
+    let ni = spec.n_inputs();
+    let mut x = Vec::with_capacity(n * h * ni);
     let mut known = Vec::with_capacity(n * p * traces::learn::N_KNOWN);
     for s in 0..n {
-        x.extend(f[s..s + h].iter().flat_map(|r| r.iter().map(|&v| v as f32)));
+        x.extend(
+            f[s..s + h]
+                .iter()
+                .flat_map(|r| r[..ni].iter().map(|&v| v as f32)),
+        );
         known.extend(
             f[s + h..s + h + p]
                 .iter()

@@ -145,7 +145,7 @@ pub fn split_by_run(
 
 fn subset(w: &Windows, idx: &[usize]) -> Windows {
     let (xl, yl) = (
-        w.history * traces::learn::N_INPUTS,
+        w.history * w.n_inputs(),
         w.horizon * traces::learn::N_OUTPUTS,
     );
     let kl = w.horizon * traces::learn::N_KNOWN;
@@ -251,6 +251,12 @@ impl Session {
                         data.spec.accel.name()
                     )));
                 }
+                if v.spec.spat_cap_s != data.spec.spat_cap_s {
+                    return Err(LstmedError::Data(format!(
+                        "the validation windows' SPaT cap is {:?} s, the training windows' {:?} s",
+                        v.spec.spat_cap_s, data.spec.spat_cap_s
+                    )));
+                }
                 let vw = Windows::from_set(v, cfg)?;
                 digest.write(&vw.fingerprint().to_le_bytes());
                 (all, (vw.n > 0).then_some(vw), Vec::new())
@@ -264,7 +270,14 @@ impl Session {
         if train.n == 0 {
             return Err(LstmedError::Data("no training windows".into()));
         }
-        let arch = Architecture::new(cfg);
+        if scaler.n_inputs() != train.n_inputs() {
+            return Err(LstmedError::Data(format!(
+                "the scaler has ranges for {} inputs, the windows have {}",
+                scaler.n_inputs(),
+                train.n_inputs()
+            )));
+        }
+        let arch = Architecture::with_inputs(cfg, train.n_inputs());
         let state = fresh_progress(&arch, c.seed, c.weight_decay);
         Ok(Self {
             cfg: cfg.clone(),
@@ -459,6 +472,7 @@ impl Session {
         if s.fingerprint != run.data_fnv1a64
             || s.val_runs != run.val_runs
             || s.train.spec.accel != run.window.accel
+            || s.train.spec.spat_cap_s != run.window.spat_cap_s
         {
             return Err(LstmedError::Checkpoint {
                 path: dir.to_path_buf(),
@@ -579,8 +593,8 @@ pub fn bench_step(cfg: &LstmedConfig, seed: u64) -> Result<impl FnMut() -> Resul
         state: fresh_progress(&arch, seed, c.weight_decay),
         arch,
         scaler: MinMaxScaler {
-            min: [0.0; 6],
-            max: [1.0; 6],
+            min: vec![0.0; 6],
+            max: vec![1.0; 6],
         },
         train: w,
         val: None,

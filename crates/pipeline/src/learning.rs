@@ -63,7 +63,7 @@ impl Learning {
 /// Runs the learning stage on the data stage's runs.
 pub fn prepare(plan: &Plan, data: &StudyData) -> Result<Learning> {
     let runs: Vec<Run> = data.bare_runs().cloned().collect();
-    let learning = LearningData::prepare(&runs, plan.learning(), plan.seed())?;
+    let learning = LearningData::prepare(&runs, Some(&data.route), plan.learning(), plan.seed())?;
     if learning.split.test.is_empty() {
         return Err(PipelineError::Empty {
             stage: Stage::Learning,

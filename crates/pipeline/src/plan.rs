@@ -62,6 +62,11 @@ pub struct PlanRaw {
     /// The LSTM's acceleration input: the recorded channel (the paper's) or the backward
     /// difference of its speeds (what a closed-loop rollout can compute).
     pub accel: AccelInput,
+    /// The LSTM's SPaT input (`traces::learn::WindowSpec::spat_cap_s`): the time until the
+    /// light ahead changes phase, from the route's programs, capped at this many seconds.
+    /// `None` (the paper's setting): no such input; left out of `results.json` then.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub spat_cap_s: Option<f64>,
     /// The energy stage's vehicle: a road-load preset of the `energy` crate
     /// (`energy::presets::all`; default [`crate::energy::DEFAULT_VEHICLE`]).
     #[serde(default = "default_vehicle")]
@@ -137,6 +142,7 @@ impl PlanRaw {
             epochs: LstmedConfigRaw::default().epochs,
             input_noise: 0.0,
             accel: AccelInput::Recorded,
+            spat_cap_s: None,
             vehicle: default_vehicle(),
             closed_loop_training: None,
             hybrid: None,
@@ -164,6 +170,7 @@ impl PlanRaw {
             epochs: 20,
             input_noise: 0.0,
             accel: AccelInput::Recorded,
+            spat_cap_s: None,
             vehicle: default_vehicle(),
             closed_loop_training: None,
             hybrid: None,
@@ -243,6 +250,7 @@ impl PlanRaw {
             horizon_s: horizon as f64 * step,
             split: self.split,
             accel: self.accel,
+            spat_cap_s: self.spat_cap_s,
             ..LearningConfigRaw::default()
         }
         .check()?;

@@ -877,6 +877,14 @@ fn training_section(s: &mut String, r: &Results) {
             }
         }
     );
+    if let Some(cap) = r.plan.spat_cap_s {
+        let _ = writeln!(
+            s,
+            "SPaT input: the model also reads the time until the light ahead changes phase, from \
+             the route's signal programs, capped at {} s (the paper's model does not).\n",
+            fmt_num(cap, 0)
+        );
+    }
     if let Some(d) = &r.plan.closed_loop_training {
         let _ = writeln!(
             s,

@@ -27,7 +27,7 @@ use lstmed::{Dist, HeadKind, Lstmed, ProbConfigRaw, ProbHead, Radii};
 use metrics::{ConformalMode, ConformalRadii, PerStep};
 use serde::{Deserialize, Serialize};
 use traces::Run;
-use traces::learn::{N_INPUTS, N_KNOWN, N_OUTPUTS, WindowSet};
+use traces::learn::{N_KNOWN, N_OUTPUTS, WindowSet};
 
 use crate::calibration::Calibration;
 use crate::data::StudyData;
@@ -297,6 +297,7 @@ fn learning_config(
             n_val: u.val_participants,
         },
         accel: w.accel,
+        spat_cap_s: w.spat_cap_s,
         ..LearningConfigRaw::default()
     }
     .check()?)
@@ -382,7 +383,7 @@ fn group(
 
 /// Scaled inputs of `windows` of `set`.
 fn inputs(set: &WindowSet, windows: &[usize]) -> (Vec<f32>, Vec<f32>) {
-    let mut x = Vec::with_capacity(windows.len() * set.spec.history * N_INPUTS);
+    let mut x = Vec::with_capacity(windows.len() * set.spec.history * set.spec.n_inputs());
     let mut k = Vec::with_capacity(windows.len() * set.spec.horizon * N_KNOWN);
     for &w in windows {
         x.extend_from_slice(set.x_of(w));
@@ -773,7 +774,12 @@ pub fn run(
     progress: &mut impl Progress,
 ) -> Result<Uncertainty> {
     let runs: Vec<Run> = data.bare_runs().cloned().collect();
-    let ld = LearningData::prepare(&runs, &learning_config(plan, u)?, plan.seed())?;
+    let ld = LearningData::prepare(
+        &runs,
+        Some(&data.route),
+        &learning_config(plan, u)?,
+        plan.seed(),
+    )?;
     let empty = |what: &str| PipelineError::Empty {
         stage: Stage::Uncertainty,
         what: what.to_owned(),

@@ -56,6 +56,10 @@ pub const F_PHASE: usize = 4;
 pub const F_ERR: usize = 5;
 /// Index of the SPaT input (time until the light ahead changes phase, s), when read.
 pub const F_SPAT: usize = 6;
+/// The SPaT cap the command line uses when none is given, s: a minute, beyond which a light's
+/// next change does not bear on how a driver approaches it (longer than the reds and greens
+/// of common fixed-time programs, which the cap then leaves exact).
+pub const DEFAULT_SPAT_CAP_S: f64 = 60.0;
 /// Largest SPaT cap a spec accepts, s (an hour: far beyond any signal cycle).
 pub const MAX_SPAT_CAP_S: f64 = 3600.0;
 /// Which input feature each output is (speed, error).

@@ -150,7 +150,7 @@ fn prepare_splits_scales_and_windows() {
         n_test: 3,
         n_val: 2,
     });
-    let d = LearningData::prepare(&runs, &cfg, 5).unwrap();
+    let d = LearningData::prepare(&runs, None, &cfg, 5).unwrap();
     let (tr, va, te): (BTreeSet<_>, BTreeSet<_>, BTreeSet<_>) = (
         d.split.train.iter().copied().collect(),
         d.split.val.iter().copied().collect(),
@@ -158,7 +158,7 @@ fn prepare_splits_scales_and_windows() {
     );
     assert_eq!((tr.len(), va.len(), te.len()), (7, 2, 3));
     assert!(tr.is_disjoint(&va) && tr.is_disjoint(&te) && va.is_disjoint(&te));
-    assert_eq!(d, LearningData::prepare(&runs, &cfg, 5).unwrap());
+    assert_eq!(d, LearningData::prepare(&runs, None, &cfg, 5).unwrap());
     // The test part is the plain by-run split of the same seed.
     assert_eq!(
         d.split.test,
@@ -216,7 +216,7 @@ fn scaler_never_sees_test_data() {
     c.err_mps[1000] = 99.0 - c.v_ref_mps[1000];
     runs[victim] = Run::new(id, driver, c, &RunRules::default()).unwrap();
 
-    let d = LearningData::prepare(&runs, &cfg, 9).unwrap();
+    let d = LearningData::prepare(&runs, None, &cfg, 9).unwrap();
     assert!(d.split.test.contains(&victim));
     assert!(d.scaler.max[F_V] < 40.0, "scaler max {}", d.scaler.max[F_V]);
     assert!(d.test.x.iter().any(|&v| v > 2.0));
@@ -230,7 +230,7 @@ fn participant_split_keeps_drivers_apart() {
         n_test: 2,
         n_val: 1,
     });
-    let d = LearningData::prepare(&runs, &cfg, 4).unwrap();
+    let d = LearningData::prepare(&runs, None, &cfg, 4).unwrap();
     let drivers = |idx: &[usize]| -> BTreeSet<String> {
         idx.iter()
             .map(|&i| d.runs[i].driver_id().to_owned())
@@ -299,7 +299,7 @@ fn config_check_rejects_bad_values() {
         n_val: 9,
     });
     assert!(matches!(
-        LearningData::prepare(&runs()[..12], &cfg, 1),
+        LearningData::prepare(&runs()[..12], None, &cfg, 1),
         Err(DatasetError::Split { .. })
     ));
 }

@@ -88,8 +88,8 @@ fn tail_split_tests_the_runs_the_run_split_tests() {
     .check()
     .unwrap();
     for seed in 0..4 {
-        let d = LearningData::prepare(&runs, &tail_config(3, 0.2, 1.0), seed).unwrap();
-        let r = LearningData::prepare(&runs, &by_run, seed).unwrap();
+        let d = LearningData::prepare(&runs, None, &tail_config(3, 0.2, 1.0), seed).unwrap();
+        let r = LearningData::prepare(&runs, None, &by_run, seed).unwrap();
         assert_eq!(d.split.test, r.split.test);
         assert_eq!(
             d.split.test,
@@ -118,7 +118,7 @@ fn tail_windows_never_share_a_sample() {
         runs[i] = head(&runs[i], 701);
     }
     let cfg = tail_config(3, 0.2, 1.0);
-    let d = LearningData::prepare(&runs, &cfg, 7).unwrap();
+    let d = LearningData::prepare(&runs, None, &cfg, 7).unwrap();
     let uncut: Vec<usize> = d
         .split
         .train
@@ -204,8 +204,8 @@ fn tail_window_counts_by_hand() {
     };
     for stride in [1, 2] {
         for seed in 0..4 {
-            let d =
-                LearningData::prepare(&runs, &tail_config(1, 0.25, stride as f64), seed).unwrap();
+            let d = LearningData::prepare(&runs, None, &tail_config(1, 0.25, stride as f64), seed)
+                .unwrap();
             let len = |i: usize| lens[i];
             let (mut train, mut val) = (0, 0);
             for &i in &d.split.train {
@@ -232,7 +232,7 @@ fn tail_window_counts_by_hand() {
     // The validation starts of the cut 201-sample run, stride 2: on the whole run's grid.
     let mut checked = 0;
     for seed in 0..4 {
-        let d = LearningData::prepare(&runs, &tail_config(1, 0.25, 2.0), seed).unwrap();
+        let d = LearningData::prepare(&runs, None, &tail_config(1, 0.25, 2.0), seed).unwrap();
         if let Some(k) = d.split.val_tail.iter().position(|&i| i == 1) {
             let starts: Vec<usize> = (0..d.val.len())
                 .filter(|&w| d.val.origin[w].run == k)
@@ -268,7 +268,7 @@ fn tail_scaler_never_sees_the_validation_block() {
     );
     runs[victim] = Run::new(id, driver, c, &RunRules::default()).unwrap();
 
-    let d = LearningData::prepare(&runs, &tail_config(1, 0.25, 1.0), seed).unwrap();
+    let d = LearningData::prepare(&runs, None, &tail_config(1, 0.25, 1.0), seed).unwrap();
     assert!(d.split.val_tail.contains(&victim));
     let fitted: Vec<Run> = d
         .split
@@ -296,12 +296,12 @@ fn tail_scaler_never_sees_the_validation_block() {
 fn tail_split_is_deterministic() {
     let runs = study_runs();
     let cfg = tail_config(3, 0.1, 1.0);
-    let a = LearningData::prepare(&runs, &cfg, 11).unwrap();
-    assert_eq!(a, LearningData::prepare(&runs, &cfg, 11).unwrap());
+    let a = LearningData::prepare(&runs, None, &cfg, 11).unwrap();
+    assert_eq!(a, LearningData::prepare(&runs, None, &cfg, 11).unwrap());
     // The study's runs (9–13 min) all give validation windows with the paper-like 10 %.
     assert_eq!(a.split.val_tail, a.split.train);
     assert!(!a.val.is_empty());
-    let b = LearningData::prepare(&runs, &cfg, 12).unwrap();
+    let b = LearningData::prepare(&runs, None, &cfg, 12).unwrap();
     assert_ne!(a.split.test, b.split.test);
 }
 
@@ -404,7 +404,7 @@ fn whole_run_splits_have_no_tail() {
         }
         .check()
         .unwrap();
-        let d = LearningData::prepare(&runs, &cfg, 5).unwrap();
+        let d = LearningData::prepare(&runs, None, &cfg, 5).unwrap();
         assert!(d.split.val_tail.is_empty());
         assert!(!d.split.val.is_empty());
         assert_eq!(d.split.val_window_runs(), &d.split.val[..]);

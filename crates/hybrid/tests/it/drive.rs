@@ -31,10 +31,11 @@ fn random_model(seed: u64) -> Lstmed {
         stride: 1,
         d_tl_cap_m: 500.0,
         accel: AccelInput::Recorded,
+        spat_cap_s: None,
     };
     let scaler = MinMaxScaler {
-        min: [0.0, -3.0, 0.0, 0.0, 0.0, -10.0],
-        max: [20.0, 3.0, 500.0, 20.0, 3.0, 10.0],
+        min: vec![0.0, -3.0, 0.0, 0.0, 0.0, -10.0],
+        max: vec![20.0, 3.0, 500.0, 20.0, 3.0, 10.0],
     };
     Lstmed::new(cfg, spec, scaler, w).expect("model")
 }

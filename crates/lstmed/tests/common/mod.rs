@@ -66,6 +66,7 @@ pub fn spec() -> WindowSpec {
         stride: 1,
         d_tl_cap_m: 500.0,
         accel: AccelInput::Recorded,
+        spat_cap_s: None,
     }
 }
 
@@ -116,8 +117,8 @@ pub fn random_model(cfg: &LstmedConfig, seed: u64) -> Lstmed {
         ..spec()
     };
     let scaler = MinMaxScaler {
-        min: [0.0, -3.0, 0.0, 0.0, 0.0, -10.0],
-        max: [20.0, 3.0, 500.0, 20.0, 3.0, 10.0],
+        min: vec![0.0, -3.0, 0.0, 0.0, 0.0, -10.0],
+        max: vec![20.0, 3.0, 500.0, 20.0, 3.0, 10.0],
     };
     Lstmed::new(cfg.clone(), spec, scaler, w).unwrap()
 }

@@ -98,7 +98,7 @@ fn rolling_forecast_reads_the_models_accel_input() {
     )
     .unwrap();
     let run = synthetic_run(0, 40, 0.3, 0.0, 3);
-    let fc = rolling_forecast(&bd, &run).unwrap();
+    let fc = rolling_forecast(&bd, &run, None).unwrap();
     let want = bd
         .predict_set(&WindowSet::build(&[&run], None, spec).unwrap())
         .unwrap();
@@ -142,11 +142,15 @@ fn a_rollout_feeds_the_model_the_features_of_its_own_run() {
         )
         .unwrap();
         assert_eq!(r.len(), h + 40);
-        let f = spec.features(&r);
+        let f = spec.features(&r, None).unwrap();
         // Every rolled speed is the model's forecast from the features `spec` computes on the
         // rolled run — what `WindowSet::build` would have cut from it for training.
         for n in h..r.len() {
-            let w: Vec<f32> = f[n - h..n].iter().flatten().map(|&v| v as f32).collect();
+            let w: Vec<f32> = f[n - h..n]
+                .iter()
+                .flat_map(|r| &r[..spec.n_inputs()])
+                .map(|&v| v as f32)
+                .collect();
             let v = f64::from(model.predict(&w, &[]).unwrap()[0][0]).max(0.0);
             assert_eq!(
                 v.to_bits(),
@@ -157,7 +161,7 @@ fn a_rollout_feeds_the_model_the_features_of_its_own_run() {
         let moving = r.channels().v_mps[h..].iter().filter(|&&v| v > 1.0).count();
         assert!(moving > 30, "{accel:?}: {moving} samples above 1 m/s");
         // The seed's acceleration input is the one training computed from the seed run.
-        let trained = spec.features(&seed);
+        let trained = spec.features(&seed, None).unwrap();
         for i in 0..h {
             assert_eq!(f[i][F_V].to_bits(), trained[i][F_V].to_bits());
             assert_eq!(
@@ -265,6 +269,6 @@ fn standstill_rollouts_start_at_zero_acceleration_either_way() {
         }
         assert!(c.a_mps2[..h].iter().all(|&x| x == 0.0));
     }
-    let fb = bd.spec().features(&b);
+    let fb = bd.spec().features(&b, None).unwrap();
     assert!(fb[..h].iter().all(|r| r[F_A] == 0.0));
 }

@@ -124,10 +124,10 @@ fn windows_end_in_the_models_drive_and_keep_the_recorded_targets() {
         6.0,
     )
     .unwrap();
-    let feats = model.spec().features(&rolled);
+    let feats = model.spec().features(&rolled, None).unwrap();
     let row = w * HISTORY * N_INPUTS;
     for (i, f) in feats[3..3 + HISTORY].iter().enumerate() {
-        for (k, &v) in f.iter().enumerate() {
+        for (k, &v) in f[..N_INPUTS].iter().enumerate() {
             let want = model.scaler().scale(k, v) as f32;
             let got = own.x[row + i * N_INPUTS + k];
             assert!(

@@ -69,7 +69,7 @@ fn rolling_forecast_matches_the_window_set() {
     .unwrap();
     let model = random_model(&cfg, 2);
     let run = synthetic_run(0, 40, 0.3, 0.0, 3);
-    let fc = rolling_forecast(&model, &run).unwrap();
+    let fc = rolling_forecast(&model, &run, None).unwrap();
     let span = cfg.history() + cfg.horizon();
     assert_eq!(fc.len(), run.len() - span + 1);
     let set = WindowSet::build(&[&run], None, common::spec()).unwrap();
@@ -87,7 +87,7 @@ fn rolling_forecast_matches_the_window_set() {
     }
     // Too short a run: no forecasts. Another rate: refused.
     let short = synthetic_run(1, 12, 0.3, 0.0, 3);
-    assert!(rolling_forecast(&model, &short).unwrap().is_empty());
+    assert!(rolling_forecast(&model, &short, None).unwrap().is_empty());
     let cfg2 = LstmedConfigRaw {
         sample_step_s: 0.1,
         ..tiny_raw()
@@ -95,7 +95,7 @@ fn rolling_forecast_matches_the_window_set() {
     .check()
     .unwrap();
     assert!(matches!(
-        rolling_forecast(&random_model(&cfg2, 2), &run),
+        rolling_forecast(&random_model(&cfg2, 2), &run, None),
         Err(LstmedError::StepMismatch { .. })
     ));
 }

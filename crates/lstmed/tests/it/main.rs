@@ -13,4 +13,5 @@ mod model;
 mod model_file;
 mod ops_grad;
 mod prob;
+mod spat;
 mod train;

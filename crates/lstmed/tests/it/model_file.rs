@@ -180,7 +180,10 @@ fn a_scaler_with_too_few_features_is_refused() {
         v["scaler"]["min"].as_array_mut().unwrap().pop();
     });
     let reason = assert_bad(d.path(), CONFIG_FILE, "scaler.min");
-    assert!(reason.starts_with("5 values, this build has 6 features"));
+    assert!(
+        reason.starts_with("5 values, the window reads 6 features"),
+        "{reason}"
+    );
 }
 
 #[test]
@@ -190,7 +193,10 @@ fn a_scaler_with_too_many_features_is_refused() {
         v["scaler"]["max"].as_array_mut().unwrap().push(json!(1.0));
     });
     let reason = assert_bad(d.path(), CONFIG_FILE, "scaler.max");
-    assert!(reason.starts_with("7 values, this build has 6 features"));
+    assert!(
+        reason.starts_with("7 values, the window reads 6 features"),
+        "{reason}"
+    );
 }
 
 #[test]
@@ -510,8 +516,8 @@ fn other_decoder_units_without_a_bridge_is_a_missing_bridge() {
 fn new_refuses_a_reversed_scaler() {
     let cfg = tiny_raw().check().unwrap();
     let m = random_model(&cfg, 1);
-    let mut min = m.scaler().min;
-    let mut max = m.scaler().max;
+    let mut min = m.scaler().min.clone();
+    let mut max = m.scaler().max.clone();
     std::mem::swap(&mut min[2], &mut max[2]);
     let scaler = MinMaxScaler { min, max };
     match Lstmed::new(cfg, *m.spec(), scaler, m.weights().clone()) {

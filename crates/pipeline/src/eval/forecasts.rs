@@ -7,7 +7,7 @@ use std::collections::BTreeMap;
 use edm::{PredictContext, Predictor, State};
 use lstmed::Lstmed;
 use traces::Route;
-use traces::learn::{N_INPUTS, N_KNOWN, N_OUTPUTS};
+use traces::learn::{N_KNOWN, N_OUTPUTS};
 
 use super::TestCase;
 use crate::progress::Stage;
@@ -111,21 +111,27 @@ pub fn lstm(
     let set = &learning.data.test;
     let spec = model.spec();
     let (h, p) = (spec.history, spec.horizon);
-    if set.spec.history != h || set.spec.horizon != p || set.spec.accel != spec.accel {
+    if set.spec.history != h
+        || set.spec.horizon != p
+        || set.spec.accel != spec.accel
+        || set.spec.spat_cap_s != spec.spat_cap_s
+    {
         return Err(PipelineError::Empty {
             stage: Stage::Evaluation,
             what: format!(
-                "the model reads {h} steps ({} acceleration) and predicts {p}; the windows hold \
-                 {} ({}) and {}",
+                "the model reads {h} steps ({} acceleration, SPaT cap {:?} s) and predicts {p}; \
+                 the windows hold {} ({}, SPaT cap {:?} s) and {}",
                 spec.accel.name(),
+                spec.spat_cap_s,
                 set.spec.history,
                 set.spec.accel.name(),
+                set.spec.spat_cap_s,
                 set.spec.horizon
             ),
         });
     }
     let n = case.windows.len();
-    let mut x = Vec::with_capacity(n * h * N_INPUTS);
+    let mut x = Vec::with_capacity(n * h * spec.n_inputs());
     let mut known = Vec::with_capacity(n * p * N_KNOWN);
     for &w in &case.windows {
         x.extend_from_slice(set.x_of(w));
