@@ -105,6 +105,9 @@ pub enum Split {
     Participants,
 }
 
+// `--spat` alone (here and on `lstmed train`) stands for the library's default cap.
+const _: () = assert!(traces::learn::DEFAULT_SPAT_CAP_S == 60.0);
+
 /// The acceleration-input choices of the command line.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Accel {

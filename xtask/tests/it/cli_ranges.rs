@@ -347,3 +347,40 @@ fn calibrate_refuses_a_route_shorter_than_the_runs() {
     );
     assert!(!fits.exists());
 }
+
+#[test]
+fn the_spat_cap_has_a_range_and_needs_a_route() {
+    let reproduce: &[&str] = &["reproduce", "--out", "absent-out"];
+    for v in ["0", "-1", "3600.5", "NaN", "inf"] {
+        refused_by_parser(reproduce, "--spat", v);
+    }
+    let train: &[&str] = &[
+        "lstmed",
+        "train",
+        "--data",
+        "absent.csv",
+        "--out",
+        "absent-out",
+    ];
+    for v in ["0", "4000"] {
+        refused_by_parser(train, "--spat", v);
+    }
+    // In range but without a route file: refused before any file is read.
+    let out = run(&[train, &["--spat"]].concat());
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("--spat") && err.contains("--route"), "{err}");
+    assert!(!err.contains("absent.csv"), "nothing read: {err}");
+    // The bare flag is a plan of its own (not a reference plan): `--check` says to drop it.
+    let out = run(&[
+        "reproduce",
+        "--quick",
+        "--check",
+        "--spat",
+        "--out",
+        "absent-out",
+    ]);
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("drop --spat"), "{err}");
+}
