@@ -35,7 +35,7 @@
 //!     split: SplitSpec::Run { n_test: 1, n_val: 1 },
 //!     ..LearningConfigRaw::default()
 //! };
-//! let data = LearningData::prepare(&s.runs, &learning.check()?, 7)?;
+//! let data = LearningData::prepare(&s.runs, Some(&route), &learning.check()?, 7)?;
 //! assert_eq!(
 //!     (data.split.train.len(), data.split.val.len(), data.split.test.len()),
 //!     (3, 1, 1)
