@@ -383,10 +383,11 @@ fn check_cap(d_tl_cap_m: f64) -> Result<(), TraceError> {
     }
 }
 
-/// The feature vector of one sample, in [`INPUT_NAMES`] order. The one place that maps
-/// channels to features: windows, and anything that builds features sample by sample (a
-/// closed-loop rollout), go through it. `a_mps2` is the acceleration input already chosen by
-/// the spec ([`AccelInput::value`]).
+/// The paper's six features of one sample, in [`INPUT_NAMES`] order, the SPaT slot left at 0:
+/// the one place that maps channels to them. [`WindowSpec::row`], which windows and anything
+/// that builds features sample by sample (a closed-loop rollout) call, adds the SPaT input
+/// when its spec reads it. `a_mps2` is the acceleration input already chosen by the spec
+/// ([`AccelInput::value`]).
 #[inline]
 pub fn feature_row(
     v_mps: f64,

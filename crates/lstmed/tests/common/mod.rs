@@ -90,6 +90,25 @@ pub fn scaled_set_with(runs: &[Run], accel: AccelInput) -> (WindowSet, MinMaxSca
     (set, scaler)
 }
 
+/// A model of the tiny configuration trained for `epochs` on scaled windows `set`.
+pub fn train_tiny(set: &WindowSet, scaler: &MinMaxScaler, epochs: usize) -> Lstmed {
+    let cfg = LstmedConfigRaw {
+        epochs,
+        ..tiny_raw()
+    }
+    .check()
+    .unwrap();
+    lstmed::train(
+        &cfg,
+        scaler,
+        set,
+        &lstmed::TrainOptions::default(),
+        &mut |_: &lstmed::EpochStats| std::ops::ControlFlow::Continue(()),
+    )
+    .unwrap()
+    .model
+}
+
 /// A small configuration for the fixtures.
 pub fn tiny_raw() -> LstmedConfigRaw {
     LstmedConfigRaw {

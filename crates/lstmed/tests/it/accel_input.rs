@@ -22,15 +22,7 @@ fn go(_: &EpochStats) -> ControlFlow<()> {
 
 fn trained_with(accel: AccelInput, epochs: usize) -> Lstmed {
     let (set, scaler) = scaled_set_with(&synthetic_runs(10, 11), accel);
-    let cfg = LstmedConfigRaw {
-        epochs,
-        ..tiny_raw()
-    }
-    .check()
-    .unwrap();
-    train(&cfg, &scaler, &set, &TrainOptions::default(), &mut go)
-        .unwrap()
-        .model
+    common::train_tiny(&set, &scaler, epochs)
 }
 
 fn open_road(length_m: f64) -> Route {

@@ -10,8 +10,8 @@ use std::ops::ControlFlow;
 use common::{synthetic_run, tiny_raw};
 use lstmed::io::CONFIG_FILE;
 use lstmed::{
-    EpochStats, Lstmed, LstmedConfigRaw, LstmedError, SeedHistory, TrainOptions, rolling_forecast,
-    rollout, train, train_with_validation,
+    EpochStats, Lstmed, LstmedError, SeedHistory, TrainOptions, rolling_forecast, rollout,
+    train_with_validation,
 };
 use traces::derive::route_channels;
 use traces::learn::{F_SPAT, MAX_INPUTS, MinMaxScaler, N_INPUTS, WindowSet, WindowSpec};
@@ -86,15 +86,7 @@ fn scaled(route: &Route, runs: &[Run], spec: WindowSpec) -> (WindowSet, MinMaxSc
 
 fn trained(route: &Route, epochs: usize) -> Lstmed {
     let (set, scaler) = scaled(route, &runs(route, 8), spat_spec());
-    let cfg = LstmedConfigRaw {
-        epochs,
-        ..tiny_raw()
-    }
-    .check()
-    .unwrap();
-    train(&cfg, &scaler, &set, &TrainOptions::default(), &mut go)
-        .unwrap()
-        .model
+    common::train_tiny(&set, &scaler, epochs)
 }
 
 fn bits(v: &[f32]) -> Vec<u32> {
