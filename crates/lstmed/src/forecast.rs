@@ -242,7 +242,7 @@ struct Scene<'a> {
     seed: SeedHistory<'a>,
 }
 
-/// The rollout's loop for any predictor of the next speed from a raw window `[history, 6]`
+/// The rollout's loop for any predictor of the next speed from a raw window `[history, inputs]` (the spec's `n_inputs`)
 /// and the horizon's known channels (empty unless `decoder_known`): [`rollout`] passes the
 /// model; a test passes a stub that replays a recorded run, to compare the features the loop
 /// computes with those training computes.

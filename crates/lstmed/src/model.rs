@@ -3,7 +3,8 @@
 
 use candle_core::{Device, Tensor};
 use traces::learn::{
-    F_ERR, F_V, KNOWN_FEATURES, MinMaxScaler, N_KNOWN, N_OUTPUTS, WindowSet, WindowSpec,
+    F_ERR, F_V, KNOWN_FEATURES, MAX_INPUTS, MinMaxScaler, N_INPUTS, N_KNOWN, N_OUTPUTS, WindowSet,
+    WindowSpec,
 };
 
 use crate::graph::{Batch, forward};
@@ -17,6 +18,13 @@ const EVAL_CHUNK: usize = 1024;
 /// The scaler's bounds must be finite with `min ≤ max`: a reversed range scales every value of
 /// the feature the wrong way round, and nothing downstream would notice.
 pub(crate) fn check_scaler(scaler: &MinMaxScaler) -> Result<()> {
+    let n = scaler.min.len();
+    if n != scaler.max.len() || !(N_INPUTS..=MAX_INPUTS).contains(&n) {
+        return Err(LstmedError::Data(format!(
+            "scaler has {n} minima and {} maxima, a model reads {N_INPUTS} or {MAX_INPUTS} inputs",
+            scaler.max.len()
+        )));
+    }
     if scaler.min.iter().chain(&scaler.max).any(|v| !v.is_finite()) {
         return Err(LstmedError::Data("scaler holds a non-finite bound".into()));
     }

@@ -82,9 +82,11 @@ struct StoredWindow {
     /// wrong one is reported by field rather than as a JSON error.
     #[serde(default, deserialize_with = "present")]
     accel: Option<serde_json::Value>,
-    /// The SPaT input's cap; absent in files without the input (all written before it).
-    #[serde(default)]
-    spat_cap_s: Option<f64>,
+    /// The SPaT input's cap; absent in files without the input (all written before it). Any
+    /// JSON value when present, so that `null` or a string is refused by field rather than
+    /// read as "absent".
+    #[serde(default, deserialize_with = "present")]
+    spat_cap_s: Option<serde_json::Value>,
 }
 
 impl StoredWindow {
@@ -262,7 +264,17 @@ fn check_window(
             ),
         ));
     }
-    if let Some(cap) = w.spat_cap_s {
+    let spat_cap_s = match &w.spat_cap_s {
+        None => None,
+        Some(v) => Some(v.as_f64().ok_or_else(|| {
+            bad(
+                path,
+                "window.spat_cap_s",
+                format!("{v} is not a number of seconds (absent: no SPaT input)"),
+            )
+        })?),
+    };
+    if let Some(cap) = spat_cap_s {
         if !(cap.is_finite() && cap > 0.0 && cap <= MAX_SPAT_CAP_S) {
             return Err(bad(
                 path,
@@ -287,7 +299,7 @@ fn check_window(
         stride: w.stride,
         d_tl_cap_m: w.d_tl_cap_m,
         accel: check_accel(path, w.accel.as_ref())?,
-        spat_cap_s: w.spat_cap_s,
+        spat_cap_s,
     })
 }
 

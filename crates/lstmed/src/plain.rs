@@ -164,7 +164,7 @@ impl PlainNet {
         }
     }
 
-    /// Forecast of one window in scaled units: `x` `[history, 6]`, `known` `[horizon, k]`
+    /// Forecast of one window in scaled units: `x` `[history, inputs]`, `known` `[horizon, k]`
     /// (empty when the decoder takes none), `first` the last observed (speed, error); writes
     /// `[horizon, 2]` into `out`.
     #[inline]

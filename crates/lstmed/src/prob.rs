@@ -221,7 +221,7 @@ pub struct Features {
     pub n_d: usize,
 }
 
-/// Features of scaled windows `x` `[n, history, 6]`, `known` `[n, horizon, 2]` (may be empty
+/// Features of scaled windows `x` `[n, history, inputs]`, `known` `[n, horizon, 2]` (may be empty
 /// without known channels), through the model's plain path.
 pub fn features(model: &Lstmed, x: &[f32], known: &[f32], n: usize) -> Result<Features> {
     let (z, mu) = model.hidden_and_point(x, known, n)?;

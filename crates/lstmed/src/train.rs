@@ -467,6 +467,15 @@ impl Session {
     /// The run checkpointed in `dir`, with the data it was trained on (checked by digest).
     fn restore(dir: &Path, data: &WindowSet, val: Option<&WindowSet>) -> Result<Self> {
         let (run, state) = checkpoint::read_dir(dir)?;
+        let differ = || LstmedError::Checkpoint {
+            path: dir.to_path_buf(),
+            reason: "the training data differ from those the checkpoint was trained on".into(),
+        };
+        // Before the session is built: windows of another width would be refused there by a
+        // scaler error that does not say the checkpoint is the other side.
+        if data.spec.spat_cap_s != run.window.spat_cap_s {
+            return Err(differ());
+        }
         let mut s = Self::new(&run.cfg, &run.scaler, data, val)?;
         // The digest covers the values, the acceleration input says what one of them means.
         if s.fingerprint != run.data_fnv1a64
@@ -541,6 +550,27 @@ pub fn fine_tune(
         return Err(LstmedError::Data(
             "fine_tune: the configuration's architecture is not the model's".into(),
         ));
+    }
+    let (m, t) = (model.spec(), &train.spec);
+    if (
+        m.accel,
+        m.spat_cap_s.map(f64::to_bits),
+        m.d_tl_cap_m.to_bits(),
+    ) != (
+        t.accel,
+        t.spat_cap_s.map(f64::to_bits),
+        t.d_tl_cap_m.to_bits(),
+    ) {
+        return Err(LstmedError::Data(format!(
+            "fine_tune: the windows read other features than the model (acceleration {} / {}, \
+             SPaT cap {:?} / {:?} s, distance cap {} / {} m)",
+            t.accel.name(),
+            m.accel.name(),
+            t.spat_cap_s,
+            m.spat_cap_s,
+            t.d_tl_cap_m,
+            m.d_tl_cap_m
+        )));
     }
     let mut session = Session::new(cfg, model.scaler(), train, Some(val))?;
     session.state.weights = model.weights().clone();

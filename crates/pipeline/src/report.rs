@@ -881,8 +881,7 @@ fn training_section(s: &mut String, r: &Results) {
         let _ = writeln!(
             s,
             "SPaT input: the model also reads the time until the light ahead changes phase, from \
-             the route's signal programs, capped at {} s (the paper's model does not).\n",
-            fmt_num(cap, 0)
+             the route's signal programs, capped at {cap} s (the paper's model does not).\n"
         );
     }
     if let Some(d) = &r.plan.closed_loop_training {

@@ -327,48 +327,46 @@ impl WindowSpec {
 /// the run's recorded light channels.
 ///
 /// A sample agrees with the route when its light channels (`d_tl_m` present or not,
-/// `tl_phase`) equal the route's at this sample's `(x, t)` or at the previous sample's: a
-/// resampled run takes the light channels of the latest original sample at or before each
-/// new time, which lies between the two. Anything else means the route or its clock is not
-/// the run's.
+/// `tl_phase`) equal the route's at this sample's `(x, t)`, or at a corner of the step before
+/// it (the previous sample's `(x, t)`, or one of the two positions paired with the other
+/// sample's time): a run resampled to a step at least as long as its recording's takes the
+/// light channels of the latest original sample at or before each new time, which lies in
+/// that step. The countdown returned is that of the first state that agrees. Anything else
+/// means the route or its clock is not the run's. What it cannot see: a clock shifted by less
+/// than one step (the countdown is then off by that shift), and a run resampled to a step
+/// finer than its recording's, whose light channels can be older than the step before and so
+/// are refused near a phase change.
 pub fn check_spat_sample(
     run: &Run,
     i: usize,
     route: &Route,
 ) -> Result<Option<LightState>, TraceError> {
     let c = run.channels();
-    let phase_of = |j: usize| {
-        route
-            .light_state_ahead(c.x_m[j], c.t_s[j])
-            .map_or(Phase::None, |(_, s)| s.phase)
-    };
-    let here = route.light_state_ahead(c.x_m[i], c.t_s[i]);
-    let route_phase = here.map_or(Phase::None, |(_, s)| s.phase);
+    let state = |j: usize, k: usize| route.light_state_ahead(c.x_m[j], c.t_s[k]);
+    let phase = |s: Option<(f64, LightState)>| s.map_or(Phase::None, |(_, l)| l.phase);
     let trace = c.tl_phase[i];
-    let agrees = route_phase == trace
-        || i.checked_sub(1).is_some_and(|j| {
-            // The previous sample's light at either time: the one-step window of a resample.
-            phase_of(j) == trace
-                || route
-                    .light_state_ahead(c.x_m[j], c.t_s[i])
-                    .map_or(Phase::None, |(_, s)| s.phase)
-                    == trace
-                || route
-                    .light_state_ahead(c.x_m[i], c.t_s[j])
-                    .map_or(Phase::None, |(_, s)| s.phase)
-                    == trace
-        });
-    if !agrees {
-        return Err(TraceError::SpatMismatch {
-            run: run.run_id().to_string(),
-            row: i + 1,
-            t_s: c.t_s[i],
-            x_m: c.x_m[i],
-            trace: trace.name(),
-            route: route_phase.name(),
-        });
+    let here = state(i, i);
+    // This sample first, then the corners of the step before it (its position and time, each
+    // paired with this sample's): where a resampled sample's light channels were read.
+    let corners = std::iter::once(here).chain(
+        i.checked_sub(1)
+            .into_iter()
+            .flat_map(|j| [state(j, j), state(j, i), state(i, j)]),
+    );
+    for s in corners {
+        if phase(s) == trace {
+            // The countdown of the light state the trace's channels describe.
+            return Ok(s.map(|(_, l)| l));
+        }
     }
-    Ok(here.map(|(_, s)| s))
+    Err(TraceError::SpatMismatch {
+        run: run.run_id().to_string(),
+        row: i + 1,
+        t_s: c.t_s[i],
+        x_m: c.x_m[i],
+        trace: trace.name(),
+        route: phase(here).name(),
+    })
 }
 
 /// The distance cap must be a positive distance: a NaN or negative cap would turn every
@@ -586,8 +584,8 @@ impl MinMaxScaler {
 
     /// Fits on the samples of `runs` as `spec` computes their features
     /// ([`WindowSpec::features`]): the cap (finite, > 0) and the acceleration input of the
-    /// windows the scaler will scale, and with SPaT the runs' `route`. The geometry (history,
-    /// horizon, stride) is not used.
+    /// windows the scaler will scale, and with SPaT the runs' `route`. The spec is checked
+    /// whole; its geometry (history, horizon, stride) is not used.
     pub fn fit_for(
         runs: &[&Run],
         route: Option<&Route>,

@@ -10,8 +10,8 @@ use std::ops::ControlFlow;
 use common::{synthetic_run, tiny_raw};
 use lstmed::io::CONFIG_FILE;
 use lstmed::{
-    EpochStats, Lstmed, LstmedError, SeedHistory, TrainOptions, rolling_forecast, rollout,
-    train_with_validation,
+    DadConfigRaw, DadRun, EpochStats, Lstmed, LstmedError, SeedHistory, TrainOptions, dad_windows,
+    fine_tune, rolling_forecast, rollout, train_with_validation,
 };
 use traces::derive::route_channels;
 use traces::learn::{F_SPAT, MAX_INPUTS, MinMaxScaler, N_INPUTS, WindowSet, WindowSpec};
@@ -238,25 +238,76 @@ fn mismatched_scalers_validation_windows_and_model_files_are_refused() {
     model.save(dir.path(), &[]).unwrap();
     let path = dir.path().join(CONFIG_FILE);
     let good: serde_json::Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
-    let cases: [(serde_json::Value, &str); 3] = [
-        (serde_json::json!(10.0), "window.spat_cap_s"),
-        (serde_json::json!(-1.0), "window.spat_cap_s"),
-        (serde_json::Value::Null, "inputs"),
+    // `None`: the field removed.
+    let cases: [(Option<serde_json::Value>, &str); 5] = [
+        (Some(serde_json::json!(10.0)), "window.spat_cap_s"),
+        (Some(serde_json::json!(-1.0)), "window.spat_cap_s"),
+        (Some(serde_json::Value::Null), "window.spat_cap_s"),
+        (Some(serde_json::json!("60")), "window.spat_cap_s"),
+        (None, "inputs"),
     ];
     for (value, field) in cases {
         let mut j = good.clone();
-        if value.is_null() {
-            j["window"].as_object_mut().unwrap().remove("spat_cap_s");
-        } else {
-            j["window"]["spat_cap_s"] = value.clone();
+        match &value {
+            None => {
+                j["window"].as_object_mut().unwrap().remove("spat_cap_s");
+            }
+            Some(v) => j["window"]["spat_cap_s"] = v.clone(),
         }
         std::fs::write(&path, serde_json::to_vec_pretty(&j).unwrap()).unwrap();
         match Lstmed::load(dir.path()) {
-            Err(LstmedError::BadModelFile { field: f, .. }) => assert_eq!(f, field, "{value}"),
+            Err(LstmedError::BadModelFile { field: f, .. }) => assert_eq!(f, field, "{value:?}"),
             other => panic!(
-                "{value}: expected a bad model file, got {:?}",
+                "{value:?}: expected a bad model file, got {:?}",
                 other.map(|_| ())
             ),
         }
+    }
+}
+
+#[test]
+fn closed_loop_training_and_fine_tuning_refuse_windows_of_other_features() {
+    let route = route();
+    let model = trained(&route, 1);
+    let rs = runs(&route, 3);
+    // Recorded windows without the SPaT input, scaled by their own six-range scaler.
+    let (plain, _) = scaled(&route, &rs, common::spec());
+    let advisory = Advisory::new(AdvisoryBasis::Time, vec![0.0, 80.0], vec![10.0, 10.0]).unwrap();
+    let dad: Vec<DadRun<'_>> = rs
+        .iter()
+        .enumerate()
+        .map(|(index, run)| DadRun {
+            run,
+            advisory: &advisory,
+            index,
+        })
+        .collect();
+    let cut = DadConfigRaw {
+        every_steps: 20,
+        steps: 6,
+    }
+    .check()
+    .unwrap();
+    match dad_windows(&model, &route, &dad, &plain, &cut) {
+        Err(LstmedError::Data(m)) => assert!(m.contains("SPaT cap None / Some(60.0)"), "{m}"),
+        other => panic!("expected a data error, got {:?}", other.map(|w| w.len())),
+    }
+    let empty = WindowSet {
+        x: Vec::new(),
+        y: Vec::new(),
+        known: Vec::new(),
+        origin: Vec::new(),
+        ..plain.clone()
+    };
+    match fine_tune(
+        &model,
+        model.config(),
+        &plain,
+        &empty,
+        &TrainOptions::default(),
+        &mut go,
+    ) {
+        Err(LstmedError::Data(m)) => assert!(m.contains("SPaT cap None / Some(60.0)"), "{m}"),
+        other => panic!("expected a data error, got {:?}", other.map(|_| ())),
     }
 }

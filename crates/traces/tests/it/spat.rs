@@ -217,3 +217,27 @@ fn the_spat_cap_is_checked_and_absent_unless_used() {
     assert!(json.contains("\"spat_cap_s\":45.0"), "{json}");
     assert_eq!(serde_json::from_str::<WindowSpec>(&json).unwrap(), with);
 }
+
+#[test]
+fn a_sample_read_one_step_late_takes_the_countdown_of_the_state_it_shows() {
+    // As a resample can leave it: the sample at t = 10 s (row 11) still shows the red of the
+    // step before, though the light turned green at 10 s. It agrees with the route at the
+    // previous sample's (x, t), and its countdown is that state's (1 s of red left at 9 s),
+    // consistent with the phase it shows.
+    let route = route(10.0);
+    let run = run_on(&route);
+    let mut c = run.channels().clone();
+    assert_eq!((c.tl_phase[10], c.tl_phase[9]), (Phase::Green, Phase::Red));
+    c.tl_phase[10] = Phase::Red;
+    let late = Run::new("r1", "d1", c, &RunRules::DEFAULT).unwrap();
+    let f = spat_spec(20.0).features(&late, Some(&route)).unwrap();
+    assert!((f[10][F_SPAT] - 1.0).abs() < 1e-9, "{}", f[10][F_SPAT]);
+    // Two steps late is beyond what a resample does: refused at that row.
+    let mut c = late.channels().clone();
+    c.tl_phase[11] = Phase::Red;
+    let later = Run::new("r1", "d1", c, &RunRules::DEFAULT).unwrap();
+    assert!(matches!(
+        spat_spec(20.0).features(&later, Some(&route)),
+        Err(TraceError::SpatMismatch { row: 12, .. })
+    ));
+}
