@@ -198,7 +198,14 @@ fn prepare(d: &DataArgs, history_s: f64) -> anyhow::Result<(LearningData, Option
         ..LearningConfigRaw::default()
     }
     .check()?;
-    let learn = LearningData::prepare(&runs, route.as_ref(), &cfg, d.seed)?;
+    let learn = LearningData::prepare(&runs, route.as_ref(), &cfg, d.seed).with_context(|| {
+        format!(
+            "{}: learning windows (runs resampled to the model's {} s step; a row counts samples \
+             at that step)",
+            d.data.display(),
+            cfg.dt_s()
+        )
+    })?;
     Ok((learn, route))
 }
 

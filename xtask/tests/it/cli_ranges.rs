@@ -371,6 +371,36 @@ fn the_spat_cap_has_a_range_and_needs_a_route() {
     assert_eq!(out.status.code(), Some(1), "{err}");
     assert!(err.contains("--spat") && err.contains("--route"), "{err}");
     assert!(!err.contains("absent.csv"), "nothing read: {err}");
+    // A recorded file whose lights are not the route's (the small fixture's synthetic phases):
+    // refused, naming the file, the run, the row at the model's step and the column.
+    let data = fixture("traces-small.csv");
+    let route = fixture("route.toml");
+    let out = run(&[
+        "lstmed",
+        "train",
+        "--data",
+        data.to_str().unwrap(),
+        "--route",
+        route.to_str().unwrap(),
+        "--spat",
+        "--n-test",
+        "1",
+        "--n-val",
+        "0",
+        "--epochs",
+        "1",
+        "--out",
+        "absent-out",
+    ]);
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("traces-small.csv: learning windows")
+            && err.contains("run demo-r1, row 5, column tl_phase")
+            && err.contains("the route or its clock is not this run's"),
+        "{err}"
+    );
+    assert!(!Path::new("absent-out").exists());
     // The bare flag is a plan of its own (not a reference plan): `--check` says to drop it.
     let out = run(&[
         "reproduce",
