@@ -699,3 +699,70 @@ fn truth_designers_are_the_training_participants_own_drivers() {
         assert_eq!(eco(t), eco(d));
     }
 }
+
+/// The SPaT input through every stage: the tiny plan with `spat_cap_s` runs, its LSTM reads
+/// seven inputs, the report and the results say so, and the EDM side (calibration, the EDMs'
+/// forecasts and drives) is exactly the default plan's: the input touches the LSTM only. A bad
+/// cap is refused by its field.
+#[test]
+fn the_spat_input_reaches_the_lstm_only() {
+    let (base, _) = outcome();
+    let plan = PlanRaw {
+        spat_cap_s: Some(45.0),
+        ..tiny()
+    }
+    .check()
+    .expect("plan");
+    assert_eq!(plan.learning().windows().spat_cap_s, Some(45.0));
+    let o = pipeline::run(&plan, &mut pipeline::Silent).expect("tiny reproduction with SPaT");
+    let model = &o.training.trained.model;
+    assert_eq!(model.spec().spat_cap_s, Some(45.0));
+    assert_eq!(model.architecture().inputs(), traces::learn::MAX_INPUTS);
+    assert_eq!(o.results.plan.spat_cap_s, Some(45.0));
+    assert!(
+        o.report.contains(
+            "SPaT input: the model also reads the time until the light ahead changes phase"
+        ) && o.report.contains("capped at 45 s"),
+        "{}",
+        o.report
+    );
+    assert!(!base.report.contains("SPaT input"));
+    assert_eq!(base.results.plan.spat_cap_s, None);
+    // The EDM side is the default plan's, bit for bit.
+    assert_eq!(o.calibration.table(), base.calibration.table());
+    for id in [
+        ModelId::EdmLimitFit,
+        ModelId::EdmAdvisoryFit,
+        ModelId::EdmPopulation,
+        ModelId::ConstantSpeed,
+    ] {
+        assert_eq!(
+            o.results.protocol2.pooled[&id], base.results.protocol2.pooled[&id],
+            "{id}"
+        );
+        assert_eq!(
+            o.results.protocol3.pooled.get(&id),
+            base.results.protocol3.pooled.get(&id),
+            "{id}"
+        );
+    }
+    // The LSTM's forecasts are another model's.
+    assert_ne!(
+        o.results.protocol2.pooled[&ModelId::LstmEd].v_rmse,
+        base.results.protocol2.pooled[&ModelId::LstmEd].v_rmse
+    );
+    for bad in [0.0, -5.0, 4000.0, f64::NAN] {
+        let raw = PlanRaw {
+            spat_cap_s: Some(bad),
+            ..tiny()
+        };
+        match raw.check() {
+            Err(pipeline::PipelineError::Dataset(dataset::DatasetError::Config {
+                field, ..
+            })) => {
+                assert_eq!(field, "learning.spat_cap_s", "{bad}")
+            }
+            other => panic!("{bad}: {:?}", other.map(|_| ())),
+        }
+    }
+}
