@@ -9,7 +9,7 @@
 //! data from where its own errors take it, which plain teacher-forced windows never show it.
 
 use serde::{Deserialize, Serialize};
-use traces::learn::{WindowSet, WindowSpec};
+use traces::learn::WindowSet;
 use traces::{Advisory, Channels, Route, Run, RunRules};
 
 use crate::{Lstmed, LstmedError, Result, SeedHistory, rollout};
@@ -108,23 +108,9 @@ pub fn dad_windows(
     cfg: &DadConfig,
 ) -> Result<WindowSet> {
     let spec = *model.spec();
-    let features = |s: &WindowSpec| {
-        (
-            s.accel,
-            s.spat_cap_s.map(f64::to_bits),
-            s.d_tl_cap_m.to_bits(),
-        )
-    };
-    if features(&recorded.spec) != features(&spec) {
+    if let Some(what) = crate::data::feature_mismatch(&recorded.spec, &spec) {
         return Err(LstmedError::Data(format!(
-            "recorded windows read other features than the model (acceleration {} / {}, \
-             SPaT cap {:?} / {:?} s, distance cap {} / {} m)",
-            recorded.spec.accel.name(),
-            spec.accel.name(),
-            recorded.spec.spat_cap_s,
-            spec.spat_cap_s,
-            recorded.spec.d_tl_cap_m,
-            spec.d_tl_cap_m
+            "recorded windows read other features than the model ({what})"
         )));
     }
     if recorded.spec.history != spec.history || recorded.spec.horizon != spec.horizon {

@@ -6,6 +6,30 @@ use traces::learn::{F_A, F_ERR, F_V, N_KNOWN, N_OUTPUTS, WindowSet, WindowSpec};
 use crate::graph::Batch;
 use crate::{LstmedConfig, LstmedError, Result};
 
+/// `None` when windows of `data` feed a model of `model` the features it was trained on (the
+/// same acceleration input, SPaT cap and distance cap); otherwise what differs, windows' side
+/// first, for an error message.
+pub(crate) fn feature_mismatch(data: &WindowSpec, model: &WindowSpec) -> Option<String> {
+    let key = |s: &WindowSpec| {
+        (
+            s.accel,
+            s.spat_cap_s.map(f64::to_bits),
+            s.d_tl_cap_m.to_bits(),
+        )
+    };
+    (key(data) != key(model)).then(|| {
+        format!(
+            "acceleration {} / {}, SPaT cap {:?} / {:?} s, distance cap {} / {} m",
+            data.accel.name(),
+            model.accel.name(),
+            data.spat_cap_s,
+            model.spat_cap_s,
+            data.d_tl_cap_m,
+            model.d_tl_cap_m
+        )
+    })
+}
+
 /// Windows in the layout the model needs: history cropped to the configuration's.
 #[derive(Debug, Clone)]
 pub(crate) struct Windows {

@@ -6,7 +6,7 @@
 //! with — exactly so in a rollout for `AccelInput::BackwardDifference`, only approximately for
 //! `AccelInput::Recorded` (see [`rollout`]).
 
-use traces::learn::{FeatureRow, KNOWN_FEATURES, N_KNOWN, N_OUTPUTS, WindowSpec};
+use traces::learn::{FeatureRow, N_KNOWN, N_OUTPUTS, WindowSet, WindowSpec};
 use traces::{Advisory, Channels, Phase, Route, Run, RunRules};
 
 use crate::{Lstmed, LstmedError, Result};
@@ -50,29 +50,12 @@ fn check_step_s(m: f64, dt_s: f64) -> Result<()> {
 /// models read no route). A run shorter than one window gives none.
 pub fn rolling_forecast(model: &Lstmed, run: &Run, route: Option<&Route>) -> Result<Vec<Forecast>> {
     check_step(model, run.dt_s())?;
-    let spec = model.spec();
-    let (h, p) = (spec.history, spec.horizon);
-    let f = spec.features(run, route)?;
-    if f.len() < h + p {
+    let (h, p) = (model.spec().history, model.spec().horizon);
+    let set = every_window(model, run, route)?;
+    if set.is_empty() {
         return Ok(Vec::new());
     }
-    let n = f.len() - (h + p) + 1;
-    let ni = spec.n_inputs();
-    let mut x = Vec::with_capacity(n * h * ni);
-    let mut known = Vec::with_capacity(n * p * N_KNOWN);
-    for s in 0..n {
-        x.extend(
-            f[s..s + h]
-                .iter()
-                .flat_map(|r| r[..ni].iter().map(|&v| v as f32)),
-        );
-        known.extend(
-            f[s + h..s + h + p]
-                .iter()
-                .flat_map(|r| KNOWN_FEATURES.iter().map(|&k| r[k] as f32)),
-        );
-    }
-    let y = model.predict_batch(&x, &known, n)?;
+    let y = model.predict_batch(&set.x, &set.known, set.len())?;
     let t = &run.channels().t_s;
     Ok(y.chunks_exact(p * N_OUTPUTS)
         .enumerate()
@@ -85,6 +68,16 @@ pub fn rolling_forecast(model: &Lstmed, run: &Run, route: Option<&Route>) -> Res
                 .collect(),
         })
         .collect())
+}
+
+/// Every window of `run` the model's spec cuts with stride 1, raw (unscaled), in start order:
+/// what [`rolling_forecast`] and `rolling_intervals` forecast.
+pub(crate) fn every_window(model: &Lstmed, run: &Run, route: Option<&Route>) -> Result<WindowSet> {
+    let spec = WindowSpec {
+        stride: 1,
+        ..*model.spec()
+    };
+    Ok(WindowSet::build(&[run], route, spec)?)
 }
 
 /// The history a rollout starts from.

@@ -593,29 +593,12 @@ pub fn rolling_intervals(
             "the probabilistic head is not calibrated (no radii)".into(),
         ));
     }
-    let spec = model.spec();
-    let (h, p) = (spec.history, spec.horizon);
-    let f = spec.features(run, route)?;
-    if f.len() < h + p {
+    let set = crate::forecast::every_window(model, run, route)?;
+    if set.is_empty() {
         return Ok(Vec::new());
     }
-    let n = f.len() - (h + p) + 1;
-    let ni = spec.n_inputs();
-    let mut x = Vec::with_capacity(n * h * ni);
-    let mut known = Vec::with_capacity(n * p * traces::learn::N_KNOWN);
-    for s in 0..n {
-        x.extend(
-            f[s..s + h]
-                .iter()
-                .flat_map(|r| r[..ni].iter().map(|&v| v as f32)),
-        );
-        known.extend(
-            f[s + h..s + h + p]
-                .iter()
-                .flat_map(|r| traces::learn::KNOWN_FEATURES.iter().map(|&k| r[k] as f32)),
-        );
-    }
-    let (xs, ks) = model.scale_inputs(&x, &known);
+    let (n, p) = (set.len(), set.spec.horizon);
+    let (xs, ks) = model.scale_inputs(&set.x, &set.known);
     let ks: &[f32] = if model.config().decoder_known() {
         &ks
     } else {

@@ -551,25 +551,9 @@ pub fn fine_tune(
             "fine_tune: the configuration's architecture is not the model's".into(),
         ));
     }
-    let (m, t) = (model.spec(), &train.spec);
-    if (
-        m.accel,
-        m.spat_cap_s.map(f64::to_bits),
-        m.d_tl_cap_m.to_bits(),
-    ) != (
-        t.accel,
-        t.spat_cap_s.map(f64::to_bits),
-        t.d_tl_cap_m.to_bits(),
-    ) {
+    if let Some(what) = crate::data::feature_mismatch(&train.spec, model.spec()) {
         return Err(LstmedError::Data(format!(
-            "fine_tune: the windows read other features than the model (acceleration {} / {}, \
-             SPaT cap {:?} / {:?} s, distance cap {} / {} m)",
-            t.accel.name(),
-            m.accel.name(),
-            t.spat_cap_s,
-            m.spat_cap_s,
-            t.d_tl_cap_m,
-            m.d_tl_cap_m
+            "fine_tune: the windows read other features than the model ({what})"
         )));
     }
     let mut session = Session::new(cfg, model.scaler(), train, Some(val))?;

@@ -285,8 +285,8 @@ impl WindowSpec {
     ///
     /// `route` is read only by a spec with SPaT, which needs it
     /// ([`TraceError::SpatNeedsRoute`]) and checks it against the run's own light channels
-    /// ([`check_spat_sample`]): a route or clock that is not the run's is refused
-    /// ([`TraceError::SpatMismatch`]), never read as a wrong countdown.
+    /// ([`check_spat_sample`]): a route of other lights, or a clock off by a step or more, is
+    /// refused ([`TraceError::SpatMismatch`]).
     pub fn features(
         &self,
         run: &Run,
