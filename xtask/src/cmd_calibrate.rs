@@ -49,12 +49,17 @@ pub struct CalibrateArgs {
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// Population size, 10–100000 (at least the 10 named calibrations that seed generation 0;
-    /// default: edm's default budget, 40). With --generations, at most 10^7 evaluations per run.
+    /// default: edm's default budget, 50; the reproduction's reference budget is 40). With --generations, at most 10^7 evaluations per run.
     #[arg(long, value_parser = population)]
     population: Option<usize>,
-    /// Most generations, 1–100000 (default: edm's default budget, 80).
+    /// Most generations, 1–100000 (default: edm's default budget, 32; the reproduction's
+    /// reference budget is 80).
     #[arg(long, value_parser = crate::cmd_ranges::count::<1, 100_000>)]
     generations: Option<usize>,
+    /// Stop a run's fit after this many generations without a 10⁻⁶ relative gain, 0–100000
+    /// (0: never; default: edm's default budget, 20).
+    #[arg(long, value_parser = crate::cmd_ranges::count::<0, 100_000>)]
+    stall_generations: Option<usize>,
     /// How the advisory is rebuilt from each run.
     #[arg(long, value_enum, default_value_t = Basis::Position)]
     basis: Basis,
@@ -68,18 +73,19 @@ pub struct CalibrateArgs {
     /// (generations + 1)) from the same initial genomes, for comparison
     #[arg(long, value_enum, default_value_t = OptimizerArg::Ga)]
     optimizer: OptimizerArg,
-    /// Lane arithmetic of the optimiser's costs: f64 (bit for bit the scalar engine's), or the
-    /// laws in f32 with each run's best genome re-scored in f64 (docs/calibrate.md).
-    #[arg(long, value_enum, default_value_t = PrecisionArg::F64)]
+    /// Lane arithmetic of the optimiser's costs: the laws in f32 with each run's best genome
+    /// re-scored in f64 (the default, edm::CALIBRATION_PRECISION), or f64 throughout (bit for
+    /// bit the scalar engine's); docs/calibrate.md.
+    #[arg(long, value_enum, default_value_t = PrecisionArg::F32)]
     precision: PrecisionArg,
 }
 
 /// `--precision`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum PrecisionArg {
-    /// Every lane in f64 (the default).
+    /// Every lane in f64.
     F64,
-    /// The laws in f32, the state in f64; the reported fit re-scored in f64.
+    /// The laws in f32, the state in f64; the reported fit re-scored in f64 (the default).
     F32,
 }
 
@@ -161,6 +167,9 @@ pub fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
     }
     if let Some(g) = a.generations {
         ga.generations = g;
+    }
+    if let Some(s) = a.stall_generations {
+        ga.stall_generations = (s > 0).then_some(s);
     }
     let fitter = Fitter::new(a, &route, &base, &ga)?;
     let files = crate::shard::dataset_files(std::slice::from_ref(&a.data))?;

@@ -76,6 +76,19 @@ pub struct ReproduceArgs {
     /// the flag is given without one).
     #[arg(long, num_args = 0..=1, default_missing_value = "0.5", value_name = "R")]
     hybrid: Option<f64>,
+    /// GA population of every run's calibration, 10–100000 (default: the plan's reference
+    /// budget, full 40, quick 24; `cargo xtask calibrate` defaults to 50).
+    #[arg(long, value_parser = crate::cmd_ranges::count::<10, 100_000>)]
+    ga_population: Option<usize>,
+    /// Most GA generations of every run's calibration, 1–100000 (default: the plan's, full 80,
+    /// quick 20; `cargo xtask calibrate` defaults to 32).
+    #[arg(long, value_parser = crate::cmd_ranges::count::<1, 100_000>)]
+    ga_generations: Option<usize>,
+    /// Lane arithmetic of the calibration's GA costs: f64 (the reference plans', bit for bit
+    /// the scalar engine's) or f32 (the laws in f32, each fit re-scored in f64; the default of
+    /// `cargo xtask calibrate`). docs/calibrate.md measures both.
+    #[arg(long, value_enum, default_value_t = crate::cmd_calibrate::PrecisionArg::F64)]
+    ga_precision: crate::cmd_calibrate::PrecisionArg,
     /// How the hybrid's trained residual is trained (docs/hybrid.md); with `--hybrid`.
     #[arg(long, value_enum, default_value_t = HybridScheme::DaggerOnly)]
     hybrid_scheme: HybridScheme,
@@ -190,6 +203,12 @@ pub fn plan_of(a: &ReproduceArgs) -> PlanRaw {
             Accel::BackwardDifference => traces::learn::AccelInput::BackwardDifference,
         },
         spat_cap_s: a.spat,
+        population: a.ga_population.unwrap_or(base.population),
+        generations: a.ga_generations.unwrap_or(base.generations),
+        ga_precision: match a.ga_precision {
+            crate::cmd_calibrate::PrecisionArg::F64 => pipeline::plan::GaPrecision::F64,
+            crate::cmd_calibrate::PrecisionArg::F32 => pipeline::plan::GaPrecision::F32,
+        },
         ..base
     }
 }
@@ -216,6 +235,12 @@ pub fn run(a: &ReproduceArgs) -> anyhow::Result<std::process::ExitCode> {
         }
         if a.spat.is_some() {
             drop.push("--spat".to_owned());
+        }
+        if a.ga_population.is_some() || a.ga_generations.is_some() {
+            drop.push("--ga-population/--ga-generations".to_owned());
+        }
+        if a.ga_precision != crate::cmd_calibrate::PrecisionArg::F64 {
+            drop.push("--ga-precision".to_owned());
         }
         if a.dad_rounds > 0 {
             drop.push("--dad-rounds".to_owned());

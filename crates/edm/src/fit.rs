@@ -265,6 +265,12 @@ pub fn calibrate_pairs(
     calibrate_pairs_with(route, pairs, base, &optimizer, seed, observer)
 }
 
+/// The lane arithmetic of the optimiser's costs in [`calibrate_runs`], [`calibrate_pairs`] and
+/// [`calibrate_pairs_with`]: the laws in `f32` ([`crate::Precision::F32`]), each run's best
+/// genome re-scored in `f64`, so a reported RMSE is always the `f64` cost of the reported
+/// parameters. [`calibrate_pairs_from`] takes the precision as an argument.
+pub const CALIBRATION_PRECISION: crate::Precision = crate::Precision::F32;
+
 /// [`calibrate_pairs`] with any optimiser of `calibrate` (CMA-ES, say); the same seeds.
 pub fn calibrate_pairs_with(
     route: &Route,
@@ -281,7 +287,7 @@ pub fn calibrate_pairs_with(
         optimizer,
         seed,
         0,
-        crate::Precision::default(),
+        CALIBRATION_PRECISION,
         observer,
     )
 }
@@ -358,11 +364,28 @@ impl<O: calibrate::ManyObserver> calibrate::ManyObserver for RemapObserver<'_, O
     }
 }
 
-/// The GA budget used to calibrate the EDM to a run unless told otherwise: population 40,
-/// up to 80 generations, stopping after 20 without a 10⁻⁶ relative gain, the ten named
-/// calibrations' genomes injected into generation 0. Each run is evaluated sequentially
-/// (`parallel: false`): runs are spread over the threads instead.
+/// The GA budget used to calibrate the EDM to a run unless told otherwise: population 50, up
+/// to 32 generations, stopping after 20 without a 10⁻⁶ relative gain, the ten named
+/// calibrations' genomes injected into generation 0; with [`CALIBRATION_PRECISION`] lanes. Each
+/// run is evaluated sequentially (`parallel: false`): runs are spread over the threads instead.
+///
+/// On the 71-run virtual study (three GA seeds, `docs/calibrate.md`, "Measured, fifth round")
+/// it spends 54 % of the evaluations of [`reference_ga`] for a mean fit RMSE 0.2–0.7 % above
+/// it and gene distributions a two-sample KS test does not tell apart at the 5 % level; 48
+/// offspring a generation fill three vectors of sixteen `f32` lanes exactly.
 pub fn default_ga() -> calibrate::GaConfigRaw {
+    calibrate::GaConfigRaw {
+        population: 50,
+        generations: 32,
+        ..reference_ga()
+    }
+}
+
+/// The budget the reproduction's reference plans calibrate with, and with which every EDM
+/// figure of its expected values was measured: population 40, up to 80 generations, otherwise
+/// as [`default_ga`]; used with [`crate::Precision::F64`] lanes, the fits are those the
+/// toolkit gave before [`default_ga`] got its present budget.
+pub fn reference_ga() -> calibrate::GaConfigRaw {
     calibrate::GaConfigRaw {
         population: 40,
         generations: 80,

@@ -115,9 +115,10 @@ pub use corrected::{Corrector, simulate_from_corrected, simulate_run_corrected};
 pub use engine::{REST_SPEED_MPS, Start};
 pub use error::EdmError;
 pub use fit::{
-    EdmFit, EdmFitByPosition, LIMIT_STEP_RAMP_M, ProfilePoint, RunFit, advisory_from_speed_limit,
-    calibrate_pairs, calibrate_pairs_from, calibrate_pairs_with, calibrate_runs, cost_profile,
-    default_ga, gene_grid, position_cost_profile, position_rmse,
+    CALIBRATION_PRECISION, EdmFit, EdmFitByPosition, LIMIT_STEP_RAMP_M, ProfilePoint, RunFit,
+    advisory_from_speed_limit, calibrate_pairs, calibrate_pairs_from, calibrate_pairs_with,
+    calibrate_runs, cost_profile, default_ga, gene_grid, position_cost_profile, position_rmse,
+    reference_ga,
 };
 pub use law::{IDM_DWELL_S, IDM_LAUNCH_MPS, IdmParams};
 pub use lockstep::Precision;

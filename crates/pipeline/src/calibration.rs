@@ -348,12 +348,14 @@ fn fit_all(
     progress: &mut impl Progress,
 ) -> Result<RunFits> {
     let mut observer = GaProgress::new(&mut *progress, pairs.len(), plan.ga().generations());
-    let fits = edm::calibrate_pairs(
+    let fits = edm::calibrate_pairs_from(
         &data.route,
         pairs,
         plan.base_params(),
-        plan.ga(),
+        &calibrate::Optimizer::Ga(plan.ga().clone()),
         plan.seed(),
+        0,
+        plan.ga_precision(),
         &mut observer,
     );
     let fits = fits

@@ -38,6 +38,33 @@ pub enum DataSource {
 /// under `SplitSpec::RunTail` (`--split paper-tail`).
 pub const VAL_FRACTION: f64 = 0.1;
 
+/// The lane arithmetic of the calibration's GA costs, as a plan gives it (`edm::Precision`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GaPrecision {
+    /// Every lane in `f64`: each cost the scalar engine's bit for bit.
+    #[default]
+    F64,
+    /// The laws in `f32`, the state in `f64`; the fits re-scored in `f64`.
+    F32,
+}
+
+impl GaPrecision {
+    /// True for [`GaPrecision::F64`] (serde's `skip_serializing_if`).
+    pub fn is_f64(&self) -> bool {
+        *self == Self::F64
+    }
+}
+
+impl From<GaPrecision> for edm::Precision {
+    fn from(p: GaPrecision) -> Self {
+        match p {
+            GaPrecision::F64 => Self::F64,
+            GaPrecision::F32 => Self::F32,
+        }
+    }
+}
+
 /// A reproduction's settings, unchecked. [`PlanRaw::full`] is the paper-sized study,
 /// [`PlanRaw::quick`] the reduced one CI runs.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -55,6 +82,12 @@ pub struct PlanRaw {
     pub population: usize,
     /// GA generations at most.
     pub generations: usize,
+    /// The lane arithmetic of the GA's costs (`edm::Precision`): `f64` (the reference plans',
+    /// with which their expected values were measured) or `f32` (`edm::CALIBRATION_PRECISION`,
+    /// the toolkit's default elsewhere; each run's best genome re-scored in `f64`). Left out of
+    /// `results.json` when `f64`.
+    #[serde(default, skip_serializing_if = "GaPrecision::is_f64")]
+    pub ga_precision: GaPrecision,
     /// Training epochs at most.
     pub epochs: usize,
     /// Gaussian noise on the LSTM's scaled training inputs (0: the paper's setting).
@@ -121,14 +154,15 @@ fn default_vehicle() -> String {
 impl PlanRaw {
     /// The paper-sized study: 36 virtual participants, 5 test runs and every other run
     /// fitting the models (the paper's 66/5 when 71 runs are kept) for the default number of
-    /// epochs without early stopping, the default GA budget.
+    /// epochs without early stopping, the GA's reference budget (`edm::reference_ga`, `f64`
+    /// lanes: the budget its expected values were measured with).
     ///
     /// Why no early stopping: validation windows from the last tenth of each training run
     /// (`SplitSpec::RunTail`) all come from the route's last stretch, an easier signal than
     /// the runs (validation loss 15 times below the training loss) that stopped training at
     /// epoch 26 of 37 and raised the test RMSE; `docs/reproduce.md` has the measurements.
     pub fn full() -> Self {
-        let ga = edm::default_ga();
+        let ga = edm::reference_ga();
         Self {
             name: "full".to_owned(),
             source: DataSource::VirtualStudy { participants: 36 },
@@ -139,6 +173,7 @@ impl PlanRaw {
             },
             population: ga.population,
             generations: ga.generations,
+            ga_precision: GaPrecision::F64,
             epochs: LstmedConfigRaw::default().epochs,
             input_noise: 0.0,
             accel: AccelInput::Recorded,
@@ -167,6 +202,7 @@ impl PlanRaw {
             },
             population: 24,
             generations: 20,
+            ga_precision: GaPrecision::F64,
             epochs: 20,
             input_noise: 0.0,
             accel: AccelInput::Recorded,
@@ -230,7 +266,7 @@ impl PlanRaw {
         let ga = calibrate::GaConfigRaw {
             population: self.population,
             generations: self.generations,
-            ..edm::default_ga()
+            ..edm::reference_ga()
         }
         .check()?;
         let lstm = LstmedConfigRaw {
@@ -380,6 +416,11 @@ impl Plan {
         &self.ga
     }
 
+    /// The lane arithmetic of the GA's costs.
+    pub fn ga_precision(&self) -> edm::Precision {
+        self.raw.ga_precision.into()
+    }
+
     /// The LSTM's configuration.
     pub fn lstm(&self) -> &LstmedConfig {
         &self.lstm
@@ -431,6 +472,34 @@ mod tests {
             assert_eq!(plan.learning().windows().history, 30);
             assert_eq!(plan.learning().windows().horizon, 5);
         }
+    }
+
+    #[test]
+    fn the_reference_plans_keep_the_reference_ga_budget() {
+        let full = PlanRaw::full();
+        let reference = edm::reference_ga();
+        assert_eq!((full.population, full.generations), (40, 80));
+        assert_eq!(
+            (full.population, full.generations),
+            (reference.population, reference.generations)
+        );
+        for raw in [PlanRaw::full(), PlanRaw::quick()] {
+            assert_eq!(raw.check().unwrap().ga_precision(), edm::Precision::F64);
+            // Absent from the JSON when f64, so older results files still compare.
+            let json = serde_json::to_value(&raw).unwrap();
+            assert!(json.get("ga_precision").is_none(), "{json}");
+        }
+        let fast = PlanRaw {
+            ga_precision: GaPrecision::F32,
+            ..PlanRaw::quick()
+        };
+        let json = serde_json::to_value(&fast).unwrap();
+        assert_eq!(json["ga_precision"], "f32");
+        let back: PlanRaw = serde_json::from_value(json).unwrap();
+        assert_eq!(back, fast);
+        let plan = back.check().unwrap();
+        assert_eq!(plan.ga_precision(), edm::Precision::F32);
+        assert!(!plan.is_reference());
     }
 
     #[test]

@@ -222,6 +222,77 @@ fn calibrate_with_cma_es_keeps_to_the_ga_budget() {
 }
 
 #[test]
+fn calibrate_defaults_to_the_default_budget_and_keeps_the_reference_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let fits = |name: &str, flags: &[&str]| {
+        let out_csv = dir.path().join(format!("{name}.csv"));
+        let out = xtask()
+            .args(["calibrate", "--data"])
+            .arg(fixture("traces-small.parquet"))
+            .arg("--route")
+            .arg(fixture("route.toml"))
+            .arg("--out")
+            .arg(&out_csv)
+            .args(flags)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let text = std::fs::read_to_string(&out_csv).unwrap();
+        let header: Vec<String> = text
+            .lines()
+            .next()
+            .unwrap()
+            .split(',')
+            .map(str::to_owned)
+            .collect();
+        let col = |c: &str| header.iter().position(|h| h == c).unwrap();
+        let (g, e) = (col("generations"), col("evaluations"));
+        text.lines()
+            .skip(1)
+            .map(|l| {
+                let cells: Vec<&str> = l.split(',').collect();
+                (
+                    cells[g].parse::<usize>().unwrap(),
+                    cells[e].parse::<usize>().unwrap(),
+                )
+            })
+            .collect::<Vec<_>>()
+    };
+    let default = fits("default", &[]);
+    let reference = fits(
+        "reference",
+        &[
+            "--precision",
+            "f64",
+            "--population",
+            "40",
+            "--generations",
+            "80",
+        ],
+    );
+    assert_eq!(default.len(), reference.len());
+    for (&(g, e), &(gr, er)) in default.iter().zip(&reference) {
+        // edm::default_ga: population 50 (48 offspring a generation), at most 32 generations.
+        assert!(
+            g <= 32 && e <= 50 + 48 * g,
+            "default: {g} generations, {e} evaluations"
+        );
+        // edm::reference_ga: population 40 (38 offspring), at most 80 generations.
+        assert!(
+            gr <= 80 && er <= 40 + 38 * gr,
+            "reference: {gr} generations, {er} evaluations"
+        );
+    }
+    // The fixture's runs need more than the default budget's generations to stall.
+    assert!(default.iter().any(|&(g, _)| g == 32), "{default:?}");
+    assert!(reference.iter().any(|&(g, _)| g > 32), "{reference:?}");
+}
+
+#[test]
 fn a_closed_stdout_ends_quietly_with_the_sigpipe_status() {
     use std::process::Stdio;
     // The pipe's only reading end is closed before the child starts, so its first line meets a

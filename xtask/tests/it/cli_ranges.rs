@@ -66,6 +66,45 @@ fn calibrate_population_and_generations_have_ranges() {
 }
 
 #[test]
+fn the_ga_budget_flags_have_ranges() {
+    for v in ["-1", "100001", "x"] {
+        refused_by_parser(CALIBRATE, "--stall-generations", v);
+    }
+    let reproduce: &[&str] = &["reproduce", "--out", "absent-out"];
+    for v in ["9", "0", "100001", "x"] {
+        refused_by_parser(reproduce, "--ga-population", v);
+    }
+    for v in ["0", "100001"] {
+        refused_by_parser(reproduce, "--ga-generations", v);
+    }
+    let out = run(&["reproduce", "--out", "absent-out", "--ga-precision", "f16"]);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+    assert!(stderr(&out).contains("--ga-precision"), "{}", stderr(&out));
+    // A budget other than the reference plan's is a plan of its own: `--check` says to drop it.
+    for (flags, drop) in [
+        (&["--ga-precision", "f32"][..], "drop --ga-precision"),
+        (
+            &["--ga-population", "50"][..],
+            "drop --ga-population/--ga-generations",
+        ),
+        (
+            &["--ga-generations", "32"][..],
+            "drop --ga-population/--ga-generations",
+        ),
+    ] {
+        let out = run(&[
+            &["reproduce", "--quick", "--check", "--out", "absent-out"],
+            flags,
+        ]
+        .concat());
+        let err = stderr(&out);
+        assert_eq!(out.status.code(), Some(1), "{flags:?}: {err}");
+        assert!(err.contains(drop), "{flags:?}: {err}");
+    }
+    assert!(!Path::new("absent-out").exists());
+}
+
+#[test]
 fn study_participants_beyond_memory_are_refused_with_the_estimate() {
     let dir = tempfile::tempdir().unwrap();
     let out_dir = dir.path().join("st");

@@ -119,3 +119,50 @@ fn ga_recovers_known_parameters() {
         assert_eq!(a.as_ref().unwrap(), b.as_ref().unwrap());
     }
 }
+
+#[test]
+fn the_default_calibration_costs_in_f32_lanes_and_reports_f64_scores() {
+    use calibrate::Problem;
+    let route = common::fixture_route();
+    let runs = noisy_runs();
+    let adv = common::limit_advisory(&route);
+    let pairs: Vec<(&Run, &traces::Advisory)> = runs.iter().map(|r| (r, &adv)).collect();
+    let ga = calibrate::GaConfigRaw {
+        population: 16,
+        generations: 4,
+        ..default_ga()
+    }
+    .check()
+    .unwrap();
+    let base = calibration("moderate").unwrap().params;
+    let optimizer = calibrate::Optimizer::Ga(ga.clone());
+    let with = |precision| {
+        edm::calibrate_pairs_from(
+            &route,
+            &pairs,
+            &base,
+            &optimizer,
+            7,
+            0,
+            precision,
+            &mut calibrate::Silent,
+        )
+    };
+    let by_default = edm::calibrate_pairs(&route, &pairs, &base, &ga, 7, &mut calibrate::Silent);
+    assert_eq!(edm::CALIBRATION_PRECISION, edm::Precision::F32);
+    let (f32, f64) = (with(edm::Precision::F32), with(edm::Precision::F64));
+    for ((d, a), (b, run)) in by_default.iter().zip(&f32).zip(f64.iter().zip(&runs)) {
+        let (d, a, b) = (
+            d.as_ref().unwrap(),
+            a.as_ref().unwrap(),
+            b.as_ref().unwrap(),
+        );
+        // The default is the f32 calibration, bit for bit.
+        assert_eq!(d, a);
+        // Either way the reported RMSE is the f64 cost of the reported parameters, exactly.
+        let fit = edm::EdmFit::new(&route, &adv, run, base);
+        for f in [a, b] {
+            assert_eq!(f.rmse_mps, fit.cost(&f.params.to_genome()), "{}", f.run_id);
+        }
+    }
+}

@@ -119,7 +119,16 @@ fn profile_passes_through_the_calibrated_cost() {
     for gene in [DELTA, C1] {
         let prof = cost_profile(&fit, &at, gene, &[sol.genome[gene]]).unwrap();
         assert_eq!(prof[0].value, sol.genome[gene]);
-        assert_eq!(prof[0].rmse_mps, sol.cost, "gene {gene}");
+        // The profile scores with `EdmFit::rmse` (exact integer powers, `powf`), the GA with the
+        // lockstep evaluator's `exp(δ·ln r)`: equal up to the power's rounding (1e-9 relative,
+        // the tolerance `lockstep_equals_the_scalar_engine_bit_for_bit` asserts).
+        let rel = (prof[0].rmse_mps - sol.cost).abs() / sol.cost;
+        assert!(
+            rel <= 1e-9,
+            "gene {gene}: {} against {}",
+            prof[0].rmse_mps,
+            sol.cost
+        );
     }
     // Outside the parameter table the profile costs +∞, like the GA's objective.
     let out = cost_profile(&fit, &at, DELTA, &[0.5, 11.0]).unwrap();
