@@ -1,5 +1,7 @@
 //! Whole-study calibration in miniature: `edm::calibrate_pairs` with the default GA budget
-//! (`edm::default_ga`, the budget `cargo xtask calibrate` uses) on 4 runs of
+//! (`edm::default_ga` with `f32` lanes, the budget `cargo xtask calibrate` uses), and beside it
+//! the reproduction's reference budget (`edm::reference_ga` with `f64` lanes) as the baseline
+//! of the same run, on 4 runs of
 //! `fixtures/route.toml`, each driven by a random driver (a seeded genome inside the gene
 //! bounds, so no injected calibration fits it exactly) following the advisory of one of four
 //! named calibrations, each fitted against its own advisory rebuilt over position, as the study
@@ -11,8 +13,8 @@ use std::hint::black_box;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use edm::{
-    EdmParams, SimOptions, advisory_for_route, advisory_from_run, calibrate_pairs, calibration,
-    default_ga, gene_bounds, simulate_run,
+    EdmParams, Precision, SimOptions, advisory_for_route, advisory_from_run, calibrate_pairs,
+    calibrate_pairs_from, calibration, default_ga, gene_bounds, reference_ga, simulate_run,
 };
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -61,6 +63,23 @@ fn bench(c: &mut Criterion) {
                     &base,
                     &ga,
                     1,
+                    &mut calibrate::Silent,
+                )
+            })
+        })
+    });
+    let reference = calibrate::Optimizer::Ga(reference_ga().check().expect("valid GA"));
+    g.bench_function("4_runs_reference_ga", |b| {
+        b.iter(|| {
+            pool.install(|| {
+                calibrate_pairs_from(
+                    &route,
+                    black_box(&pairs),
+                    &base,
+                    &reference,
+                    1,
+                    0,
+                    Precision::F64,
                     &mut calibrate::Silent,
                 )
             })
