@@ -278,7 +278,7 @@ fn rmse_chunk<'a, const F32: bool>(fit: &FitRun<'a>, params: &[EdmParams], out: 
 
     let reference = AdvisoryRef::with_slopes(fit.advisory, fit.slopes);
     let table = Table::new(fit.advisory, fit.slopes);
-    let mut seg = [0usize; LANES];
+    let mut seg = [0u32; LANES];
     let mut engines = Vec::with_capacity(n);
     let mut io = FreeIo {
         active: [false; LANES],
@@ -310,9 +310,9 @@ fn rmse_chunk<'a, const F32: bool>(fit: &FitRun<'a>, params: &[EdmParams], out: 
     let law32 = law.rounded_to_f32();
 
     let mut sum = [0.0f64; LANES];
-    let mut free = [0usize; LANES];
+    let mut free = [0u32; LANES];
     // Held steps certified ahead (at rest at a stop, see `Engine::hold_steps`).
-    let mut hold = [0usize; LANES];
+    let mut hold = [0u32; LANES];
     let mut done = [false; LANES];
     // The per-lane bookkeeping of a time step is mask arithmetic over all lanes; the lanes
     // that need their engine (a certification, an engine step, the end of a certified
@@ -327,19 +327,19 @@ fn rmse_chunk<'a, const F32: bool>(fit: &FitRun<'a>, params: &[EdmParams], out: 
             need |= u64::from(!done[i] & (free[i] == 0) & (hold[i] == 0)) << i;
         }
         for i in Bits(need) {
-            free[i] = engines[i].free_steps(t, io.x[i], io.v[i], dt, MAX_FREE_STEPS);
+            free[i] = engines[i].free_steps(t, io.x[i], io.v[i], dt, MAX_FREE_STEPS) as u32;
             (io.stopping[i], io.line[i]) = (false, f64::INFINITY);
             if free[i] == 0 && io.v[i] > 0.0 {
                 let (m, line) = engines[i].stop_steps(t, io.x[i], io.v[i], dt, MAX_FREE_STEPS);
                 if m > 0 {
-                    (free[i], io.stopping[i], io.line[i]) = (m, true, line);
+                    (free[i], io.stopping[i], io.line[i]) = (m as u32, true, line);
                 }
             }
             if free[i] > 0 {
                 io.departing[i] = engines[i].departing();
                 engines[i].clear_rest();
             } else if io.v[i] <= 0.0 {
-                hold[i] = engines[i].hold_steps(t, io.x[i], dt, MAX_FREE_STEPS);
+                hold[i] = engines[i].hold_steps(t, io.x[i], dt, MAX_FREE_STEPS) as u32;
             }
         }
         let mut any_free = false;
@@ -385,12 +385,8 @@ fn rmse_chunk<'a, const F32: bool>(fit: &FitRun<'a>, params: &[EdmParams], out: 
             } else {
                 io.departing[i]
             };
-            free[i] = if back {
-                0
-            } else {
-                free[i] - usize::from(moves)
-            };
-            hold[i] -= usize::from(held);
+            free[i] = if back { 0 } else { free[i] - u32::from(moves) };
+            hold[i] -= u32::from(held);
             // A lane whose certified stretch ends (or is handed back) tells its engine the
             // departing flag; one not taken by the kernel nor held takes an engine step.
             tell[i] = (moves & (free[i] == 0)) | back;
@@ -523,6 +519,8 @@ impl Table {
             n >= 2 && slopes.len() + 1 == n,
             "an advisory and its slopes"
         );
+        // The lanes keep segment indices in u32; 2³² knots would be 128 GiB of table.
+        assert!(n < u32::MAX as usize, "an advisory of fewer than 2³² knots");
         let mut segs: Vec<[f64; 4]> = (0..n - 1)
             .map(|j| [k[j], k[j + 1], sp[j], slopes[j]])
             .collect();
@@ -558,41 +556,45 @@ const PAGE: usize = 4096;
 #[inline(always)]
 fn reference_lanes(
     table: &Table,
-    seg: &mut [usize; LANES],
+    seg: &mut [u32; LANES],
     active: &[bool; LANES],
     s: &[f64; LANES],
     out: &mut [f64; LANES],
     n: usize,
 ) {
-    let top = table.count - 1;
+    // Segment indices are u32 (checked in `Table::new`): twice the lanes per vector of index
+    // arithmetic, and gathers with 32-bit indices.
+    let top = (table.count - 1) as u32;
     let mut rear = top;
     for i in 0..n {
         if active[i] {
             rear = rear.min(seg[i]);
         }
     }
-    let base = rear / (PAGE / 2) * (PAGE / 2);
-    let page: &[[f64; 4]; PAGE] = table.segs[base..base + PAGE]
+    let half = (PAGE / 2) as u32;
+    let base = rear / half * half;
+    let page: &[[f64; 4]; PAGE] = table.segs[base as usize..base as usize + PAGE]
         .try_into()
         .expect("the table is padded");
     // Highest index inside the page that is a real segment.
-    let top_w = (top - base).min(PAGE - 1);
+    let top_w = (top - base).min(PAGE as u32 - 1);
+    let mask = PAGE as u32 - 1;
     let mut miss = [false; LANES];
     let mut any_miss = false;
     for i in 0..n {
         let si = s[i];
         let j0 = seg[i].min(top);
         let in_page = j0.wrapping_sub(base) <= top_w;
-        let w0 = j0.wrapping_sub(base) & (PAGE - 1);
+        let w0 = j0.wrapping_sub(base) & mask;
         // The moves from one round of gathers (segment w0 and the next one's end), not a
         // chain of them; the segment reached is checked below.
-        let [lo0, hi0, _, _] = page[w0];
-        let hi1 = page[(w0 + 1) & (PAGE - 1)][1];
+        let [lo0, hi0, _, _] = page[w0 as usize];
+        let hi1 = page[((w0 + 1) & mask) as usize][1];
         let (f1, f2) = (si >= hi0, si >= hi1);
-        let w = (w0 + usize::from(f1) + usize::from(f1 & f2))
-            .wrapping_sub(usize::from(si < lo0))
+        let w = (w0 + u32::from(f1) + u32::from(f1 & f2))
+            .wrapping_sub(u32::from(si < lo0))
             .min(top_w);
-        let [lo, hi, v, m] = page[w & (PAGE - 1)];
+        let [lo, hi, v, m] = page[(w & mask) as usize];
         let j = base + w;
         let inside = in_page & (lo <= si) & (si < hi);
         let before = si <= table.first.0;
@@ -613,7 +615,7 @@ fn reference_lanes(
                     continue;
                 }
                 let j = table.segment(s[i]);
-                seg[i] = j;
+                seg[i] = j as u32;
                 let [lo, _, v, m] = table.segs[j];
                 out[i] = v + m * (s[i] - lo);
             }
@@ -646,7 +648,7 @@ struct FreeIo {
 fn free_step(
     law: &LawLanes<f64>,
     table: &Table,
-    seg: &mut [usize; LANES],
+    seg: &mut [u32; LANES],
     io: &mut FreeIo,
     t: f64,
     h: f64,
@@ -736,7 +738,7 @@ fn free_step(
 fn free_step_f32(
     law: &LawLanes<f32>,
     table: &Table,
-    seg: &mut [usize; LANES],
+    seg: &mut [u32; LANES],
     io: &mut FreeIo,
     t: f64,
     h: f64,
