@@ -2,6 +2,7 @@
 //! the oracle's outcomes.
 
 use super::adapt::{oracle_outcome, significant_gain};
+use super::intervals::{CalFolds, choose_gamma};
 use super::*;
 
 #[test]
