@@ -810,6 +810,28 @@ fn energy_section(s: &mut String, r: &Results) {
 
 fn calibration_section(s: &mut String, r: &Results) {
     let _ = writeln!(s, "\n## EDM calibration (all runs)\n");
+    let p = &r.plan;
+    let _ = writeln!(
+        s,
+        "Genetic algorithm per run: population {}, at most {} generation{}{}, the named \
+         calibrations in the first generation; costs {}.\n",
+        p.population,
+        p.generations,
+        if p.generations == 1 { "" } else { "s" },
+        // The plan's GA is `edm::reference_ga` with its population and generations replaced.
+        edm::reference_ga()
+            .stall_generations
+            .map_or(String::new(), |g| format!(
+                " (a run stops after {g} without a {:e} relative gain)",
+                edm::reference_ga().stall_tolerance
+            )),
+        match p.ga_precision {
+            crate::plan::GaPrecision::F64 => "in f64 lanes",
+            crate::plan::GaPrecision::F32 => {
+                "with the laws in f32 lanes, each run's fit re-scored in f64 (docs/calibrate.md)"
+            }
+        }
+    );
     for (name, c) in [
         (
             "the speed limit (the paper's reference)",
