@@ -2,6 +2,8 @@
 
 use crate::common;
 use common::{fixture, xtask};
+use std::collections::BTreeMap;
+use std::path::Path;
 
 #[test]
 fn help_lists_every_subcommand() {
@@ -176,42 +178,63 @@ fn reproduce_failing_in_a_stage_leaves_the_previous_output_untouched() {
     assert_eq!(names, ["out"], "{names:?}");
 }
 
+/// `calibrate` on the small fixture with `flags`, written to `dir/NAME.csv`: its rows, each a
+/// map from column to cell.
+fn calibrate_small(dir: &Path, name: &str, flags: &[&str]) -> Vec<BTreeMap<String, String>> {
+    let out_csv = dir.join(format!("{name}.csv"));
+    let out = xtask()
+        .args(["calibrate", "--data"])
+        .arg(fixture("traces-small.parquet"))
+        .arg("--route")
+        .arg(fixture("route.toml"))
+        .arg("--out")
+        .arg(&out_csv)
+        .args(flags)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{name}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(&out_csv).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    lines
+        .map(|l| {
+            header
+                .iter()
+                .zip(l.split(','))
+                .map(|(h, c)| ((*h).to_owned(), c.to_owned()))
+                .collect()
+        })
+        .collect()
+}
+
+/// Cell `col` of `row`, parsed.
+fn cell<T: std::str::FromStr>(row: &BTreeMap<String, String>, col: &str) -> T
+where
+    T::Err: std::fmt::Debug,
+{
+    row[col].parse().unwrap()
+}
+
 #[test]
 fn calibrate_with_cma_es_keeps_to_the_ga_budget() {
     let dir = tempfile::tempdir().unwrap();
     let mut rows = Vec::new();
     for optimizer in ["ga", "cma-es"] {
-        let out_csv = dir.path().join(format!("{optimizer}.csv"));
-        let out = xtask()
-            .args(["calibrate", "--data"])
-            .arg(fixture("traces-small.parquet"))
-            .arg("--route")
-            .arg(fixture("route.toml"))
-            .arg("--out")
-            .arg(&out_csv)
-            .args([
-                "--population",
-                "10",
-                "--generations",
-                "3",
-                "--optimizer",
-                optimizer,
-            ])
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let text = std::fs::read_to_string(&out_csv).unwrap();
-        let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
-        let col = |name: &str| header.iter().position(|c| *c == name).unwrap();
-        let (evals, rmse) = (col("evaluations"), col("rmse_mps"));
-        for line in text.lines().skip(1) {
-            let cells: Vec<&str> = line.split(',').collect();
-            let e: usize = cells[evals].parse().unwrap();
-            let r: f64 = cells[rmse].parse().unwrap();
+        let flags = [
+            "--population",
+            "10",
+            "--generations",
+            "3",
+            "--optimizer",
+            optimizer,
+        ];
+        for row in calibrate_small(dir.path(), optimizer, &flags) {
+            let e: usize = cell(&row, "evaluations");
+            let r: f64 = cell(&row, "rmse_mps");
             // The budget is population × (generations + 1) = 40 evaluations.
             assert!(e <= 40, "{optimizer}: {e} evaluations");
             assert!(r.is_finite() && r > 0.0 && r < 5.0, "{optimizer}: rmse {r}");
@@ -224,46 +247,14 @@ fn calibrate_with_cma_es_keeps_to_the_ga_budget() {
 #[test]
 fn calibrate_defaults_to_the_default_budget_and_keeps_the_reference_one() {
     let dir = tempfile::tempdir().unwrap();
-    let fits = |name: &str, flags: &[&str]| {
-        let out_csv = dir.path().join(format!("{name}.csv"));
-        let out = xtask()
-            .args(["calibrate", "--data"])
-            .arg(fixture("traces-small.parquet"))
-            .arg("--route")
-            .arg(fixture("route.toml"))
-            .arg("--out")
-            .arg(&out_csv)
-            .args(flags)
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let text = std::fs::read_to_string(&out_csv).unwrap();
-        let header: Vec<String> = text
-            .lines()
-            .next()
-            .unwrap()
-            .split(',')
-            .map(str::to_owned)
-            .collect();
-        let col = |c: &str| header.iter().position(|h| h == c).unwrap();
-        let (g, e) = (col("generations"), col("evaluations"));
-        text.lines()
-            .skip(1)
-            .map(|l| {
-                let cells: Vec<&str> = l.split(',').collect();
-                (
-                    cells[g].parse::<usize>().unwrap(),
-                    cells[e].parse::<usize>().unwrap(),
-                )
-            })
-            .collect::<Vec<_>>()
+    let budget = |name: &str, flags: &[&str]| -> Vec<(usize, usize)> {
+        calibrate_small(dir.path(), name, flags)
+            .iter()
+            .map(|row| (cell(row, "generations"), cell(row, "evaluations")))
+            .collect()
     };
-    let default = fits("default", &[]);
-    let reference = fits(
+    let default = budget("default", &[]);
+    let reference = budget(
         "reference",
         &[
             "--precision",
