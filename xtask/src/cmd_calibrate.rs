@@ -113,7 +113,7 @@ const MAX_POPULATION: usize = 100_000;
 
 /// Most genome evaluations per run, population × (generations + 1): 10^7 whole-run simulations
 /// are hours of CPU per run already.
-const MAX_EVALUATIONS: usize = 10_000_000;
+const MAX_EVALUATIONS: usize = pipeline::plan::MAX_GA_EVALUATIONS;
 
 /// Bytes one genome of the population holds while a run is fitted: parents, offspring and
 /// the evaluated batch (3 × genes `f64`), its costs and flags, and its lockstep engine's state
@@ -124,7 +124,7 @@ fn genome_bytes() -> f64 {
 
 /// `--population`: a whole number in [named calibrations, [`MAX_POPULATION`]]; a larger one is
 /// refused with the memory it would take.
-fn population(s: &str) -> Result<usize, String> {
+pub(crate) fn population(s: &str) -> Result<usize, String> {
     let lo = edm::calibrations().len();
     let v = crate::cmd_ranges::count::<0, { usize::MAX }>(s)?;
     if v < lo {
@@ -154,6 +154,12 @@ pub fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
         anyhow::bail!(
             "--population {pop} with --generations {gens} is {evaluations} evaluations per run; \
              at most {MAX_EVALUATIONS}"
+        );
+    }
+    if a.optimizer == OptimizerArg::CmaEs && a.stall_generations.is_some() {
+        anyhow::bail!(
+            "--stall-generations is the GA's stall rule; CMA-ES spends its whole budget \
+             (population × (generations + 1) evaluations)"
         );
     }
     let route = dataset::read_route(&a.route)?;

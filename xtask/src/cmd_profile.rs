@@ -145,7 +145,9 @@ pub fn run(a: &ProfileArgs) -> anyhow::Result<()> {
         Some(p) => crate::cmd_edm::read_params(p)?,
         None => edm::calibration("moderate")?.params,
     };
-    let ga = edm::default_ga().check()?;
+    // The reference budget in f64 lanes (`EdmFit::new`), as docs/edm.md's profiles were
+    // measured: `calibrate --precision f64 --population 40 --generations 80` gives these fits.
+    let ga = edm::reference_ga().check()?;
     let advisories = reference_advisories(&route, &runs, a.reference, a.basis.into())?;
     let bounds = edm::gene_bounds();
     let values: Vec<Vec<f64>> = genes

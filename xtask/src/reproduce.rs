@@ -76,13 +76,15 @@ pub struct ReproduceArgs {
     /// the flag is given without one).
     #[arg(long, num_args = 0..=1, default_missing_value = "0.5", value_name = "R")]
     hybrid: Option<f64>,
-    /// GA population of every run's calibration, 10–100000 (default: the plan's reference
-    /// budget, full 40, quick 24; `cargo xtask calibrate` defaults to 50).
-    #[arg(long, value_parser = crate::cmd_ranges::count::<10, 100_000>)]
+    /// GA population of every run's calibration, 10–100000 (at least the named calibrations
+    /// that seed generation 0; default: the plan's reference budget, full 40, quick 24;
+    /// `cargo xtask calibrate` defaults to 50). With --ga-generations, at most 10^7 evaluations
+    /// per run.
+    #[arg(long, value_parser = crate::cmd_calibrate::population)]
     ga_population: Option<usize>,
-    /// Most GA generations of every run's calibration, 1–100000 (default: the plan's, full 80,
-    /// quick 20; `cargo xtask calibrate` defaults to 32).
-    #[arg(long, value_parser = crate::cmd_ranges::count::<1, 100_000>)]
+    /// Most GA generations of every run's calibration, 0–100000 (0: the initial population
+    /// only; default: the plan's, full 80, quick 20; `cargo xtask calibrate` defaults to 32).
+    #[arg(long, value_parser = crate::cmd_ranges::count::<0, 100_000>)]
     ga_generations: Option<usize>,
     /// Lane arithmetic of the calibration's GA costs: f64 (the reference plans', bit for bit
     /// the scalar engine's) or f32 (the laws in f32, each fit re-scored in f64; the default of
@@ -236,8 +238,16 @@ pub fn run(a: &ReproduceArgs) -> anyhow::Result<std::process::ExitCode> {
         if a.spat.is_some() {
             drop.push("--spat".to_owned());
         }
-        if a.ga_population.is_some() || a.ga_generations.is_some() {
-            drop.push("--ga-population/--ga-generations".to_owned());
+        let base = if a.quick {
+            PlanRaw::quick()
+        } else {
+            PlanRaw::full()
+        };
+        if let Some(p) = a.ga_population.filter(|&p| p != base.population) {
+            drop.push(format!("--ga-population {p}"));
+        }
+        if let Some(g) = a.ga_generations.filter(|&g| g != base.generations) {
+            drop.push(format!("--ga-generations {g}"));
         }
         if a.ga_precision != crate::cmd_calibrate::PrecisionArg::F64 {
             drop.push("--ga-precision".to_owned());
@@ -253,7 +263,7 @@ pub fn run(a: &ReproduceArgs) -> anyhow::Result<std::process::ExitCode> {
         }
         anyhow::bail!(
             "--check and --bless concern the reference plans only (the virtual study, seed 1, \
-             no input noise): drop {}",
+             no input noise, the reference GA budget): drop {}",
             drop.join(", ")
         );
     }

@@ -209,7 +209,8 @@ pub struct RunFit {
 ///
 /// Run `i` uses the GA seed `calibrate::derive_seed(seed, i)`, so results do not depend on the
 /// thread count. A run whose advisory cannot be rebuilt, or whose GA fails, gives its error in
-/// its slot; the others still finish. [`calibrate_pairs`] takes the advisories as given.
+/// its slot; the others still finish. [`calibrate_pairs`] takes the advisories as given. The
+/// GA's costs use [`CALIBRATION_PRECISION`] lanes (`f32`); each fit's RMSE is the `f64` cost.
 pub fn calibrate_runs(
     route: &Route,
     runs: &[Run],
@@ -252,7 +253,9 @@ pub fn calibrate_runs(
 /// it was shown (for example the study's own profile, carried with the run).
 ///
 /// Pair `i` uses the GA seed `calibrate::derive_seed(seed, i)`; the observer sees pair indices.
-/// A pair whose GA fails gives its error in its slot; the others still finish.
+/// A pair whose GA fails gives its error in its slot; the others still finish. The GA's costs
+/// use [`CALIBRATION_PRECISION`] lanes (`f32`); each fit's RMSE is the `f64` cost
+/// ([`calibrate_pairs_from`] takes the precision as an argument).
 pub fn calibrate_pairs(
     route: &Route,
     pairs: &[(&Run, &Advisory)],
@@ -381,10 +384,11 @@ pub fn default_ga() -> calibrate::GaConfigRaw {
     }
 }
 
-/// The budget the reproduction's reference plans calibrate with, and with which every EDM
-/// figure of its expected values was measured: population 40, up to 80 generations, otherwise
-/// as [`default_ga`]; used with [`crate::Precision::F64`] lanes, the fits are those the
-/// toolkit gave before [`default_ga`] got its present budget.
+/// The budget the reproduction's reference plans calibrate with, in [`crate::Precision::F64`]
+/// lanes: the one `fixtures/reproduce/expected-*.json` and the EDM figures of the docs were
+/// measured with, kept so that they can be measured again. Population 40, up to 80
+/// generations, stopping after 20 without a 10⁻⁶ relative gain, the ten named calibrations'
+/// genomes injected into generation 0; runs evaluated sequentially (`parallel: false`).
 pub fn reference_ga() -> calibrate::GaConfigRaw {
     calibrate::GaConfigRaw {
         population: 40,

@@ -47,6 +47,9 @@ pub(crate) const LANES: usize = 64;
 /// lane rejoins the check soon after its bound loosens.
 const MAX_FREE_STEPS: usize = 200;
 
+// The lanes count certified steps in u32.
+const _: () = assert!(MAX_FREE_STEPS <= u32::MAX as usize);
+
 /// One run to fit, as the evaluator needs it.
 pub(crate) struct FitRun<'a> {
     pub(crate) route: &'a Route,
@@ -120,6 +123,9 @@ impl Real for f32 {
 /// squared errors stay in `f64`; its costs differ from the `f64` ones by the laws' `f32`
 /// rounding and whatever that changes downstream (see `docs/calibrate.md`, "Measured, fourth
 /// round").
+///
+/// `Default` is what an [`crate::EdmFit`] evaluates with; the calibration functions use
+/// [`crate::CALIBRATION_PRECISION`] instead.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Precision {
     /// Everything in `f64`.
@@ -520,7 +526,10 @@ impl Table {
             "an advisory and its slopes"
         );
         // The lanes keep segment indices in u32; 2³² knots would be 128 GiB of table.
-        assert!(n < u32::MAX as usize, "an advisory of fewer than 2³² knots");
+        assert!(
+            n < u32::MAX as usize,
+            "an advisory of fewer than 2³² − 1 knots"
+        );
         let mut segs: Vec<[f64; 4]> = (0..n - 1)
             .map(|j| [k[j], k[j + 1], sp[j], slopes[j]])
             .collect();

@@ -38,6 +38,11 @@ pub enum DataSource {
 /// under `SplitSpec::RunTail` (`--split paper-tail`).
 pub const VAL_FRACTION: f64 = 0.1;
 
+/// Most GA evaluations per run a plan may ask for, population × (generations + 1): each is a
+/// whole-run simulation, and 10⁷ of them are hours of CPU per run (`cargo xtask calibrate`'s
+/// limit too).
+pub const MAX_GA_EVALUATIONS: usize = 10_000_000;
+
 /// The lane arithmetic of the calibration's GA costs, as a plan gives it (`edm::Precision`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -227,6 +232,28 @@ impl PlanRaw {
         };
         if self.name.trim().is_empty() {
             return Err(bad("name", format!("{:?}", self.name), "must not be empty"));
+        }
+        let named = edm::calibrations().len();
+        if self.population < named {
+            return Err(bad(
+                "population",
+                self.population.to_string(),
+                &format!("must be ≥ {named} (the named calibrations seed generation 0)"),
+            ));
+        }
+        let evaluations = self
+            .population
+            .saturating_mul(self.generations.saturating_add(1));
+        if evaluations > MAX_GA_EVALUATIONS {
+            return Err(bad(
+                "generations",
+                self.generations.to_string(),
+                &format!(
+                    "population {} × (generations + 1) is {evaluations} evaluations per run; at \
+                     most {MAX_GA_EVALUATIONS}",
+                    self.population
+                ),
+            ));
         }
         let (n_test, n_val) = match self.split {
             SplitSpec::Run { n_test, n_val } => (n_test, n_val),
@@ -519,7 +546,24 @@ mod tests {
             steps: 10,
             epochs: 5,
         };
-        let cases: [(PlanRaw, &str); 6] = [
+        let cases: [(PlanRaw, &str); 8] = [
+            (
+                // Below the named calibrations that seed generation 0.
+                PlanRaw {
+                    population: 9,
+                    ..PlanRaw::quick()
+                },
+                "population",
+            ),
+            (
+                // 10⁵ × 1001 evaluations per run.
+                PlanRaw {
+                    population: 100_000,
+                    generations: 1000,
+                    ..PlanRaw::quick()
+                },
+                "generations",
+            ),
             (
                 PlanRaw {
                     closed_loop_training: Some(DadPlan { rounds: 0, ..dad }),
@@ -587,11 +631,6 @@ mod tests {
             ..PlanRaw::quick()
         };
         assert!(matches!(raw.check(), Err(PipelineError::Dataset(_))));
-        let raw = PlanRaw {
-            population: 1,
-            ..PlanRaw::quick()
-        };
-        assert!(matches!(raw.check(), Err(PipelineError::Calibrate(_))));
         // The closed-loop rounds' drive settings and epochs, by the lstmed checks.
         let dad = |every_steps, epochs| PlanRaw {
             closed_loop_training: Some(DadPlan {

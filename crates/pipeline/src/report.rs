@@ -822,7 +822,7 @@ fn calibration_section(s: &mut String, r: &Results) {
         edm::reference_ga()
             .stall_generations
             .map_or(String::new(), |g| format!(
-                " (a run stops after {g} without a {:e} relative gain)",
+                " (a run stops after {g} generations without a {:e} relative gain)",
                 edm::reference_ga().stall_tolerance
             )),
         match p.ga_precision {

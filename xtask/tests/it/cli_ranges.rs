@@ -74,7 +74,7 @@ fn the_ga_budget_flags_have_ranges() {
     for v in ["9", "0", "100001", "x"] {
         refused_by_parser(reproduce, "--ga-population", v);
     }
-    for v in ["0", "100001"] {
+    for v in ["-1", "100001"] {
         refused_by_parser(reproduce, "--ga-generations", v);
     }
     let out = run(&["reproduce", "--out", "absent-out", "--ga-precision", "f16"]);
@@ -83,14 +83,8 @@ fn the_ga_budget_flags_have_ranges() {
     // A budget other than the reference plan's is a plan of its own: `--check` says to drop it.
     for (flags, drop) in [
         (&["--ga-precision", "f32"][..], "drop --ga-precision"),
-        (
-            &["--ga-population", "50"][..],
-            "drop --ga-population/--ga-generations",
-        ),
-        (
-            &["--ga-generations", "32"][..],
-            "drop --ga-population/--ga-generations",
-        ),
+        (&["--ga-population", "50"][..], "drop --ga-population 50"),
+        (&["--ga-generations", "32"][..], "drop --ga-generations 32"),
     ] {
         let out = run(&[
             &["reproduce", "--quick", "--check", "--out", "absent-out"],
@@ -101,6 +95,56 @@ fn the_ga_budget_flags_have_ranges() {
         assert_eq!(out.status.code(), Some(1), "{flags:?}: {err}");
         assert!(err.contains(drop), "{flags:?}: {err}");
     }
+    // The reference plan's own budget, given explicitly, is still the reference plan: only the
+    // seed is named.
+    let out = run(&[
+        "reproduce",
+        "--quick",
+        "--check",
+        "--ga-population",
+        "24",
+        "--ga-generations",
+        "20",
+        "--seed",
+        "2",
+        "--out",
+        "absent-out",
+    ]);
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("drop --seed 2") && !err.contains("--ga-"),
+        "{err}"
+    );
+    // Each flag in range, together beyond the evaluation budget: refused before any work.
+    let out = run(&[
+        "reproduce",
+        "--quick",
+        "--ga-population",
+        "100000",
+        "--ga-generations",
+        "1000",
+        "--out",
+        "absent-out",
+    ]);
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("generations") && err.contains("evaluations per run"),
+        "{err}"
+    );
+    // The stall rule is the GA's: refused with CMA-ES, before any file is read.
+    let out = run(&[
+        CALIBRATE,
+        &["--optimizer", "cma-es", "--stall-generations", "5"],
+    ]
+    .concat());
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("--stall-generations") && !err.contains("absent"),
+        "{err}"
+    );
     assert!(!Path::new("absent-out").exists());
 }
 

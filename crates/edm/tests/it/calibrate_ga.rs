@@ -59,8 +59,9 @@ fn noisy_runs() -> Vec<Run> {
 fn ga_recovers_known_parameters() {
     let route = common::fixture_route();
     let runs = noisy_runs();
-    // A larger budget than the cohort default: recovery to within the tolerances below is the
-    // claim tested, and the default's 40 × 80 sometimes settles in a neighbouring basin.
+    // A larger budget than the default and the reference (`reference_ga`, 40 × 80): recovery
+    // to within the tolerances below is the claim tested, and smaller budgets sometimes settle
+    // in a neighbouring basin.
     let ga = calibrate::GaConfigRaw {
         population: 60,
         generations: 120,
@@ -136,28 +137,36 @@ fn the_default_calibration_costs_in_f32_lanes_and_reports_f64_scores() {
     .unwrap();
     let base = calibration("moderate").unwrap().params;
     let optimizer = calibrate::Optimizer::Ga(ga.clone());
+    // Each generation's mean cost per pair: the costs the GA saw, in the lanes it used (the
+    // fits themselves can coincide, the best genomes being re-scored in f64).
+    type Seen = Vec<(usize, u64)>;
     let with = |precision| {
-        edm::calibrate_pairs_from(
-            &route,
-            &pairs,
-            &base,
-            &optimizer,
-            7,
-            0,
-            precision,
-            &mut calibrate::Silent,
-        )
+        let mut seen: Seen = Vec::new();
+        let mut obs =
+            |i: usize, s: &calibrate::GenerationStats| seen.push((i, s.mean_cost.to_bits()));
+        let fits =
+            edm::calibrate_pairs_from(&route, &pairs, &base, &optimizer, 7, 0, precision, &mut obs);
+        seen.sort_unstable();
+        (fits, seen)
     };
-    let by_default = edm::calibrate_pairs(&route, &pairs, &base, &ga, 7, &mut calibrate::Silent);
+    let mut seen: Seen = Vec::new();
+    let mut obs = |i: usize, s: &calibrate::GenerationStats| seen.push((i, s.mean_cost.to_bits()));
+    let by_default = edm::calibrate_pairs(&route, &pairs, &base, &ga, 7, &mut obs);
+    seen.sort_unstable();
     assert_eq!(edm::CALIBRATION_PRECISION, edm::Precision::F32);
-    let (f32, f64) = (with(edm::Precision::F32), with(edm::Precision::F64));
+    let ((f32, seen32), (f64, seen64)) = (with(edm::Precision::F32), with(edm::Precision::F64));
+    // The default is the f32 calibration, bit for bit, in what the GA saw and in the fits.
+    assert_eq!(seen, seen32);
+    assert_ne!(
+        seen32, seen64,
+        "the f32 and f64 lanes gave the GA the same costs"
+    );
     for ((d, a), (b, run)) in by_default.iter().zip(&f32).zip(f64.iter().zip(&runs)) {
         let (d, a, b) = (
             d.as_ref().unwrap(),
             a.as_ref().unwrap(),
             b.as_ref().unwrap(),
         );
-        // The default is the f32 calibration, bit for bit.
         assert_eq!(d, a);
         // Either way the reported RMSE is the f64 cost of the reported parameters, exactly.
         let fit = edm::EdmFit::new(&route, &adv, run, base);

@@ -120,11 +120,11 @@ fn profile_passes_through_the_calibrated_cost() {
         let prof = cost_profile(&fit, &at, gene, &[sol.genome[gene]]).unwrap();
         assert_eq!(prof[0].value, sol.genome[gene]);
         // The profile scores with `EdmFit::rmse` (exact integer powers, `powf`), the GA with the
-        // lockstep evaluator's `exp(δ·ln r)`: equal up to the power's rounding (1e-9 relative,
-        // the tolerance `lockstep_equals_the_scalar_engine_bit_for_bit` asserts).
-        let rel = (prof[0].rmse_mps - sol.cost).abs() / sol.cost;
+        // lockstep evaluator's `exp(δ·ln r)`: equal up to the power's rounding, within
+        // `1e-9·max(r, 1)`, the tolerance `lockstep_equals_the_scalar_engine_bit_for_bit` asserts.
+        let diff = (prof[0].rmse_mps - sol.cost).abs();
         assert!(
-            rel <= 1e-9,
+            diff <= 1e-9 * sol.cost.max(1.0),
             "gene {gene}: {} against {}",
             prof[0].rmse_mps,
             sol.cost
