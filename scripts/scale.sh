@@ -20,7 +20,8 @@ FORMATS="${FORMATS:-parquet csv}"
 # CSV is large on disk (≈ 200 bytes a row): only up to this many rows.
 CSV_MAX="${CSV_MAX:-10000000}"
 CAL_MAX="${CAL_MAX:-10000000}"
-GA="${GA:---population 10 --generations 2}"
+# `${GA-…}`, not `${GA:-…}`: an empty GA means the default budget.
+GA="${GA---population 10 --generations 2}"
 DIR="${DIR:-$(mktemp -d /tmp/scale.XXXXXX)}"
 mkdir -p "$DIR"
 TARGET="${CARGO_TARGET_DIR:-target}"
