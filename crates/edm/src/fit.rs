@@ -372,10 +372,11 @@ impl<O: calibrate::ManyObserver> calibrate::ManyObserver for RemapObserver<'_, O
 /// calibrations' genomes injected into generation 0; with [`CALIBRATION_PRECISION`] lanes. Each
 /// run is evaluated sequentially (`parallel: false`): runs are spread over the threads instead.
 ///
-/// On the 71-run virtual study (three GA seeds, `docs/calibrate.md`, "Measured, fifth round")
-/// it spends 54 % of the evaluations of [`reference_ga`] for a mean fit RMSE 0.2–0.7 % above
-/// it and gene distributions a two-sample KS test does not tell apart at the 5 % level; 48
-/// offspring a generation fill three vectors of sixteen `f32` lanes exactly.
+/// On the 71-run virtual study and a second one (five GA seeds in all, `docs/calibrate.md`,
+/// "Measured, fifth round") it spends 54 % of the evaluations of [`reference_ga`] for a mean
+/// fit RMSE within 0.7 % of it and gene distributions a two-sample KS test does not tell apart
+/// at the 5 % level; 48 offspring a generation fill three vectors of sixteen `f32` lanes
+/// exactly.
 pub fn default_ga() -> calibrate::GaConfigRaw {
     calibrate::GaConfigRaw {
         population: 50,
