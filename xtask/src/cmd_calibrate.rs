@@ -49,7 +49,8 @@ pub struct CalibrateArgs {
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// Population size, 10–100000 (at least the 10 named calibrations that seed generation 0;
-    /// default: edm's default budget, 50; the reproduction's reference budget is 40). With --generations, at most 10^7 evaluations per run.
+    /// default: edm's default budget, 50; the reproduction's reference budget is 40). With
+    /// --generations, at most 10^7 evaluations per run.
     #[arg(long, value_parser = population)]
     population: Option<usize>,
     /// Most generations, 1–100000 (default: edm's default budget, 32; the reproduction's
@@ -87,6 +88,15 @@ pub enum PrecisionArg {
     F64,
     /// The laws in f32, the state in f64; the reported fit re-scored in f64 (the default).
     F32,
+}
+
+impl From<PrecisionArg> for pipeline::plan::GaPrecision {
+    fn from(p: PrecisionArg) -> Self {
+        match p {
+            PrecisionArg::F64 => Self::F64,
+            PrecisionArg::F32 => Self::F32,
+        }
+    }
 }
 
 impl From<PrecisionArg> for edm::Precision {

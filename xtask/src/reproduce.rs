@@ -143,13 +143,18 @@ pub fn expected_path(quick: bool) -> PathBuf {
         })
 }
 
-/// The plan the arguments describe.
-pub fn plan_of(a: &ReproduceArgs) -> PlanRaw {
-    let base = if a.quick {
+/// The reference plan the arguments start from: quick or full.
+fn base_plan(a: &ReproduceArgs) -> PlanRaw {
+    if a.quick {
         PlanRaw::quick()
     } else {
         PlanRaw::full()
-    };
+    }
+}
+
+/// The plan the arguments describe.
+pub fn plan_of(a: &ReproduceArgs) -> PlanRaw {
+    let base = base_plan(a);
     let source = match (&a.data, &a.route) {
         (Some(runs), Some(route)) => DataSource::Files {
             runs: runs.clone(),
@@ -207,10 +212,7 @@ pub fn plan_of(a: &ReproduceArgs) -> PlanRaw {
         spat_cap_s: a.spat,
         population: a.ga_population.unwrap_or(base.population),
         generations: a.ga_generations.unwrap_or(base.generations),
-        ga_precision: match a.ga_precision {
-            crate::cmd_calibrate::PrecisionArg::F64 => pipeline::plan::GaPrecision::F64,
-            crate::cmd_calibrate::PrecisionArg::F32 => pipeline::plan::GaPrecision::F32,
-        },
+        ga_precision: a.ga_precision.into(),
         ..base
     }
 }
@@ -238,11 +240,7 @@ pub fn run(a: &ReproduceArgs) -> anyhow::Result<std::process::ExitCode> {
         if a.spat.is_some() {
             drop.push("--spat".to_owned());
         }
-        let base = if a.quick {
-            PlanRaw::quick()
-        } else {
-            PlanRaw::full()
-        };
+        let base = base_plan(a);
         if let Some(p) = a.ga_population.filter(|&p| p != base.population) {
             drop.push(format!("--ga-population {p}"));
         }

@@ -811,6 +811,8 @@ fn energy_section(s: &mut String, r: &Results) {
 fn calibration_section(s: &mut String, r: &Results) {
     let _ = writeln!(s, "\n## EDM calibration (all runs)\n");
     let p = &r.plan;
+    // The plan's GA is `edm::reference_ga` with its population and generations replaced.
+    let ga = edm::reference_ga();
     let _ = writeln!(
         s,
         "Genetic algorithm per run: population {}, at most {} generation{}{}, the named \
@@ -818,13 +820,10 @@ fn calibration_section(s: &mut String, r: &Results) {
         p.population,
         p.generations,
         if p.generations == 1 { "" } else { "s" },
-        // The plan's GA is `edm::reference_ga` with its population and generations replaced.
-        edm::reference_ga()
-            .stall_generations
-            .map_or(String::new(), |g| format!(
-                " (a run stops after {g} generations without a {:e} relative gain)",
-                edm::reference_ga().stall_tolerance
-            )),
+        ga.stall_generations.map_or(String::new(), |g| format!(
+            " (a run stops after {g} generations without a {:e} relative gain)",
+            ga.stall_tolerance
+        )),
         match p.ga_precision {
             crate::plan::GaPrecision::F64 => "in f64 lanes",
             crate::plan::GaPrecision::F32 => {
