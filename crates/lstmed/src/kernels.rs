@@ -1,9 +1,15 @@
 //! Hand-written numeric kernels shared by the custom ops and the plain-Rust inference path:
 //! a fast `tanh`/`sigmoid`, the element-wise LSTM cell forward and backward, and matrix
-//! products through candle's CPU gemm.
+//! products (nalgebra's gemm, which hands them to `matrixmultiply`, or plain loops for thin
+//! ones).
 //!
 //! Everything is written as plain loops over equal-length slices so that the compiler
-//! vectorises it; nothing here allocates.
+//! vectorises it; the thin products allocate one row or column of scratch, and
+//! `matrixmultiply` its packing buffers at every product. The loop kernels are compiled for
+//! AVX-512 and AVX2 as well as the baseline and picked at run time (the `multiversion` crate,
+//! as in `edm`'s lockstep evaluator): plain `*`, `+` and `/` only, never fused, so every path
+//! computes the same operations and only the vector width changes (on AVX2 the reproduction's
+//! results were the baseline's, value for value; the AVX-512 path has not been run).
 
 /// Largest |x| for which the rational `tanh` is evaluated; beyond it the result is ±tanh(c).
 const TANH_CLAMP: f32 = 7.905_311;
@@ -39,6 +45,7 @@ pub fn sigmoid(x: f32) -> f32 {
 
 /// Applies the gate non-linearities in place to one batch of pre-activations `[B, 4H]`
 /// (gate blocks i, f, g, o of `h` columns each): sigmoid on i, f, o; tanh on g.
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512dq+avx512vl", "x86_64+avx2+fma"))]
 pub fn activate_gates(pre: &mut [f32], h: usize) {
     for row in pre.chunks_exact_mut(4 * h) {
         let (ifg, o) = row.split_at_mut(3 * h);
@@ -57,6 +64,7 @@ pub fn activate_gates(pre: &mut [f32], h: usize) {
 
 /// Cell update for one batch: `c = f⊙c_prev + i⊙g`, `tc = tanh(c)`, `h = o⊙tc`, from
 /// activated `gates` `[B, 4H]`; `c_prev`, `c`, `tc`, `h` are `[B, H]`.
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512dq+avx512vl", "x86_64+avx2+fma"))]
 pub fn cell_forward(
     gates: &[f32],
     c_prev: &[f32],
@@ -89,6 +97,7 @@ pub fn cell_forward(
 /// step's hidden state; `dc` `[B, H]`, the gradient reaching its cell state from the next
 /// step (overwritten with the gradient for the previous cell state); the saved `gates`,
 /// `c_prev` and `tc`. Out: `da` `[B, 4H]`, the gradient of the gate pre-activations.
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512dq+avx512vl", "x86_64+avx2+fma"))]
 pub fn cell_backward(
     dh: &[f32],
     dc: &mut [f32],
@@ -125,6 +134,7 @@ pub fn cell_backward(
 }
 
 /// `dst[r, :] += bias` for every row of `dst` `[rows, bias.len()]`.
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512dq+avx512vl", "x86_64+avx2+fma"))]
 pub fn add_rows(dst: &mut [f32], bias: &[f32]) {
     for row in dst.chunks_exact_mut(bias.len()) {
         for (d, b) in row.iter_mut().zip(bias) {
@@ -134,6 +144,7 @@ pub fn add_rows(dst: &mut [f32], bias: &[f32]) {
 }
 
 /// `dst += src`, element-wise.
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512dq+avx512vl", "x86_64+avx2+fma"))]
 pub fn add_assign(dst: &mut [f32], src: &[f32]) {
     for (d, s) in dst.iter_mut().zip(src) {
         *d += s;
@@ -141,9 +152,13 @@ pub fn add_assign(dst: &mut [f32], src: &[f32]) {
 }
 
 /// Column sums of `a` `[rows, n]` added to `dst` `[n]`.
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512dq+avx512vl", "x86_64+avx2+fma"))]
 pub fn add_col_sums(dst: &mut [f32], a: &[f32]) {
     for row in a.chunks_exact(dst.len()) {
-        add_assign(dst, row);
+        // The loop itself, not `add_assign`: one target dispatch per call, not one per row.
+        for (d, s) in dst.iter_mut().zip(row) {
+            *d += s;
+        }
     }
 }
 
@@ -222,6 +237,7 @@ pub fn gemm(beta: f32, dst: &mut [f32], a: Mat<'_>, b: Mat<'_>, m: usize, k: usi
 }
 
 /// Dot product with eight partial sums, so that it vectorises.
+#[inline]
 pub fn dot(a: &[f32], b: &[f32]) -> f32 {
     let mut acc = [0.0f32; 8];
     let (ac, bc) = (a.chunks_exact(8), b.chunks_exact(8));
@@ -241,11 +257,12 @@ pub fn dot(a: &[f32], b: &[f32]) -> f32 {
 
 /// Plain loops for [`gemm`] on small or thin matrices (for example a decoder input of 2 or 4
 /// features, or batch-1 inference).
-pub fn gemm_small(
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512dq+avx512vl", "x86_64+avx2+fma"))]
+pub fn gemm_small<'a, 'b>(
     beta: f32,
     dst: &mut [f32],
-    a: Mat<'_>,
-    b: Mat<'_>,
+    a: Mat<'a>,
+    b: Mat<'b>,
     m: usize,
     k: usize,
     n: usize,

@@ -55,22 +55,27 @@ impl Layer {
 
     /// One step: `v = [input, h_prev]` in, pre-activations into `pre` (padded length).
     fn gates(&self, v: &[f32], pre: &mut [f32]) {
-        let k = self.input + self.hidden;
-        for ((panel, out), b) in self
-            .panels
-            .chunks_exact(k * PANEL)
-            .zip(pre.chunks_exact_mut(PANEL))
-            .zip(self.bias.chunks_exact(PANEL))
-        {
-            let mut acc = [0.0f32; PANEL];
-            acc.copy_from_slice(b);
-            for (&vk, w) in v.iter().zip(panel.chunks_exact(PANEL)) {
-                for i in 0..PANEL {
-                    acc[i] += vk * w[i];
-                }
+        panel_gates(&self.panels, &self.bias, self.input + self.hidden, v, pre);
+    }
+}
+
+/// [`Layer::gates`] on the layer's `panels` and `bias` (`k` inputs a step), compiled per target
+/// like [`crate::kernels`] (plain `*` and `+`: the same operations on every path).
+#[multiversion::multiversion(targets("x86_64+avx512f+avx512dq+avx512vl", "x86_64+avx2+fma"))]
+fn panel_gates(panels: &[f32], bias: &[f32], k: usize, v: &[f32], pre: &mut [f32]) {
+    for ((panel, out), b) in panels
+        .chunks_exact(k * PANEL)
+        .zip(pre.chunks_exact_mut(PANEL))
+        .zip(bias.chunks_exact(PANEL))
+    {
+        let mut acc = [0.0f32; PANEL];
+        acc.copy_from_slice(b);
+        for (&vk, w) in v.iter().zip(panel.chunks_exact(PANEL)) {
+            for i in 0..PANEL {
+                acc[i] += vk * w[i];
             }
-            out.copy_from_slice(&acc);
         }
+        out.copy_from_slice(&acc);
     }
 }
 
