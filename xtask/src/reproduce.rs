@@ -53,6 +53,11 @@ pub struct ReproduceArgs {
     /// its measured effect is in docs/lstmed.md.
     #[arg(long, default_value_t = 0.0)]
     input_noise: f64,
+    /// Also feed the LSTM's decoder the advisory and light phase of each horizon step (what a
+    /// connected vehicle knows ahead). Off by default, as in the paper; its measured effect is
+    /// in docs/lstmed.md.
+    #[arg(long)]
+    decoder_known: bool,
     /// The energy stage's vehicle: a road-load preset (`2012-ford-fusion`,
     /// `2016-toyota-prius-two`, `2020-chevrolet-bolt-ev-thrml`, `2022-renault-zoe-ze50-r135`).
     #[arg(long, default_value = pipeline::energy::DEFAULT_VEHICLE)]
@@ -186,6 +191,7 @@ pub fn plan_of(a: &ReproduceArgs) -> PlanRaw {
         source,
         seed: a.seed,
         input_noise: a.input_noise,
+        decoder_known: a.decoder_known,
         vehicle: a.vehicle.clone(),
         closed_loop_training: (a.dad_rounds > 0).then_some(pipeline::plan::DadPlan {
             rounds: a.dad_rounds as usize,
@@ -230,6 +236,9 @@ pub fn run(a: &ReproduceArgs) -> anyhow::Result<std::process::ExitCode> {
         }
         if a.input_noise != 0.0 {
             drop.push(format!("--input-noise {}", a.input_noise));
+        }
+        if a.decoder_known {
+            drop.push("--decoder-known".to_owned());
         }
         if a.split != Split::Paper {
             drop.push("--split".to_owned());

@@ -97,6 +97,11 @@ pub struct PlanRaw {
     pub epochs: usize,
     /// Gaussian noise on the LSTM's scaled training inputs (0: the paper's setting).
     pub input_noise: f64,
+    /// Also feed the LSTM's decoder the advisory and light phase of each horizon step
+    /// (`lstmed::LstmedConfigRaw::decoder_known`: what a connected vehicle knows ahead).
+    /// `false` (the paper's setting) is left out of `results.json`.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub decoder_known: bool,
     /// The LSTM's acceleration input: the recorded channel (the paper's) or the backward
     /// difference of its speeds (what a closed-loop rollout can compute).
     pub accel: AccelInput,
@@ -181,6 +186,7 @@ impl PlanRaw {
             ga_precision: GaPrecision::F64,
             epochs: LstmedConfigRaw::default().epochs,
             input_noise: 0.0,
+            decoder_known: false,
             accel: AccelInput::Recorded,
             spat_cap_s: None,
             vehicle: default_vehicle(),
@@ -210,6 +216,7 @@ impl PlanRaw {
             ga_precision: GaPrecision::F64,
             epochs: 20,
             input_noise: 0.0,
+            decoder_known: false,
             accel: AccelInput::Recorded,
             spat_cap_s: None,
             vehicle: default_vehicle(),
@@ -300,6 +307,7 @@ impl PlanRaw {
             epochs: self.epochs,
             seed: self.seed,
             input_noise: self.input_noise,
+            decoder_known: self.decoder_known,
             ..LstmedConfigRaw::default()
         }
         .check()?;
@@ -526,6 +534,26 @@ mod tests {
         assert_eq!(back, fast);
         let plan = back.check().unwrap();
         assert_eq!(plan.ga_precision(), edm::Precision::F32);
+        assert!(!plan.is_reference());
+    }
+
+    #[test]
+    fn the_known_horizon_inputs_reach_the_lstm_and_stay_out_of_the_reference_json() {
+        for raw in [PlanRaw::full(), PlanRaw::quick()] {
+            assert!(!raw.check().unwrap().lstm().decoder_known());
+            let json = serde_json::to_value(&raw).unwrap();
+            assert!(json.get("decoder_known").is_none(), "{json}");
+        }
+        let known = PlanRaw {
+            decoder_known: true,
+            ..PlanRaw::quick()
+        };
+        let json = serde_json::to_value(&known).unwrap();
+        assert_eq!(json["decoder_known"], true);
+        let back: PlanRaw = serde_json::from_value(json).unwrap();
+        assert_eq!(back, known);
+        let plan = back.check().unwrap();
+        assert!(plan.lstm().decoder_known());
         assert!(!plan.is_reference());
     }
 

@@ -905,6 +905,13 @@ fn training_section(s: &mut String, r: &Results) {
              the route's signal programs, capped at {cap} s (the paper's model does not).\n"
         );
     }
+    if r.plan.decoder_known {
+        let _ = writeln!(
+            s,
+            "Known horizon inputs: the decoder also reads the advisory and the light phase of \
+             each of its steps (`--decoder-known`; the paper's model does not).\n"
+        );
+    }
     if let Some(d) = &r.plan.closed_loop_training {
         let _ = writeln!(
             s,

@@ -120,26 +120,31 @@ fn edm_advisory_then_simulate_gives_a_checkable_trace() {
     assert!(text.contains("8046") || text.contains("8047"), "{text}");
 }
 
-#[test]
-fn reproduce_check_refuses_a_non_default_input_noise_before_any_work() {
+/// `reproduce --quick --check` with `flags` fails, asks to drop `drop`, and writes nothing:
+/// the refusal comes before the data stage.
+fn check_refuses(flags: &[&str], drop: &str) {
     let dir = tempfile::tempdir().unwrap();
     let out = xtask()
-        .args([
-            "reproduce",
-            "--quick",
-            "--check",
-            "--input-noise",
-            "0.01",
-            "--out",
-        ])
+        .args(["reproduce", "--quick", "--check"])
+        .args(flags)
+        .arg("--out")
         .arg(dir.path())
         .output()
         .unwrap();
     let text = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success());
-    assert!(text.contains("drop --input-noise 0.01"), "{text}");
-    // Nothing was written: the refusal comes before the data stage.
+    assert!(text.contains(&format!("drop {drop}")), "{text}");
     assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+}
+
+#[test]
+fn reproduce_check_refuses_the_known_horizon_inputs_before_any_work() {
+    check_refuses(&["--decoder-known"], "--decoder-known");
+}
+
+#[test]
+fn reproduce_check_refuses_a_non_default_input_noise_before_any_work() {
+    check_refuses(&["--input-noise", "0.01"], "--input-noise 0.01");
 }
 
 #[test]

@@ -766,3 +766,43 @@ fn the_spat_input_reaches_the_lstm_only() {
         }
     }
 }
+
+/// The known horizon inputs through every stage: the tiny plan with `decoder_known` runs, its
+/// LSTM's decoder reads them, the report and the results say so, and the EDM side is exactly
+/// the default plan's.
+#[test]
+fn the_known_horizon_inputs_reach_the_lstm_only() {
+    let (base, _) = outcome();
+    let plan = PlanRaw {
+        decoder_known: true,
+        ..tiny()
+    }
+    .check()
+    .expect("plan");
+    let o = pipeline::run(&plan, &mut pipeline::Silent).expect("tiny reproduction, known inputs");
+    assert!(o.training.trained.model.config().decoder_known());
+    assert!(o.results.plan.decoder_known);
+    assert!(
+        o.report
+            .contains("Known horizon inputs: the decoder also reads the advisory"),
+        "{}",
+        o.report
+    );
+    assert!(!base.report.contains("Known horizon inputs"));
+    assert!(!base.results.plan.decoder_known);
+    assert_eq!(o.calibration.table(), base.calibration.table());
+    for id in [
+        ModelId::EdmLimitFit,
+        ModelId::EdmAdvisoryFit,
+        ModelId::EdmPopulation,
+    ] {
+        assert_eq!(
+            o.results.protocol2.pooled[&id], base.results.protocol2.pooled[&id],
+            "{id}"
+        );
+    }
+    assert_ne!(
+        o.results.protocol2.pooled[&ModelId::LstmEd].v_rmse,
+        base.results.protocol2.pooled[&ModelId::LstmEd].v_rmse
+    );
+}
