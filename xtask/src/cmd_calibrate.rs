@@ -79,6 +79,11 @@ pub struct CalibrateArgs {
     /// bit the scalar engine's); docs/calibrate.md.
     #[arg(long, value_enum, default_value_t = PrecisionArg::F32)]
     precision: PrecisionArg,
+    /// The GA's early abort: stop a genome's evaluation once its fit RMSE must exceed the
+    /// previous generation's cost at rank population − 1 − A (0: its worst). Exact: the fits
+    /// are the same; docs/calibrate.md measures whether it saves time. Off by default.
+    #[arg(long, value_name = "A")]
+    early_abort: Option<usize>,
 }
 
 /// `--precision`.
@@ -187,6 +192,10 @@ pub fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
     if let Some(s) = a.stall_generations {
         ga.stall_generations = (s > 0).then_some(s);
     }
+    if a.early_abort.is_some() && a.optimizer == OptimizerArg::CmaEs {
+        anyhow::bail!("--early-abort is the GA's; CMA-ES evaluates every genome in full");
+    }
+    ga.early_abort = a.early_abort;
     let fitter = Fitter::new(a, &route, &base, &ga)?;
     let files = crate::shard::dataset_files(std::slice::from_ref(&a.data))?;
     let started = std::time::Instant::now();
@@ -206,6 +215,15 @@ pub fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
         ga.generations
     );
     print!("{}", summary(&fits));
+    if a.early_abort.is_some() {
+        let total = |f: fn(&RunFit) -> usize| fits.iter().map(f).sum::<usize>();
+        println!(
+            "early abort: {} of {} evaluations cut short, {} more cut short and run again",
+            total(|f| f.aborted),
+            total(|f| f.evaluations),
+            total(|f| f.reevaluated)
+        );
+    }
     Ok(())
 }
 

@@ -197,6 +197,8 @@ pub fn run(a: &ProfileArgs) -> anyhow::Result<()> {
                 rmse_mps: sol.cost,
                 generations: sol.generations,
                 evaluations: sol.evaluations,
+                aborted: sol.aborted,
+                reevaluated: sol.reevaluated,
                 stop: sol.stop,
             },
             other_rmse_mps,

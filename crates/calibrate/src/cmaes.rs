@@ -293,6 +293,8 @@ pub fn minimize_cmaes<P: Problem + ?Sized>(
         cost: best_cost,
         generations: generation,
         evaluations,
+        aborted: 0,
+        reevaluated: 0,
         stop,
         history,
     })

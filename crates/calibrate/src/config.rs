@@ -52,6 +52,14 @@ pub struct GaConfigRaw {
     pub bound_repair: BoundRepair,
     /// Evaluate each generation's genomes in parallel (rayon). The result does not depend on it.
     pub parallel: bool,
+    /// Early abort: `Some(a)` lets each bred generation's evaluations stop once a genome's cost
+    /// is certain to exceed the previous generation's cost at rank `population − 1 − a` (`a =
+    /// 0`: its worst), through [`crate::Problem::cost_batch_bounded`]. Exact: the result is
+    /// the one without it (only the history's `mean_cost` counts a genome cut short with the
+    /// lower bound it was cut at). `0 ≤ a < population`; `None` (the default): every genome is
+    /// evaluated in full.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub early_abort: Option<usize>,
     /// Genomes placed in generation 0 before the random ones (at most `population`), e.g. a
     /// previous fit or a hand-tuned guess. Each must have one finite gene per bound, inside the
     /// bounds (checked by [`crate::minimize`], which knows the problem).
@@ -77,6 +85,7 @@ impl Default for GaConfigRaw {
             max_evaluations: None,
             bound_repair: BoundRepair::Clamp,
             parallel: true,
+            early_abort: None,
             initial: Vec::new(),
         }
     }
@@ -151,6 +160,11 @@ impl GaConfigRaw {
                 m as f64,
                 "must be ≥ population (generation 0 evaluates every individual)",
             ));
+        }
+        if let Some(a) = self.early_abort
+            && a >= n
+        {
+            return Err(bad("early_abort", a as f64, "must be < population"));
         }
         if self.initial.len() > n {
             return Err(bad(
@@ -236,6 +250,10 @@ impl GaConfig {
     /// Whether each generation is evaluated in parallel.
     pub fn parallel(&self) -> bool {
         self.raw.parallel
+    }
+    /// The early-abort rank offset, if early abort is on (see [`GaConfigRaw::early_abort`]).
+    pub fn early_abort(&self) -> Option<usize> {
+        self.raw.early_abort
     }
     /// Genomes injected into generation 0.
     pub fn initial(&self) -> &[Vec<f64>] {

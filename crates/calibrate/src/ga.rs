@@ -4,6 +4,11 @@
 //! Determinism: every random number is drawn on the calling thread, in a fixed order, from one
 //! ChaCha8 stream; only the cost evaluations run in parallel, and each writes its own slot.
 //! Ranking uses a total order (cost, then slot), so the result does not depend on threads.
+//!
+//! Early abort is lazy, which keeps it exact: a genome cut short is known only to cost more
+//! than the generation's bound, so it ranks after every genome below the bound, in an order
+//! not yet known. Only a tournament whose winner falls among those ranks needs that order; it
+//! then has them evaluated in full first. Elites and the best are made exact the same way.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -36,8 +41,13 @@ pub struct Solution {
     pub cost: f64,
     /// Generations bred after generation 0.
     pub generations: usize,
-    /// Cost evaluations spent.
+    /// Cost evaluations spent (each genome once, as without early abort).
     pub evaluations: usize,
+    /// Of those, the evaluations early abort cut short and that stayed so (0 without it).
+    pub aborted: usize,
+    /// Evaluations cut short that were then run again in full, because a tournament, the
+    /// elites or the best reached their ranks (0 without early abort).
+    pub reevaluated: usize,
     /// Why the run ended.
     pub stop: StopReason,
     /// Statistics of every generation, generation 0 first (`generations + 1` entries).
@@ -83,12 +93,18 @@ pub fn minimize<P: Problem + ?Sized>(
         mutation_scale: config.mutation_scale(),
         repair: config.bound_repair(),
         parallel: config.parallel(),
+        early_abort: config.early_abort(),
         rng: ChaCha8Rng::seed_from_u64(seed),
         pop: vec![0.0; len],
         cost: vec![0.0; n],
         next: vec![0.0; len],
         next_cost: vec![0.0; n],
         fresh: vec![true; n],
+        known: vec![true; n],
+        known_rank: vec![true; n],
+        exact: n,
+        aborted: 0,
+        reevaluated: 0,
         order: (0..n).collect(),
         spare: vec![0.0; dim],
         rows: Vec::with_capacity(n),
@@ -127,6 +143,18 @@ struct Ga<'a, P: ?Sized> {
     next_cost: Vec<f64>,
     /// Whether a slot of `next` still needs evaluating (elites and exact clones do not).
     fresh: Vec<bool>,
+    /// Early abort: the previous generation's rank whose cost bounds the next evaluations is
+    /// `n − 1 − early_abort`.
+    early_abort: Option<usize>,
+    /// Whether the cost of a slot of `next` is exact (not a lower bound from an early abort).
+    known: Vec<bool>,
+    /// The same for each rank of `pop`.
+    known_rank: Vec<bool>,
+    /// Ranks `0..exact` of `pop` are final: exact costs, in the order a full evaluation gives.
+    exact: usize,
+    /// Evaluations cut short, and those of them run again in full.
+    aborted: usize,
+    reevaluated: usize,
     /// Ranking permutation, reused.
     order: Vec<usize>,
     /// Second child of the last pair when the offspring count is odd; discarded.
@@ -140,6 +168,10 @@ struct Ga<'a, P: ?Sized> {
 /// Genomes per [`Problem::cost_batch`] call when a generation is evaluated in parallel: enough
 /// to fill a batch-evaluating problem's lanes, small enough to spread over the threads.
 const PAR_BATCH: usize = 8;
+
+/// Genomes cut short by early abort that [`Ga::resolve_to`] evaluates in full together (at
+/// least), so that a batch-evaluating problem still fills some lanes.
+const RESOLVE_BATCH: usize = 1;
 
 impl<P: Problem + ?Sized> Ga<'_, P> {
     fn run(&mut self, config: &GaConfig, observer: &mut impl Observer) -> Solution {
@@ -158,7 +190,7 @@ impl<P: Problem + ?Sized> Ga<'_, P> {
             }
         }
         self.fresh.fill(true);
-        let mut evaluations = self.evaluate();
+        let mut evaluations = self.evaluate(f64::INFINITY);
         self.rank();
 
         let mut best = self.pop[..dim].to_vec();
@@ -188,9 +220,12 @@ impl<P: Problem + ?Sized> Ga<'_, P> {
                 break StopReason::Evaluations;
             }
             generation += 1;
+            let bound = self.bound();
             self.breed();
-            evaluations += self.evaluate();
+            evaluations += self.evaluate(bound);
             self.rank();
+            // The elites to carry and the best must be final.
+            self.resolve_to(self.elites.max(1) - 1);
             if self.cost[0] < best_cost {
                 best_cost = self.cost[0];
                 best.copy_from_slice(&self.pop[..dim]);
@@ -205,8 +240,20 @@ impl<P: Problem + ?Sized> Ga<'_, P> {
             cost: best_cost,
             generations: generation,
             evaluations,
+            aborted: self.aborted - self.reevaluated,
+            reevaluated: self.reevaluated,
             stop,
             history,
+        }
+    }
+
+    /// The bound of the next generation's evaluations: the current cost at rank
+    /// `n − 1 − early_abort` (`+∞` without early abort). A lower bound there is as good a
+    /// bound as any; exactness does not depend on its value.
+    fn bound(&self) -> f64 {
+        match self.early_abort {
+            Some(a) => self.cost[self.n - 1 - a],
+            None => f64::INFINITY,
         }
     }
 
@@ -228,9 +275,10 @@ impl<P: Problem + ?Sized> Ga<'_, P> {
         }
     }
 
-    /// Evaluates the fresh slots of `next` through [`Problem::cost_batch`] (in parallel
-    /// batches if configured); returns how many.
-    fn evaluate(&mut self) -> usize {
+    /// Evaluates the fresh slots of `next` through [`Problem::cost_batch`], or with a finite
+    /// `bound` through [`Problem::cost_batch_bounded`] (in parallel batches if configured);
+    /// returns how many.
+    fn evaluate(&mut self, bound: f64) -> usize {
         let dim = self.dim;
         self.rows.clear();
         self.batch.clear();
@@ -243,23 +291,118 @@ impl<P: Problem + ?Sized> Ga<'_, P> {
         }
         self.batch_cost.clear();
         self.batch_cost.resize(self.rows.len(), f64::INFINITY);
-        let problem = self.problem;
-        if self.parallel {
-            self.batch
-                .par_chunks(PAR_BATCH * dim)
-                .zip(self.batch_cost.par_chunks_mut(PAR_BATCH))
-                .for_each(|(g, c)| problem.cost_batch(g, c));
-        } else {
-            problem.cost_batch(&self.batch, &mut self.batch_cost);
-        }
+        self.costs_of_batch(bound);
         for (&i, &c) in self.rows.iter().zip(&self.batch_cost) {
             self.next_cost[i] = if c.is_finite() { c } else { f64::INFINITY };
+            // Costs above the bound may be lower bounds; below it they are exact.
+            self.known[i] = !(c > bound);
+            self.aborted += usize::from(c > bound);
+        }
+        for (k, &f) in self.known.iter_mut().zip(&self.fresh) {
+            *k |= !f;
         }
         self.rows.len()
     }
 
+    /// Fills `batch_cost` with the costs of the genomes in `batch`.
+    fn costs_of_batch(&mut self, bound: f64) {
+        let dim = self.dim;
+        let problem = self.problem;
+        let eval = |g: &[f64], c: &mut [f64]| {
+            if bound == f64::INFINITY {
+                problem.cost_batch(g, c);
+            } else {
+                problem.cost_batch_bounded(g, bound, c);
+            }
+        };
+        if self.parallel {
+            self.batch
+                .par_chunks(PAR_BATCH * dim)
+                .zip(self.batch_cost.par_chunks_mut(PAR_BATCH))
+                .for_each(|(g, c)| eval(g, c));
+        } else {
+            eval(&self.batch, &mut self.batch_cost);
+        }
+    }
+
+    /// Makes ranks `0..=w` final: evaluates in full the genomes cut short among ranks
+    /// `exact..n`, smallest lower bound first, [`RESOLVE_BATCH`] or as many as rank `w` still
+    /// needs at a time, re-sorting those ranks after each batch, until [`Ga::settle`] reaches
+    /// past `w`.
+    fn resolve_to(&mut self, w: usize) {
+        let (dim, n) = (self.dim, self.n);
+        while self.exact <= w {
+            let want = (w + 1 - self.exact).max(RESOLVE_BATCH);
+            self.rows.clear();
+            self.batch.clear();
+            // The ranks are sorted by value, so these are the smallest lower bounds.
+            for r in (self.exact..n).filter(|&r| !self.known_rank[r]).take(want) {
+                self.rows.push(r);
+                self.batch
+                    .extend_from_slice(&self.pop[r * dim..(r + 1) * dim]);
+            }
+            self.batch_cost.clear();
+            self.batch_cost.resize(self.rows.len(), f64::INFINITY);
+            self.costs_of_batch(f64::INFINITY);
+            for (&r, &c) in self.rows.iter().zip(&self.batch_cost) {
+                self.cost[r] = if c.is_finite() { c } else { f64::INFINITY };
+                self.known_rank[r] = true;
+            }
+            self.reevaluated += self.rows.len();
+            self.sort_tail();
+            self.settle();
+        }
+    }
+
+    /// Sorts ranks `exact..n` by (value, slot), values exact or lower bounds alike: the rows of
+    /// `pop`, their costs, slots and exactness move together.
+    fn sort_tail(&mut self) {
+        let (dim, n, tail) = (self.dim, self.n, self.exact);
+        let (cost, order) = (&self.cost, &self.order);
+        self.rows.clear();
+        self.rows.extend(tail..n);
+        self.rows
+            .sort_unstable_by(|&a, &b| cost[a].total_cmp(&cost[b]).then(order[a].cmp(&order[b])));
+        self.batch.clear();
+        self.batch_cost.clear();
+        let mut moved = Vec::with_capacity(self.rows.len());
+        for &r in &self.rows {
+            self.batch
+                .extend_from_slice(&self.pop[r * dim..(r + 1) * dim]);
+            self.batch_cost.push(self.cost[r]);
+            moved.push((self.order[r], self.known_rank[r]));
+        }
+        self.pop[tail * dim..].copy_from_slice(&self.batch);
+        self.cost[tail..].copy_from_slice(&self.batch_cost);
+        for (r, (slot, known)) in (tail..n).zip(moved) {
+            self.order[r] = slot;
+            self.known_rank[r] = known;
+        }
+    }
+
+    /// Extends the final ranks `0..exact` over the exact costs that lie below every lower
+    /// bound still open (each genome cut short costs at least its bound, and an equal one
+    /// might tie): their order can no longer change. All of them once none is open.
+    fn settle(&mut self) {
+        let n = self.n;
+        let open = (self.exact..n)
+            .filter(|&r| !self.known_rank[r])
+            .map(|r| self.cost[r])
+            .reduce(f64::min);
+        match open {
+            None => self.exact = n,
+            Some(lb) => {
+                while self.exact < n && self.known_rank[self.exact] && self.cost[self.exact] < lb {
+                    self.exact += 1;
+                }
+            }
+        }
+    }
+
     /// Sorts `next` by (cost, slot) into `pop`/`cost`. The slot tie-break makes the order total,
     /// so equal costs rank the same on every run, and elites (the first slots) win ties.
+    ///
+    /// Genomes cut short hold lower bounds; [`Ga::settle`] finds the ranks that are final.
     fn rank(&mut self) {
         let c = &self.next_cost;
         self.order
@@ -268,15 +411,20 @@ impl<P: Problem + ?Sized> Ga<'_, P> {
         for (r, &i) in self.order.iter().enumerate() {
             self.pop[r * dim..(r + 1) * dim].copy_from_slice(&self.next[i * dim..(i + 1) * dim]);
             self.cost[r] = c[i];
+            self.known_rank[r] = self.known[i];
         }
+        self.exact = 0;
+        self.settle();
     }
 
-    /// Tournament with replacement: `pop` is ranked, so the winner is the smallest index drawn.
+    /// Tournament with replacement: `pop` is ranked, so the winner is the smallest index drawn
+    /// (made final first if early abort left its rank open).
     fn select(&mut self) -> usize {
         let mut w = self.rng.random_range(0..self.n);
         for _ in 1..self.tournament {
             w = w.min(self.rng.random_range(0..self.n));
         }
+        self.resolve_to(w);
         w
     }
 

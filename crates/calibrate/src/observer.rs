@@ -10,7 +10,8 @@ pub struct GenerationStats {
     pub generation: usize,
     /// Best cost found so far (never increases; `+∞` while every cost was non-finite).
     pub best_cost: f64,
-    /// Mean over the current population's finite costs (`+∞` if none is finite).
+    /// Mean over the current population's finite costs (`+∞` if none is finite). With the
+    /// GA's early abort, a genome cut short counts with the lower bound it was cut at.
     pub mean_cost: f64,
     /// Cost evaluations so far, this generation included.
     pub evaluations: usize,

@@ -26,6 +26,20 @@ pub trait Problem: Sync {
         }
     }
 
+    /// [`Problem::cost_batch`] with leave to stop an evaluation once its cost is certain to
+    /// exceed `bound`: the GA's early abort ([`crate::GaConfigRaw::early_abort`]) calls it.
+    ///
+    /// The contract, per row, where `c` is what [`Problem::cost_batch`] gives: if `c ≤ bound`
+    /// the row gets `c` bit for bit; otherwise any `v` with `bound < v ≤ c` (the lower bound
+    /// reached when the evaluation stopped, say). A cost accumulated from non-negative terms
+    /// (a sum of squared errors) allows it: stop when the partial cost, computed as the final
+    /// one would be, exceeds `bound`. The default evaluates every row in full, which keeps the
+    /// contract trivially.
+    fn cost_batch_bounded(&self, genomes: &[f64], bound: f64, costs: &mut [f64]) {
+        let _ = bound;
+        self.cost_batch(genomes, costs);
+    }
+
     /// The relative cost of one evaluation (for a fit, the samples of its data): a scheduling
     /// hint only. A batch ([`crate::minimize_many`]) starts the largest problems first, so
     /// that no large one is left to run alone at the end; results never depend on it.

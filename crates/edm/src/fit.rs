@@ -133,13 +133,24 @@ impl EdmFit<'_> {
     /// # Panics
     /// If `out` and `params` differ in length.
     pub fn rmse_many(&self, params: &[EdmParams], out: &mut [f64]) {
+        self.rmse_many_bounded(params, f64::INFINITY, out);
+    }
+
+    /// [`EdmFit::rmse_many`], except that a parameter set whose RMSE is certain to exceed
+    /// `bound` may stop early (the squared errors only grow): its output is then the RMSE of
+    /// the samples so far, a lower bound above `bound`. Every output at or below `bound` is
+    /// the one [`EdmFit::rmse_many`] gives, bit for bit. The GA's early abort uses it.
+    ///
+    /// # Panics
+    /// If `out` and `params` differ in length.
+    pub fn rmse_many_bounded(&self, params: &[EdmParams], bound: f64, out: &mut [f64]) {
         let fit = crate::lockstep::FitRun {
             route: self.route,
             advisory: self.advisory,
             slopes: &self.slopes,
             run: self.run,
         };
-        crate::lockstep::rmse_many(&fit, params, self.precision, out);
+        crate::lockstep::rmse_many(&fit, params, self.precision, bound, out);
     }
 
     /// Parameter sets the lockstep evaluator advances together.
@@ -167,6 +178,11 @@ impl calibrate::Problem for EdmFit<'_> {
     }
 
     fn cost_batch(&self, genomes: &[f64], costs: &mut [f64]) {
+        self.cost_batch_bounded(genomes, f64::INFINITY, costs);
+    }
+
+    /// [`EdmFit::rmse_many_bounded`] of the valid genomes (`+∞` for the others).
+    fn cost_batch_bounded(&self, genomes: &[f64], bound: f64, costs: &mut [f64]) {
         let dim = self.bounds.len();
         let mut params = Vec::with_capacity(costs.len());
         let mut slots = Vec::with_capacity(costs.len());
@@ -178,7 +194,7 @@ impl calibrate::Problem for EdmFit<'_> {
             }
         }
         let mut out = vec![f64::INFINITY; params.len()];
-        self.rmse_many(&params, &mut out);
+        self.rmse_many_bounded(&params, bound, &mut out);
         for (&i, c) in slots.iter().zip(out) {
             costs[i] = c;
         }
@@ -200,6 +216,11 @@ pub struct RunFit {
     pub generations: usize,
     /// Cost evaluations spent.
     pub evaluations: usize,
+    /// Of those, the ones the GA's early abort cut short for good, and the ones it cut short
+    /// and then ran again in full (both 0 without early abort).
+    pub aborted: usize,
+    /// See [`RunFit::aborted`].
+    pub reevaluated: usize,
     /// Why the GA stopped.
     pub stop: calibrate::StopReason,
 }
@@ -341,6 +362,8 @@ pub fn calibrate_pairs_from(
                 rmse_mps,
                 generations: s.generations,
                 evaluations: s.evaluations,
+                aborted: s.aborted,
+                reevaluated: s.reevaluated,
                 stop: s.stop,
             })
         })

@@ -47,6 +47,9 @@ pub(crate) const LANES: usize = 64;
 /// lane rejoins the check soon after its bound loosens.
 const MAX_FREE_STEPS: usize = 200;
 
+/// Time steps between two checks of the lanes' partial RMSE against an early-abort bound.
+const ABORT_EVERY: usize = 16;
+
 // The lanes count certified steps in u32.
 const _: () = assert!(MAX_FREE_STEPS <= u32::MAX as usize);
 
@@ -244,10 +247,16 @@ fn stop_accel<T: Real>(
 
 /// Fit RMSE (m/s, as [`crate::EdmFit::rmse`] defines it) of each parameter set on `fit`,
 /// written to `out` (same length as `params`).
+///
+/// A lane whose RMSE is certain to exceed `bound` may stop early: its squared errors only
+/// grow, so once the RMSE of those so far (computed as the final one) is above `bound` it is
+/// a lower bound of the final one, and is its output. Every other output is the one
+/// `bound = +∞` gives, bit for bit.
 pub(crate) fn rmse_many(
     fit: &FitRun<'_>,
     params: &[EdmParams],
     precision: Precision,
+    bound: f64,
     out: &mut [f64],
 ) {
     assert_eq!(params.len(), out.len(), "one output per parameter set");
@@ -255,8 +264,8 @@ pub(crate) fn rmse_many(
         // One compiled evaluator per precision, so that each keeps its own registers and
         // inlining (the other kernel is not in its body).
         match precision {
-            Precision::F64 => rmse_chunk::<false>(fit, p, o),
-            Precision::F32 => rmse_chunk::<true>(fit, p, o),
+            Precision::F64 => rmse_chunk::<false>(fit, p, bound, o),
+            Precision::F32 => rmse_chunk::<true>(fit, p, bound, o),
         }
     }
 }
@@ -265,7 +274,12 @@ pub(crate) fn rmse_many(
 /// the baseline and picked at run time (the `multiversion` crate), so that the kernel
 /// ([`free_step`], inlined) and the per-lane bookkeeping around it vectorise alike.
 #[multiversion::multiversion(targets("x86_64+avx512f+avx512dq+avx512vl", "x86_64+avx2+fma",))]
-fn rmse_chunk<'a, const F32: bool>(fit: &FitRun<'a>, params: &[EdmParams], out: &mut [f64]) {
+fn rmse_chunk<'a, const F32: bool>(
+    fit: &FitRun<'a>,
+    params: &[EdmParams],
+    bound: f64,
+    out: &mut [f64],
+) {
     let n = params.len();
     debug_assert!(n <= LANES && n == out.len());
     if n == 0 {
@@ -320,6 +334,7 @@ fn rmse_chunk<'a, const F32: bool>(fit: &FitRun<'a>, params: &[EdmParams], out: 
     // Held steps certified ahead (at rest at a stop, see `Engine::hold_steps`).
     let mut hold = [0u32; LANES];
     let mut done = [false; LANES];
+    let samples = len.saturating_sub(1).max(1) as f64;
     // The per-lane bookkeeping of a time step is mask arithmetic over all lanes; the lanes
     // that need their engine (a certification, an engine step, the end of a certified
     // stretch) are picked out as bits and visited one by one.
@@ -434,8 +449,17 @@ fn rmse_chunk<'a, const F32: bool>(fit: &FitRun<'a>, params: &[EdmParams], out: 
         }
         #[cfg(test)]
         profile::lap(clock, |c| &mut c.engine_ns);
+        if bound < f64::INFINITY && k % ABORT_EVERY == ABORT_EVERY - 1 {
+            let mut all = true;
+            for i in 0..n {
+                done[i] |= (sum[i] / samples).sqrt() > bound;
+                all &= done[i];
+            }
+            if all {
+                break;
+            }
+        }
     }
-    let samples = len.saturating_sub(1).max(1) as f64;
     for (o, s) in out.iter_mut().zip(&sum) {
         *o = (s / samples).sqrt();
     }
@@ -1095,7 +1119,7 @@ mod tests {
                 slopes: &sl,
                 run,
             };
-            rmse_many(&fit, &params, Precision::F64, out);
+            rmse_many(&fit, &params, Precision::F64, f64::INFINITY, out);
             let c = super::profile::take();
             let engine: u64 = c.engine.iter().sum();
             let kernel = c.free + c.held;
@@ -1108,7 +1132,7 @@ mod tests {
             let reps = 5;
             let t = std::time::Instant::now();
             for _ in 0..reps {
-                rmse_many(&fit, &params, Precision::F64, out);
+                rmse_many(&fit, &params, Precision::F64, f64::INFINITY, out);
             }
             print_profile(what, params.len(), reps, t.elapsed().as_nanos());
         };
@@ -1139,7 +1163,7 @@ mod tests {
                 run: &run,
             };
             let mut got = vec![0.0; params.len()];
-            rmse_many(&fit, &params, Precision::F64, &mut got);
+            rmse_many(&fit, &params, Precision::F64, f64::INFINITY, &mut got);
             let exact = EdmFit::new(&route, &adv, &run, base);
             for (p, &g) in params.iter().zip(&got) {
                 let want = scalar_fast(&route, &adv, &run, p);
@@ -1156,7 +1180,13 @@ mod tests {
                 );
                 // Alone or among others: the same bits.
                 let mut one = [0.0];
-                rmse_many(&fit, std::slice::from_ref(p), Precision::F64, &mut one);
+                rmse_many(
+                    &fit,
+                    std::slice::from_ref(p),
+                    Precision::F64,
+                    f64::INFINITY,
+                    &mut one,
+                );
                 assert_eq!(one[0].to_bits(), g.to_bits());
             }
             free_lane_steps += run.len();
@@ -1168,6 +1198,44 @@ mod tests {
             c.free > c.stop && c.stop > 0 && c.held > 0 && c.engine.iter().all(|&e| e > 0),
             "{c:?}"
         );
+    }
+
+    /// Early abort's contract on the random cases, in both precisions: with the bound at each
+    /// case's median cost, a cost at or below it is the unbounded one bit for bit, and one
+    /// above it is a lower bound above the bound; some lanes stop early.
+    #[test]
+    fn a_bound_keeps_the_costs_below_it_and_bounds_the_rest() {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let base = crate::calibration("moderate").expect("known").params;
+        let mut cut = 0usize;
+        for case in 0..30 {
+            let (route, adv, run, params) = random_case(&mut rng, case, &base);
+            let sl = slopes(&adv);
+            let fit = FitRun {
+                route: &route,
+                advisory: &adv,
+                slopes: &sl,
+                run: &run,
+            };
+            for precision in [Precision::F64, Precision::F32] {
+                let mut full = vec![0.0; params.len()];
+                rmse_many(&fit, &params, precision, f64::INFINITY, &mut full);
+                let mut sorted = full.clone();
+                sorted.sort_by(f64::total_cmp);
+                let bound = sorted[sorted.len() / 2];
+                let mut got = vec![0.0; params.len()];
+                rmse_many(&fit, &params, precision, bound, &mut got);
+                for (&g, &f) in got.iter().zip(&full) {
+                    if f <= bound {
+                        assert_eq!(g.to_bits(), f.to_bits(), "case {case}: {g} vs {f}");
+                    } else {
+                        assert!(bound < g && g <= f, "case {case}: {bound} < {g} ≤ {f}");
+                        cut += usize::from(g < f);
+                    }
+                }
+            }
+        }
+        assert!(cut > 30, "{cut} lanes stopped early");
     }
 
     /// The `f32` laws against the `f64` evaluator (which equals the scalar engine bit for bit,
@@ -1189,14 +1257,20 @@ mod tests {
                 run: &run,
             };
             let (mut c64, mut c32) = (vec![0.0; params.len()], vec![0.0; params.len()]);
-            rmse_many(&fit, &params, Precision::F64, &mut c64);
-            rmse_many(&fit, &params, Precision::F32, &mut c32);
+            rmse_many(&fit, &params, Precision::F64, f64::INFINITY, &mut c64);
+            rmse_many(&fit, &params, Precision::F32, f64::INFINITY, &mut c32);
             for (p, (&a, &b)) in params.iter().zip(c64.iter().zip(&c32)) {
                 assert!(b.is_finite(), "case {case}: f32 cost {b}, {p:?}");
                 rel.push((b - a).abs() / a.max(0.1));
                 // Alone or among others: the same bits in f32 too.
                 let mut one = [0.0];
-                rmse_many(&fit, std::slice::from_ref(p), Precision::F32, &mut one);
+                rmse_many(
+                    &fit,
+                    std::slice::from_ref(p),
+                    Precision::F32,
+                    f64::INFINITY,
+                    &mut one,
+                );
                 assert_eq!(one[0].to_bits(), b.to_bits());
             }
         }

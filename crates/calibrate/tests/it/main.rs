@@ -6,6 +6,7 @@ mod common;
 
 mod bounds;
 mod determinism;
+mod early_abort;
 mod errors;
 mod functions;
 mod stopping;

@@ -175,3 +175,55 @@ fn the_default_calibration_costs_in_f32_lanes_and_reports_f64_scores() {
         }
     }
 }
+
+/// The GA's early abort through the lockstep evaluator's bound: with the default budget, in
+/// both lane precisions and at offsets from the worst to a fifth of the population, the fits
+/// are those without it (all but the abort counters); some evaluations are cut short.
+#[test]
+fn early_abort_gives_the_same_fits() {
+    let route = common::fixture_route();
+    let runs = noisy_runs();
+    let adv = common::limit_advisory(&route);
+    let pairs: Vec<(&Run, &traces::Advisory)> = runs.iter().map(|r| (r, &adv)).collect();
+    let base = calibration("moderate").unwrap().params;
+    let fits = |early_abort, precision| {
+        let ga = calibrate::GaConfigRaw {
+            generations: 12,
+            early_abort,
+            ..default_ga()
+        }
+        .check()
+        .unwrap();
+        let optimizer = calibrate::Optimizer::Ga(ga);
+        edm::calibrate_pairs_from(
+            &route,
+            &pairs,
+            &base,
+            &optimizer,
+            5,
+            0,
+            precision,
+            &mut calibrate::Silent,
+        )
+        .into_iter()
+        .map(Result::unwrap)
+        .collect::<Vec<_>>()
+    };
+    for precision in [edm::Precision::F32, edm::Precision::F64] {
+        let full = fits(None, precision);
+        let mut cut = 0;
+        for a in [0, 3, 10] {
+            for (f, l) in full.iter().zip(fits(Some(a), precision)) {
+                assert_eq!((f.aborted, f.reevaluated), (0, 0));
+                cut += l.aborted + l.reevaluated;
+                let counters_cleared = edm::RunFit {
+                    aborted: 0,
+                    reevaluated: 0,
+                    ..l
+                };
+                assert_eq!(f, &counters_cleared, "offset {a}, {precision:?}");
+            }
+        }
+        assert!(cut > 0, "{precision:?}: nothing was cut short");
+    }
+}
