@@ -82,7 +82,7 @@ pub struct CalibrateArgs {
     /// The GA's early abort: stop a genome's evaluation once its fit RMSE must exceed the
     /// previous generation's cost at rank population − 1 − A (0: its worst). Exact: the fits
     /// are the same; docs/calibrate.md measures whether it saves time. Off by default.
-    #[arg(long, value_name = "A")]
+    #[arg(long, value_name = "A", value_parser = crate::cmd_ranges::count::<0, 100_000>)]
     early_abort: Option<usize>,
 }
 
@@ -177,6 +177,14 @@ pub fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
              (population × (generations + 1) evaluations)"
         );
     }
+    if let Some(e) = a.early_abort {
+        if a.optimizer == OptimizerArg::CmaEs {
+            anyhow::bail!("--early-abort is the GA's; CMA-ES evaluates every genome in full");
+        }
+        if e >= pop {
+            anyhow::bail!("--early-abort {e} must be below the population, {pop}");
+        }
+    }
     let route = dataset::read_route(&a.route)?;
     let base = match &a.base {
         Some(p) => crate::cmd_edm::read_params(p)?,
@@ -191,9 +199,6 @@ pub fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
     }
     if let Some(s) = a.stall_generations {
         ga.stall_generations = (s > 0).then_some(s);
-    }
-    if a.early_abort.is_some() && a.optimizer == OptimizerArg::CmaEs {
-        anyhow::bail!("--early-abort is the GA's; CMA-ES evaluates every genome in full");
     }
     ga.early_abort = a.early_abort;
     let fitter = Fitter::new(a, &route, &base, &ga)?;

@@ -149,6 +149,33 @@ fn the_ga_budget_flags_have_ranges() {
 }
 
 #[test]
+fn calibrate_early_abort_is_checked_before_reading() {
+    for (flags, says) in [
+        (
+            &["--early-abort", "50"][..],
+            "must be below the population, 50",
+        ),
+        (
+            &["--population", "20", "--early-abort", "20"][..],
+            "population, 20",
+        ),
+        (
+            &["--optimizer", "cma-es", "--early-abort", "0"][..],
+            "the GA's",
+        ),
+    ] {
+        let out = run(&[CALIBRATE, flags].concat());
+        let err = stderr(&out);
+        assert_eq!(out.status.code(), Some(1), "{flags:?}: {err}");
+        assert!(
+            err.contains(says) && !err.contains("absent"),
+            "{flags:?}: {err}"
+        );
+    }
+    refused_by_parser(CALIBRATE, "--early-abort", "-1");
+}
+
+#[test]
 fn study_participants_beyond_memory_are_refused_with_the_estimate() {
     let dir = tempfile::tempdir().unwrap();
     let out_dir = dir.path().join("st");
