@@ -223,7 +223,8 @@ pub fn run(a: &CalibrateArgs) -> anyhow::Result<()> {
     if a.early_abort.is_some() {
         let total = |f: fn(&RunFit) -> usize| fits.iter().map(f).sum::<usize>();
         println!(
-            "early abort: {} of {} evaluations cut short, {} more cut short and run again",
+            "early abort: {} of {} evaluations ended above their generation's bound (at most that \
+             many cut short), {} more did and were run again in full",
             total(|f| f.aborted),
             total(|f| f.evaluations),
             total(|f| f.reevaluated)

@@ -55,8 +55,8 @@ pub struct GaConfigRaw {
     /// Early abort: `Some(a)` lets each bred generation's evaluations stop once a genome's cost
     /// is certain to exceed the previous generation's cost at rank `population − 1 − a` (`a =
     /// 0`: its worst), through [`crate::Problem::cost_batch_bounded`]. Exact: the result is
-    /// the one without it (only the history's `mean_cost` counts a genome cut short with the
-    /// lower bound it was cut at). `0 ≤ a < population`; `None` (the default): every genome is
+    /// the one without it, but for the abort counters and the history's `mean_cost` (where a
+    /// genome cut short counts with the lower bound it was cut at). `0 ≤ a < population`; `None` (the default): every genome is
     /// evaluated in full.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub early_abort: Option<usize>,

@@ -43,10 +43,13 @@ pub struct Solution {
     pub generations: usize,
     /// Cost evaluations spent (each genome once, as without early abort).
     pub evaluations: usize,
-    /// Of those, the evaluations early abort cut short and that stayed so (0 without it).
+    /// Of those, the evaluations that early abort left above their generation's bound, so
+    /// that only a lower bound of their cost was known, and that stayed so (0 without it). An
+    /// upper bound of the evaluations cut short: one computed in full that lies above the
+    /// bound counts too.
     pub aborted: usize,
-    /// Evaluations cut short that were then run again in full, because a tournament, the
-    /// elites or the best reached their ranks (0 without early abort).
+    /// Evaluations left above the bound that were then run again in full, because a
+    /// tournament, the elites or the best reached their ranks (0 without early abort).
     pub reevaluated: usize,
     /// Why the run ended.
     pub stop: StopReason,
@@ -105,6 +108,7 @@ pub fn minimize<P: Problem + ?Sized>(
         exact: n,
         aborted: 0,
         reevaluated: 0,
+        moved: Vec::with_capacity(n),
         order: (0..n).collect(),
         spare: vec![0.0; dim],
         rows: Vec::with_capacity(n),
@@ -152,9 +156,11 @@ struct Ga<'a, P: ?Sized> {
     known_rank: Vec<bool>,
     /// Ranks `0..exact` of `pop` are final: exact costs, in the order a full evaluation gives.
     exact: usize,
-    /// Evaluations cut short, and those of them run again in full.
+    /// Evaluations left above the bound, and those of them run again in full.
     aborted: usize,
     reevaluated: usize,
+    /// The slots and exactness of the ranks [`Ga::sort_tail`] moves, reused.
+    moved: Vec<(usize, bool)>,
     /// Ranking permutation, reused.
     order: Vec<usize>,
     /// Second child of the last pair when the offspring count is odd; discarded.
@@ -168,10 +174,6 @@ struct Ga<'a, P: ?Sized> {
 /// Genomes per [`Problem::cost_batch`] call when a generation is evaluated in parallel: enough
 /// to fill a batch-evaluating problem's lanes, small enough to spread over the threads.
 const PAR_BATCH: usize = 8;
-
-/// Genomes cut short by early abort that [`Ga::resolve_to`] evaluates in full together (at
-/// least), so that a batch-evaluating problem still fills some lanes.
-const RESOLVE_BATCH: usize = 1;
 
 impl<P: Problem + ?Sized> Ga<'_, P> {
     fn run(&mut self, config: &GaConfig, observer: &mut impl Observer) -> Solution {
@@ -294,9 +296,10 @@ impl<P: Problem + ?Sized> Ga<'_, P> {
         self.costs_of_batch(bound);
         for (&i, &c) in self.rows.iter().zip(&self.batch_cost) {
             self.next_cost[i] = if c.is_finite() { c } else { f64::INFINITY };
-            // Costs above the bound may be lower bounds; below it they are exact.
-            self.known[i] = !(c > bound);
-            self.aborted += usize::from(c > bound);
+            // Costs above the bound may be lower bounds; the others (NaN too) are exact.
+            let cut = c > bound;
+            self.known[i] = !cut;
+            self.aborted += usize::from(cut);
         }
         for (k, &f) in self.known.iter_mut().zip(&self.fresh) {
             *k |= !f;
@@ -326,13 +329,13 @@ impl<P: Problem + ?Sized> Ga<'_, P> {
     }
 
     /// Makes ranks `0..=w` final: evaluates in full the genomes cut short among ranks
-    /// `exact..n`, smallest lower bound first, [`RESOLVE_BATCH`] or as many as rank `w` still
-    /// needs at a time, re-sorting those ranks after each batch, until [`Ga::settle`] reaches
-    /// past `w`.
+    /// `exact..n`, smallest lower bound first, as many at a time as rank `w` still needs (no
+    /// more: each is a whole evaluation), re-sorting those ranks after each batch, until
+    /// [`Ga::settle`] reaches past `w`.
     fn resolve_to(&mut self, w: usize) {
         let (dim, n) = (self.dim, self.n);
         while self.exact <= w {
-            let want = (w + 1 - self.exact).max(RESOLVE_BATCH);
+            let want = w + 1 - self.exact;
             self.rows.clear();
             self.batch.clear();
             // The ranks are sorted by value, so these are the smallest lower bounds.
@@ -365,16 +368,16 @@ impl<P: Problem + ?Sized> Ga<'_, P> {
             .sort_unstable_by(|&a, &b| cost[a].total_cmp(&cost[b]).then(order[a].cmp(&order[b])));
         self.batch.clear();
         self.batch_cost.clear();
-        let mut moved = Vec::with_capacity(self.rows.len());
+        self.moved.clear();
         for &r in &self.rows {
             self.batch
                 .extend_from_slice(&self.pop[r * dim..(r + 1) * dim]);
             self.batch_cost.push(self.cost[r]);
-            moved.push((self.order[r], self.known_rank[r]));
+            self.moved.push((self.order[r], self.known_rank[r]));
         }
         self.pop[tail * dim..].copy_from_slice(&self.batch);
         self.cost[tail..].copy_from_slice(&self.batch_cost);
-        for (r, (slot, known)) in (tail..n).zip(moved) {
+        for (r, &(slot, known)) in (tail..n).zip(&self.moved) {
             self.order[r] = slot;
             self.known_rank[r] = known;
         }

@@ -31,7 +31,8 @@ pub trait Problem: Sync {
     ///
     /// The contract, per row, where `c` is what [`Problem::cost_batch`] gives: if `c ≤ bound`
     /// the row gets `c` bit for bit; otherwise any `v` with `bound < v ≤ c` (the lower bound
-    /// reached when the evaluation stopped, say). A cost accumulated from non-negative terms
+    /// reached when the evaluation stopped, say; any `v > bound` if `c` is NaN), depending on
+    /// that row and `bound` only, so that results do not depend on batching. A cost accumulated from non-negative terms
     /// (a sum of squared errors) allows it: stop when the partial cost, computed as the final
     /// one would be, exceeds `bound`. The default evaluates every row in full, which keeps the
     /// contract trivially.

@@ -216,8 +216,9 @@ pub struct RunFit {
     pub generations: usize,
     /// Cost evaluations spent.
     pub evaluations: usize,
-    /// Of those, the ones the GA's early abort cut short for good, and the ones it cut short
-    /// and then ran again in full (both 0 without early abort).
+    /// Of those, the ones the GA's early abort left above their generation's bound for good
+    /// (at most that many were cut short), and the ones it then ran again in full (both 0
+    /// without early abort; [`calibrate::Solution::aborted`]).
     pub aborted: usize,
     /// See [`RunFit::aborted`].
     pub reevaluated: usize,

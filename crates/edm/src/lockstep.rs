@@ -16,8 +16,8 @@
 //! - **engine steps** otherwise (a yellow to decide, coming to rest, pulling away, a step
 //!   the kernel would end at rest), one lane at a time, by the scalar engine with the same law.
 //!
-//! The profile of where the lane-steps and the time go is the ignored test `profile_shares`
-//! (numbers in `docs/calibrate.md`).
+//! The profile of where the lane-steps and the time go is the test `profile_shares`, run with
+//! `--nocapture` (numbers in `docs/calibrate.md`).
 //!
 //! Every way performs the same floating-point operations in the same order, so a lane's cost
 //! equals, bit for bit, the scalar engine's with the fast-power law ([`EdmLaw::fast`]), and
@@ -1201,8 +1201,8 @@ mod tests {
     }
 
     /// Early abort's contract on the random cases, in both precisions: with the bound at each
-    /// case's median cost, a cost at or below it is the unbounded one bit for bit, and one
-    /// above it is a lower bound above the bound; some lanes stop early.
+    /// case's median cost, or at 0, a cost at or below it is the unbounded one bit for bit, and
+    /// one above it is a lower bound above the bound; some lanes stop early.
     #[test]
     fn a_bound_keeps_the_costs_below_it_and_bounds_the_rest() {
         let mut rng = ChaCha8Rng::seed_from_u64(11);
@@ -1222,15 +1222,17 @@ mod tests {
                 rmse_many(&fit, &params, precision, f64::INFINITY, &mut full);
                 let mut sorted = full.clone();
                 sorted.sort_by(f64::total_cmp);
-                let bound = sorted[sorted.len() / 2];
-                let mut got = vec![0.0; params.len()];
-                rmse_many(&fit, &params, precision, bound, &mut got);
-                for (&g, &f) in got.iter().zip(&full) {
-                    if f <= bound {
-                        assert_eq!(g.to_bits(), f.to_bits(), "case {case}: {g} vs {f}");
-                    } else {
-                        assert!(bound < g && g <= f, "case {case}: {bound} < {g} ≤ {f}");
-                        cut += usize::from(g < f);
+                // The median, and a bound every lane crosses (the whole chunk stops early).
+                for bound in [sorted[sorted.len() / 2], 0.0] {
+                    let mut got = vec![0.0; params.len()];
+                    rmse_many(&fit, &params, precision, bound, &mut got);
+                    for (&g, &f) in got.iter().zip(&full) {
+                        if f <= bound {
+                            assert_eq!(g.to_bits(), f.to_bits(), "case {case}: {g} vs {f}");
+                        } else {
+                            assert!(bound < g && g <= f, "case {case}: {bound} < {g} ≤ {f}");
+                            cut += usize::from(g < f);
+                        }
                     }
                 }
             }

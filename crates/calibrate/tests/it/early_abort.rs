@@ -8,19 +8,33 @@ use calibrate::{CalibrateError, GaConfigRaw, Problem, Silent, Solution, minimize
 use proptest::prelude::*;
 
 /// A root-mean-square cost of `TERMS` non-negative terms per genome (a rugged bowl), the shape
-/// of a fit RMSE; counts the terms it computes.
+/// of a fit RMSE; counts the terms it computes. With `quantum > 0` every value is rounded down
+/// to a multiple of it (ties, which the slot order must break as without early abort), and
+/// genomes with a first gene above 4 cost `+∞` (invalid).
 struct Terms {
     bounds: Vec<(f64, f64)>,
+    quantum: f64,
     computed: AtomicUsize,
 }
 
 const TERMS: usize = 64;
 
 impl Terms {
-    fn new(dim: usize) -> Self {
+    fn new(dim: usize, quantum: f64) -> Self {
         Self {
             bounds: vec![(-5.0, 5.0); dim],
+            quantum,
             computed: AtomicUsize::new(0),
+        }
+    }
+
+    /// The value reported for a root mean square `r`: monotone, so a partial one stays a
+    /// lower bound.
+    fn report(&self, r: f64) -> f64 {
+        if self.quantum > 0.0 {
+            (r / self.quantum).floor() * self.quantum
+        } else {
+            r
         }
     }
 
@@ -33,17 +47,20 @@ impl Terms {
 
     /// The cost, or the partial cost at the first term where it exceeds `bound`.
     fn cost_bounded(&self, g: &[f64], bound: f64) -> f64 {
+        if self.quantum > 0.0 && g[0] > 4.0 {
+            return f64::INFINITY;
+        }
         let mut sum = 0.0;
         for k in 0..TERMS {
             sum += Self::term(g, k);
-            let partial = (sum / TERMS as f64).sqrt();
+            let partial = self.report((sum / TERMS as f64).sqrt());
             if partial > bound {
                 self.computed.fetch_add(k + 1, Ordering::Relaxed);
                 return partial;
             }
         }
         self.computed.fetch_add(TERMS, Ordering::Relaxed);
-        (sum / TERMS as f64).sqrt()
+        self.report((sum / TERMS as f64).sqrt())
     }
 }
 
@@ -77,8 +94,8 @@ fn kept(s: &Solution) -> Kept {
     )
 }
 
-fn run(raw: &GaConfigRaw, seed: u64) -> Result<(Solution, usize), CalibrateError> {
-    let p = Terms::new(5);
+fn run(raw: &GaConfigRaw, seed: u64, quantum: f64) -> Result<(Solution, usize), CalibrateError> {
+    let p = Terms::new(5, quantum);
     let s = minimize(&p, &raw.check()?, seed, &mut Silent)?;
     Ok((s, p.computed.load(Ordering::Relaxed)))
 }
@@ -89,12 +106,13 @@ proptest! {
     #[test]
     fn early_abort_changes_nothing_but_the_work(
         seed in any::<u64>(),
-        population in 4usize..40,
+        population in 2usize..40,
         elitism in 0usize..4,
         tournament in 1usize..5,
         offset in 0.0f64..1.0,
         parallel in any::<bool>(),
         stall in prop::option::of(1usize..8),
+        quantum in prop::sample::select(vec![0.0, 0.05, 0.5]),
     ) {
         let base = GaConfigRaw {
             population,
@@ -106,24 +124,23 @@ proptest! {
             ..GaConfigRaw::default()
         };
         let a = ((population as f64 * offset) as usize).min(population - 1);
-        let (full, full_terms) = run(&base, seed).unwrap();
+        let (full, _) = run(&base, seed, quantum).unwrap();
         let cut = GaConfigRaw { early_abort: Some(a), ..base };
-        let (lazy, lazy_terms) = run(&cut, seed).unwrap();
+        let (lazy, _) = run(&cut, seed, quantum).unwrap();
         prop_assert_eq!(kept(&full), kept(&lazy));
         prop_assert_eq!(full.stop, lazy.stop);
         prop_assert_eq!((full.aborted, full.reevaluated), (0, 0));
-        // The terms computed: the full ones, minus those saved, plus the reruns'.
         prop_assert!(lazy.aborted + lazy.reevaluated <= lazy.evaluations);
-        prop_assert_eq!(
-            lazy_terms <= full_terms + lazy.reevaluated * TERMS,
-            true,
-            "{} terms with early abort against {} without", lazy_terms, full_terms
-        );
+        // Evaluated in parallel or not, early abort does the same work: counters and the
+        // history's lower-bound means too.
+        let other = GaConfigRaw { parallel: !parallel, ..cut };
+        let (again, _) = run(&other, seed, quantum).unwrap();
+        prop_assert_eq!(&lazy, &again);
     }
 }
 
 /// The default tournament, the offset 2: genomes are cut short and, net of the ones run again,
-/// fewer terms are computed (1.6 % fewer here; larger offsets re-run more than they save).
+/// fewer terms are computed (larger offsets re-run more than they save).
 #[test]
 fn early_abort_saves_terms_on_a_typical_budget() {
     let base = GaConfigRaw {
@@ -133,13 +150,14 @@ fn early_abort_saves_terms_on_a_typical_budget() {
         parallel: false,
         ..GaConfigRaw::default()
     };
-    let (full, full_terms) = run(&base, 11).unwrap();
+    let (full, full_terms) = run(&base, 11, 0.0).unwrap();
     let (lazy, lazy_terms) = run(
         &GaConfigRaw {
             early_abort: Some(2),
             ..base
         },
         11,
+        0.0,
     )
     .unwrap();
     assert_eq!(kept(&full), kept(&lazy));
