@@ -1148,11 +1148,11 @@ mod tests {
         }
     }
 
-    #[test]
-    fn lockstep_equals_the_scalar_engine_bit_for_bit() {
+    /// Calls `f(case, fit, genomes, base)` for each of 30 random routes with their advisories,
+    /// runs and 13 random genomes around `moderate` (the same cases in every test).
+    fn each_random_case(mut f: impl FnMut(usize, &FitRun<'_>, &[EdmParams], &EdmParams)) {
         let mut rng = ChaCha8Rng::seed_from_u64(11);
         let base = crate::calibration("moderate").expect("known").params;
-        let mut free_lane_steps = 0usize;
         for case in 0..30 {
             let (route, adv, run, params) = random_case(&mut rng, case, &base);
             let sl = slopes(&adv);
@@ -1162,11 +1162,19 @@ mod tests {
                 slopes: &sl,
                 run: &run,
             };
+            f(case, &fit, &params, &base);
+        }
+    }
+
+    #[test]
+    fn lockstep_equals_the_scalar_engine_bit_for_bit() {
+        let mut free_lane_steps = 0usize;
+        each_random_case(|case, fit, params, base| {
             let mut got = vec![0.0; params.len()];
-            rmse_many(&fit, &params, Precision::F64, f64::INFINITY, &mut got);
-            let exact = EdmFit::new(&route, &adv, &run, base);
+            rmse_many(fit, params, Precision::F64, f64::INFINITY, &mut got);
+            let exact = EdmFit::new(fit.route, fit.advisory, fit.run, *base);
             for (p, &g) in params.iter().zip(&got) {
-                let want = scalar_fast(&route, &adv, &run, p);
+                let want = scalar_fast(fit.route, fit.advisory, fit.run, p);
                 assert_eq!(
                     g.to_bits(),
                     want.to_bits(),
@@ -1181,7 +1189,7 @@ mod tests {
                 // Alone or among others: the same bits.
                 let mut one = [0.0];
                 rmse_many(
-                    &fit,
+                    fit,
                     std::slice::from_ref(p),
                     Precision::F64,
                     f64::INFINITY,
@@ -1189,8 +1197,8 @@ mod tests {
                 );
                 assert_eq!(one[0].to_bits(), g.to_bits());
             }
-            free_lane_steps += run.len();
-        }
+            free_lane_steps += fit.run.len();
+        });
         assert!(free_lane_steps > 10_000);
         // Every way of taking a step was exercised.
         let c = super::profile::take();
@@ -1205,27 +1213,17 @@ mod tests {
     /// one above it is a lower bound above the bound; some lanes stop early.
     #[test]
     fn a_bound_keeps_the_costs_below_it_and_bounds_the_rest() {
-        let mut rng = ChaCha8Rng::seed_from_u64(11);
-        let base = crate::calibration("moderate").expect("known").params;
         let mut cut = 0usize;
-        for case in 0..30 {
-            let (route, adv, run, params) = random_case(&mut rng, case, &base);
-            let sl = slopes(&adv);
-            let fit = FitRun {
-                route: &route,
-                advisory: &adv,
-                slopes: &sl,
-                run: &run,
-            };
+        each_random_case(|case, fit, params, _| {
             for precision in [Precision::F64, Precision::F32] {
                 let mut full = vec![0.0; params.len()];
-                rmse_many(&fit, &params, precision, f64::INFINITY, &mut full);
+                rmse_many(fit, params, precision, f64::INFINITY, &mut full);
                 let mut sorted = full.clone();
                 sorted.sort_by(f64::total_cmp);
                 // The median, and a bound every lane crosses (the whole chunk stops early).
                 for bound in [sorted[sorted.len() / 2], 0.0] {
                     let mut got = vec![0.0; params.len()];
-                    rmse_many(&fit, &params, precision, bound, &mut got);
+                    rmse_many(fit, params, precision, bound, &mut got);
                     for (&g, &f) in got.iter().zip(&full) {
                         if f <= bound {
                             assert_eq!(g.to_bits(), f.to_bits(), "case {case}: {g} vs {f}");
@@ -1236,7 +1234,7 @@ mod tests {
                     }
                 }
             }
-        }
+        });
         assert!(cut > 30, "{cut} lanes stopped early");
     }
 
@@ -1246,28 +1244,18 @@ mod tests {
     /// so the bound on the worst differences is loose and the bound on the typical one tight.
     #[test]
     fn lockstep_f32_is_near_the_f64_costs() {
-        let mut rng = ChaCha8Rng::seed_from_u64(11);
-        let base = crate::calibration("moderate").expect("known").params;
         let mut rel = Vec::new();
-        for case in 0..30 {
-            let (route, adv, run, params) = random_case(&mut rng, case, &base);
-            let sl = slopes(&adv);
-            let fit = FitRun {
-                route: &route,
-                advisory: &adv,
-                slopes: &sl,
-                run: &run,
-            };
+        each_random_case(|case, fit, params, _| {
             let (mut c64, mut c32) = (vec![0.0; params.len()], vec![0.0; params.len()]);
-            rmse_many(&fit, &params, Precision::F64, f64::INFINITY, &mut c64);
-            rmse_many(&fit, &params, Precision::F32, f64::INFINITY, &mut c32);
+            rmse_many(fit, params, Precision::F64, f64::INFINITY, &mut c64);
+            rmse_many(fit, params, Precision::F32, f64::INFINITY, &mut c32);
             for (p, (&a, &b)) in params.iter().zip(c64.iter().zip(&c32)) {
                 assert!(b.is_finite(), "case {case}: f32 cost {b}, {p:?}");
                 rel.push((b - a).abs() / a.max(0.1));
                 // Alone or among others: the same bits in f32 too.
                 let mut one = [0.0];
                 rmse_many(
-                    &fit,
+                    fit,
                     std::slice::from_ref(p),
                     Precision::F32,
                     f64::INFINITY,
@@ -1275,7 +1263,7 @@ mod tests {
                 );
                 assert_eq!(one[0].to_bits(), b.to_bits());
             }
-        }
+        });
         rel.sort_by(f64::total_cmp);
         let q = |f: f64| rel[((rel.len() - 1) as f64 * f) as usize];
         println!(
