@@ -295,7 +295,7 @@ impl<P: Problem + ?Sized> Ga<'_, P> {
         self.batch_cost.resize(self.rows.len(), f64::INFINITY);
         self.costs_of_batch(bound);
         for (&i, &c) in self.rows.iter().zip(&self.batch_cost) {
-            self.next_cost[i] = if c.is_finite() { c } else { f64::INFINITY };
+            self.next_cost[i] = worst_if_not_finite(c);
             // Costs above the bound may be lower bounds; the others (NaN too) are exact.
             let cut = c > bound;
             self.known[i] = !cut;
@@ -348,7 +348,7 @@ impl<P: Problem + ?Sized> Ga<'_, P> {
             self.batch_cost.resize(self.rows.len(), f64::INFINITY);
             self.costs_of_batch(f64::INFINITY);
             for (&r, &c) in self.rows.iter().zip(&self.batch_cost) {
-                self.cost[r] = if c.is_finite() { c } else { f64::INFINITY };
+                self.cost[r] = worst_if_not_finite(c);
                 self.known_rank[r] = true;
             }
             self.reevaluated += self.rows.len();
@@ -385,13 +385,13 @@ impl<P: Problem + ?Sized> Ga<'_, P> {
 
     /// Extends the final ranks `0..exact` over the exact costs that lie below every lower
     /// bound still open (each genome cut short costs at least its bound, and an equal one
-    /// might tie): their order can no longer change. All of them once none is open.
+    /// might tie): their order can no longer change. All of them once none is open. The
+    /// ranks are sorted by value, so the first open one holds the smallest bound.
     fn settle(&mut self) {
         let n = self.n;
         let open = (self.exact..n)
-            .filter(|&r| !self.known_rank[r])
-            .map(|r| self.cost[r])
-            .reduce(f64::min);
+            .find(|&r| !self.known_rank[r])
+            .map(|r| self.cost[r]);
         match open {
             None => self.exact = n,
             Some(lb) => {
@@ -541,6 +541,11 @@ impl<P: Problem + ?Sized> Ga<'_, P> {
             }
         }
     }
+}
+
+/// A cost as the GA ranks it: a non-finite one (NaN, ±∞) is the worst, `+∞`.
+fn worst_if_not_finite(c: f64) -> f64 {
+    if c.is_finite() { c } else { f64::INFINITY }
 }
 
 /// Generations since the best cost last improved by more than a relative tolerance (the stall
