@@ -8,8 +8,8 @@
 //! `matrixmultiply` its packing buffers at every product. The loop kernels are compiled for
 //! AVX-512 and AVX2 as well as the baseline and picked at run time (the `multiversion` crate,
 //! as in `edm`'s lockstep evaluator): plain `*`, `+` and `/` only, never fused, so every path
-//! computes the same operations and only the vector width changes (on AVX2 the reproduction's
-//! results were the baseline's, value for value; the AVX-512 path has not been run).
+//! computes the same operations and only the vector width changes (on AVX2 and on AVX-512 the
+//! reproduction's results were the baseline's, value for value: `docs/lstmed.md`).
 
 /// Largest |x| for which the rational `tanh` is evaluated; beyond it the result is ±tanh(c).
 const TANH_CLAMP: f32 = 7.905_311;
