@@ -99,6 +99,33 @@ pub struct ReproduceArgs {
     /// How the hybrid's trained residual is trained (docs/hybrid.md); with `--hybrid`.
     #[arg(long, value_enum, default_value_t = HybridScheme::DaggerOnly)]
     hybrid_scheme: HybridScheme,
+    /// Also the hybrid whose backbone is refitted to each test run with the LSTM's residual in
+    /// the loop (docs/hybrid.md), minimising the speed RMSE in time (the EDM calibration's
+    /// objective; the default) or in position; with `--hybrid`.
+    #[arg(
+        long,
+        value_enum,
+        num_args = 0..=1,
+        default_missing_value = "time",
+        value_name = "OBJECTIVE",
+        requires = "hybrid"
+    )]
+    hybrid_joint: Option<JointObjective>,
+    /// GA population of the joint fit, 4–1000; with `--hybrid-joint`.
+    #[arg(long, default_value_t = 24, value_parser = crate::cmd_ranges::count::<4, 1000>, requires = "hybrid_joint")]
+    hybrid_joint_population: usize,
+    /// GA generations of the joint fit, 0–1000; with `--hybrid-joint`.
+    #[arg(long, default_value_t = 16, value_parser = crate::cmd_ranges::count::<0, 1000>, requires = "hybrid_joint")]
+    hybrid_joint_generations: usize,
+}
+
+/// The joint fit's objectives of the command line (`hybrid::Objective`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum JointObjective {
+    /// Speed RMSE in time.
+    Time,
+    /// Speed RMSE in position.
+    Position,
 }
 
 /// The trained residual's schemes of the command line (`hybrid::Scheme`).
@@ -209,6 +236,15 @@ pub fn plan_of(a: &ReproduceArgs) -> PlanRaw {
                     HybridScheme::DaggerOnly => pipeline::plan::ResidualScheme::DaggerOnly,
                 },
                 ..pipeline::plan::ResidualTrainingRaw::default()
+            }),
+            joint: a.hybrid_joint.map(|o| pipeline::plan::JointFitRaw {
+                population: a.hybrid_joint_population,
+                generations: a.hybrid_joint_generations,
+                objective: match o {
+                    JointObjective::Time => pipeline::plan::JointObjective::Time,
+                    JointObjective::Position => pipeline::plan::JointObjective::Position,
+                },
+                ..pipeline::plan::JointFitRaw::default()
             }),
         }),
         accel: match a.accel {

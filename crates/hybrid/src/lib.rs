@@ -23,8 +23,13 @@
 
 #![warn(missing_docs)]
 
+pub mod joint;
 pub mod residual;
 
+pub use joint::{
+    JointFit, JointFitRaw, JointFitResult, Objective, fit_backbone, speed_rmse_in_position,
+    speed_rmse_in_time,
+};
 pub use residual::{
     DriveJob, ResidualNet, Scheme, TrainConfig, TrainConfigRaw, TrainLog, TrainRun, drive_trained,
     drive_trained_many,
@@ -68,6 +73,9 @@ pub enum HybridError {
     /// The learned model refused.
     #[error(transparent)]
     Lstmed(#[from] lstmed::LstmedError),
+    /// The joint calibration's optimiser refused its settings.
+    #[error(transparent)]
+    Calibrate(#[from] calibrate::CalibrateError),
 }
 
 /// The crate's result type.
@@ -82,6 +90,10 @@ pub struct HybridConfigRaw {
     /// Training of the residual trained as a residual ([`residual`]; `None`: the defaults).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub residual: Option<TrainConfigRaw>,
+    /// The backbone calibrated with the residual in the loop ([`joint`]; `None`: that variant
+    /// is not made).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub joint: Option<JointFitRaw>,
 }
 
 impl Default for HybridConfigRaw {
@@ -89,6 +101,7 @@ impl Default for HybridConfigRaw {
         Self {
             bound_mps2: DEFAULT_BOUND_MPS2,
             residual: None,
+            joint: None,
         }
     }
 }
@@ -110,13 +123,14 @@ impl HybridConfigRaw {
             });
         }
         let residual = self.residual.unwrap_or_default().check()?;
-        Ok(HybridConfig(*self, residual))
+        let joint = self.joint.map(|j| j.check()).transpose()?;
+        Ok(HybridConfig(*self, residual, joint))
     }
 }
 
 /// Checked [`HybridConfigRaw`].
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct HybridConfig(HybridConfigRaw, TrainConfig);
+pub struct HybridConfig(HybridConfigRaw, TrainConfig, Option<JointFit>);
 
 impl HybridConfig {
     /// The fields.
@@ -132,6 +146,11 @@ impl HybridConfig {
     /// The trained residual's training settings.
     pub fn residual(&self) -> &TrainConfig {
         &self.1
+    }
+
+    /// The joint calibration's settings, if that variant is asked for.
+    pub fn joint(&self) -> Option<&JointFit> {
+        self.2.as_ref()
     }
 }
 

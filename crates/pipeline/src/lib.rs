@@ -239,6 +239,7 @@ fn run_on(
         advise: Some(advise.results),
         timings_s: Some(timings),
         hybrid_residual: evaluation.residuals.clone(),
+        hybrid_joint: evaluation.joint.clone(),
     };
     let report = report::render(&results)?;
     Ok(Outcome {

@@ -54,11 +54,16 @@ pub enum ModelId {
     /// training runs, each on its own advisory fit (in sample, as that EDM).
     #[serde(rename = "hybrid (EDM fitted to advisory + trained residual)")]
     HybridTrainedAdvisoryFit,
+    /// The hybrid whose backbone is refitted to the run with the LSTM's residual in the loop
+    /// (`hybrid::joint`), starting from the EDM fitted to the run's advisory (in sample, as
+    /// that EDM).
+    #[serde(rename = "hybrid (EDM fitted with the LSTM in the loop + LSTM)")]
+    HybridJointFit,
 }
 
 impl ModelId {
     /// Every model, in report order.
-    pub const ALL: [ModelId; 13] = [
+    pub const ALL: [ModelId; 14] = [
         ModelId::LstmEd,
         ModelId::EdmLimitFit,
         ModelId::EdmAdvisoryFit,
@@ -72,7 +77,12 @@ impl ModelId {
         ModelId::HybridAdvisoryFit,
         ModelId::HybridTrainedPopulation,
         ModelId::HybridTrainedAdvisoryFit,
+        ModelId::HybridJointFit,
     ];
+
+    /// The hybrid whose backbone is fitted with the LSTM in the loop, and the EDM variant its
+    /// fit starts from (evaluated only when the hybrid's settings ask for it).
+    pub const HYBRID_JOINT: (ModelId, ModelId) = (ModelId::HybridJointFit, ModelId::EdmAdvisoryFit);
 
     /// The hybrid variants with a trained residual, each with its backbone (evaluated with the
     /// other hybrids).
@@ -122,6 +132,7 @@ impl ModelId {
             ModelId::HybridTrainedAdvisoryFit => {
                 "hybrid (EDM fitted to advisory + trained residual)"
             }
+            ModelId::HybridJointFit => "hybrid (EDM fitted with the LSTM in the loop + LSTM)",
         }
     }
 
@@ -171,7 +182,11 @@ mod tests {
     fn physical_models_have_predictors_and_the_lstm_has_none() {
         let p = edm::calibration("moderate").expect("named").params;
         assert!(ModelId::LstmEd.predictor(Some(p)).is_none());
-        for (h, backbone) in ModelId::HYBRID.into_iter().chain(ModelId::HYBRID_TRAINED) {
+        for (h, backbone) in ModelId::HYBRID
+            .into_iter()
+            .chain(ModelId::HYBRID_TRAINED)
+            .chain([ModelId::HYBRID_JOINT])
+        {
             assert!(h.predictor(Some(p)).is_none(), "{h}");
             assert!(backbone.is_edm() && !h.is_edm());
         }
@@ -188,7 +203,7 @@ mod tests {
                 + ModelId::BASELINES.len()
                 + ModelId::HYBRID.len()
                 + ModelId::HYBRID_TRAINED.len()
-                + 1,
+                + 2,
             ModelId::ALL.len()
         );
     }

@@ -3,6 +3,7 @@
 //! (study, learning data, GA, LSTM) is checked here, before any stage runs.
 
 pub use hybrid::HybridConfigRaw;
+pub use hybrid::{JointFitRaw, Objective as JointObjective};
 pub use hybrid::{Scheme as ResidualScheme, TrainConfigRaw as ResidualTrainingRaw};
 use std::path::PathBuf;
 

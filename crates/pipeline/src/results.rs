@@ -55,6 +55,10 @@ pub struct Results {
     /// without the hybrid).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub hybrid_residual: Option<crate::eval::residual::ResidualSummary>,
+    /// The hybrid's backbone fitted with the LSTM in the loop, per test run (docs/hybrid.md;
+    /// `None` unless the hybrid's settings ask for it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hybrid_joint: Option<crate::eval::joint::JointSummary>,
 }
 
 /// Wall time per stage and in total, s.

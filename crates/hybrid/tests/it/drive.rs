@@ -48,6 +48,7 @@ fn a_zero_bound_is_the_edm_bit_for_bit() {
     let cfg = HybridConfigRaw {
         bound_mps2: 0.0,
         residual: None,
+        joint: None,
     }
     .check()
     .expect("R = 0");
@@ -78,6 +79,7 @@ fn residuals_are_bounded_and_stops_stay_the_physics() {
         let cfg = HybridConfigRaw {
             bound_mps2: bound,
             residual: None,
+            joint: None,
         }
         .check()
         .expect("bound");
@@ -114,6 +116,7 @@ fn bad_settings_are_refused_by_name() {
         match (HybridConfigRaw {
             bound_mps2: b,
             residual: None,
+            joint: None,
         })
         .check()
         {

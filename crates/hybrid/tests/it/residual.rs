@@ -211,6 +211,7 @@ fn bad_training_settings_are_refused_by_name() {
     let h = hybrid::HybridConfigRaw {
         bound_mps2: 0.5,
         residual: Some(TrainConfigRaw { hidden: 0, ..d }),
+        joint: None,
     };
     assert!(matches!(
         h.check(),

@@ -8,6 +8,7 @@
 //! - [`protocol3`]: closed loop, each model driving the whole run on its own.
 
 pub mod forecasts;
+pub mod joint;
 pub mod protocol1;
 pub mod protocol2;
 pub mod protocol3;
@@ -125,6 +126,9 @@ pub struct Evaluation {
     pub drives: Vec<CaseDrives>,
     /// The trained residuals' training logs (`None` without them).
     pub residuals: Option<residual::ResidualSummary>,
+    /// The joint calibrations of the hybrid's backbone (`None` unless the hybrid's settings
+    /// ask for them).
+    pub joint: Option<joint::JointSummary>,
 }
 
 /// Runs protocols 2 and 3 on every test case (one progress unit per case), with the hybrid
@@ -158,12 +162,19 @@ pub fn evaluate_with(
     }
     let mut forecasts = Vec::with_capacity(cases.len());
     let mut drives = Vec::with_capacity(cases.len());
+    let joint_cfg = hybrid.and_then(|h| h.joint().map(|j| (h, j)));
+    let mut joint_runs = Vec::new();
     for case in cases {
         let mut f = forecasts::all_models(route, model, learning, case, hybrid)?;
         let mut d = protocol3::drives(route, model, case, hybrid)?;
         if let Some(tr) = trained {
             forecasts::add_trained(route, case, tr, &mut f)?;
             protocol3::add_trained(route, case, tr, &mut d)?;
+        }
+        if let Some((h, j)) = joint_cfg
+            && let Some(r) = joint::add(route, model, case, h, j, &mut f, &mut d)?
+        {
+            joint_runs.push(r);
         }
         forecasts.push(f);
         drives.push(d);
@@ -176,5 +187,9 @@ pub fn evaluate_with(
         forecasts,
         drives,
         residuals: None,
+        joint: joint_cfg.map(|(_, j)| joint::JointSummary {
+            settings: *j.raw(),
+            runs: joint_runs,
+        }),
     })
 }

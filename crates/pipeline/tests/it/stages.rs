@@ -504,6 +504,7 @@ fn hybrids_with_a_zero_bound_score_exactly_as_their_backbones() {
     let zero = pipeline::plan::HybridConfigRaw {
         bound_mps2: 0.0,
         residual: None,
+        joint: None,
     }
     .check()
     .expect("R = 0");
@@ -542,6 +543,7 @@ fn hybrids_with_a_zero_bound_score_exactly_as_their_backbones() {
     let cfg = pipeline::plan::HybridConfigRaw {
         bound_mps2: 0.5,
         residual: None,
+        joint: None,
     }
     .check()
     .expect("R = 0.5");
@@ -633,6 +635,7 @@ fn a_bad_hybrid_bound_is_refused_by_its_field() {
             hybrid: Some(pipeline::plan::HybridConfigRaw {
                 bound_mps2: b,
                 residual: None,
+                joint: None,
             }),
             ..tiny()
         };
