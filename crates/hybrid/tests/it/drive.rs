@@ -13,7 +13,7 @@ use traces::sanity::{DriveRules, drive_violations};
 
 /// A randomly initialised model (10 s history, 5 s horizon, 1 Hz): its forecasts are
 /// nonsense, which is what the bound and the stop authority must survive.
-fn random_model(seed: u64) -> Lstmed {
+pub(crate) fn random_model(seed: u64) -> Lstmed {
     let cfg = LstmedConfigRaw {
         n_e: 8,
         n_d: 8,

@@ -1,6 +1,7 @@
 //! The integration tests of `hybrid`, one module per concern, linked into one test binary.
 
 mod drive;
+mod joint;
 mod residual;
 
 use traces::{Advisory, Route, RouteSpec};
