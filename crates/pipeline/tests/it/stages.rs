@@ -116,7 +116,7 @@ fn stages_hand_forward_what_the_next_needs() {
     // Every model of the comparison forecast the same test windows (the hybrids are off).
     assert_eq!(
         r.protocol2.pooled.len(),
-        ModelId::ALL.len() - ModelId::HYBRID.len() - ModelId::HYBRID_TRAINED.len()
+        ModelId::ALL.len() - ModelId::HYBRID.len() - ModelId::HYBRID_TRAINED.len() - 1
     );
     let n = r.protocol2.pooled[&ModelId::LstmEd].n;
     assert_eq!(n, r.data.test_windows * 5);
@@ -808,4 +808,62 @@ fn the_known_horizon_inputs_reach_the_lstm_only() {
         o.results.protocol2.pooled[&ModelId::LstmEd].v_rmse,
         base.results.protocol2.pooled[&ModelId::LstmEd].v_rmse
     );
+}
+
+#[test]
+fn the_joint_hybrid_starts_from_the_advisory_fit_and_never_loses_to_it() {
+    let (o, _) = outcome();
+    let (plan, data, learning) = stages_1_2();
+    let cases = pipeline::eval::test_cases(&data, &learning, &o.calibration, plan.base_params())
+        .expect("cases");
+    let model = &o.training.trained.model;
+    let cfg = pipeline::plan::HybridConfigRaw {
+        bound_mps2: 0.5,
+        residual: None,
+        joint: Some(pipeline::plan::JointFitRaw {
+            population: 6,
+            generations: 3,
+            ..pipeline::plan::JointFitRaw::default()
+        }),
+    }
+    .check()
+    .expect("joint");
+    let ev = pipeline::eval::evaluate(
+        &data.route,
+        model,
+        &learning,
+        &cases,
+        Some(&cfg),
+        &mut pipeline::Silent,
+    )
+    .expect("evaluation");
+    let summary = ev.joint.as_ref().expect("asked for");
+    assert_eq!(summary.settings, *cfg.joint().expect("joint").raw());
+    assert_eq!(summary.runs.len(), cases.len());
+    let (joint, start) = ModelId::HYBRID_JOINT;
+    let rmse = |d: &pipeline::eval::protocol3::Drive| {
+        (d.v.iter()
+            .zip(&d.v_rec)
+            .map(|(a, b)| (a - b).powi(2))
+            .sum::<f64>()
+            / d.v.len() as f64)
+            .sqrt()
+    };
+    for ((r, d), f) in summary.runs.iter().zip(&ev.drives).zip(&ev.forecasts) {
+        assert_eq!(r.run_id, d.run_id);
+        assert!(r.cost <= r.start_cost, "{r:?}");
+        // The objective is protocol 3's speed RMSE of the run: at the start, that of the hybrid
+        // on the advisory fit; fitted, that of the joint variant's drive.
+        let tol = 1e-12 * r.start_cost.max(1.0);
+        assert!((rmse(&d.by_model[&ModelId::HybridAdvisoryFit].1) - r.start_cost).abs() <= tol);
+        assert!((rmse(&d.by_model[&joint].1) - r.cost).abs() <= tol, "{r:?}");
+        assert!(d.violations.contains_key(&joint));
+        assert!(f.by_model.contains_key(&joint));
+        assert!(d.by_model.contains_key(&start));
+    }
+    assert!(ev.protocol2.pooled.contains_key(&joint));
+    assert!(ev.protocol3.pooled.contains_key(&joint));
+    // Without the setting there is no such variant.
+    assert!(o.results.hybrid_joint.is_none());
+    assert!(!o.results.protocol3.pooled.contains_key(&joint));
 }
