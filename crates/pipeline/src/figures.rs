@@ -233,6 +233,9 @@ pub fn render(
         )?,
     );
 
+    // Every test run's closed loop (protocol 3), in time and in position.
+    push("closed_loop", closed_loop(cases, ev)?);
+
     // Energy lost to imperfect following, per participant.
     let e = &energy.results;
     let mut by_driver: std::collections::BTreeMap<&str, Vec<f64>> = Default::default();
@@ -341,4 +344,86 @@ pub fn advise(a: &crate::advise::Advise) -> Result<Vec<NamedFigure>> {
         });
     }
     Ok(out)
+}
+
+/// Test runs drawn in [`closed_loop`] at most: the figure's height is bounded.
+const CLOSED_LOOP_RUNS: usize = 12;
+
+/// The closed-loop models drawn against each test run: the EDMs fitted to the run, the LSTM,
+/// and the hybrids on the advisory fit (those the evaluation made).
+const CLOSED_LOOP_MODELS: [ModelId; 6] = [
+    ModelId::EdmAdvisoryFit,
+    ModelId::EdmLimitFit,
+    ModelId::LstmEd,
+    ModelId::HybridAdvisoryFit,
+    ModelId::HybridTrainedAdvisoryFit,
+    ModelId::HybridJointFit,
+];
+
+/// One row per test run (the first [`CLOSED_LOOP_RUNS`]): speed against time on the left,
+/// against position on the right, the recording and every closed-loop model that drove each
+/// drawn run.
+fn closed_loop(cases: &[TestCase<'_>], ev: &Evaluation) -> Result<Figure> {
+    let n = cases.len().min(ev.drives.len()).min(CLOSED_LOOP_RUNS);
+    let drives = &ev.drives[..n];
+    let models: Vec<ModelId> = CLOSED_LOOP_MODELS
+        .into_iter()
+        .filter(|m| drives.iter().all(|d| d.by_model.contains_key(m)))
+        .collect();
+    let captions: Vec<[String; 2]> = cases[..n]
+        .iter()
+        .map(|c| {
+            [
+                format!("{}: speed over time", c.id),
+                format!("{}: speed over position", c.id),
+            ]
+        })
+        .collect();
+    let curves: Vec<[Vec<fig::Curve<'_>>; 2]> = cases[..n]
+        .iter()
+        .zip(drives)
+        .map(|(case, d)| {
+            let rec = case.run_1hz.channels();
+            let mut by_t = vec![fig::Curve::new("data", Xy::new(&rec.t_s, &rec.v_mps))];
+            let mut by_x = vec![fig::Curve::new("data", Xy::new(&rec.x_m, &rec.v_mps))];
+            for m in &models {
+                let c = d.by_model[m].0.channels();
+                by_t.push(fig::Curve::new(m.label(), Xy::new(&c.t_s, &c.v_mps)));
+                by_x.push(fig::Curve::new(m.label(), Xy::new(&c.x_m, &c.v_mps)));
+            }
+            [by_t, by_x]
+        })
+        .collect();
+    let panels: Vec<fig::Panel<'_>> = curves
+        .iter()
+        .zip(&captions)
+        .flat_map(|([t, x], [ct, cx])| {
+            [
+                fig::Panel {
+                    caption: ct,
+                    x_desc: "time (s)",
+                    y_desc: "speed (m/s)",
+                    curves: t,
+                },
+                fig::Panel {
+                    caption: cx,
+                    x_desc: "position (m)",
+                    y_desc: "speed (m/s)",
+                    curves: x,
+                },
+            ]
+        })
+        .collect();
+    let shown = if n < cases.len() {
+        format!(" (the first {n} of {})", cases.len())
+    } else {
+        String::new()
+    };
+    let height = (300 * n as u32).clamp(FigureSize::MIN_SIDE.max(700), FigureSize::MAX_SIDE);
+    Ok(fig::panels_figure(
+        &format!("Closed loop (protocol 3): every test run{shown}"),
+        2,
+        &panels,
+        FigureSize::new(1600, height)?,
+    )?)
 }

@@ -13,7 +13,7 @@ use crate::results::Results;
 use crate::{ModelId, Result};
 
 /// The figures the report links, with what each shows (the files `figures::render` makes).
-pub const FIGURES: [(&str, &str); 13] = [
+pub const FIGURES: [(&str, &str); 14] = [
     (
         "fig3_run",
         "one run's speed and tracking error against the advisory (paper Fig. 3)",
@@ -36,6 +36,11 @@ pub const FIGURES: [(&str, &str); 13] = [
     ),
     ("fig9_error_hist", "tracking-error distributions (Fig. 9)"),
     ("horizon_rmse", "speed RMSE per horizon step, protocol 2"),
+    (
+        "closed_loop",
+        "every test run's closed-loop drive (protocol 3) in time and in position: data, the \
+         EDMs fitted to the run, the LSTM and the hybrids on the advisory fit",
+    ),
     (
         "energy_lost",
         "energy lost to imperfect following, every run by participant",

@@ -524,3 +524,45 @@ fn the_spat_cap_has_a_range_and_needs_a_route() {
     assert_eq!(out.status.code(), Some(1), "{err}");
     assert!(err.contains("drop --spat"), "{err}");
 }
+
+#[test]
+fn the_joint_hybrid_flags_have_ranges_and_need_the_hybrid() {
+    let joint: &[&str] = &[
+        "reproduce",
+        "--out",
+        "absent-out",
+        "--hybrid",
+        "--hybrid-joint",
+    ];
+    for v in ["3", "1001", "x"] {
+        refused_by_parser(joint, "--hybrid-joint-population", v);
+    }
+    for v in ["-1", "1001"] {
+        refused_by_parser(joint, "--hybrid-joint-generations", v);
+    }
+    // An unknown objective, and the joint fit without the hybrid, are usage errors.
+    for args in [
+        &[
+            "reproduce",
+            "--out",
+            "absent-out",
+            "--hybrid",
+            "--hybrid-joint",
+            "speed",
+        ][..],
+        &["reproduce", "--out", "absent-out", "--hybrid-joint"][..],
+        &[
+            "reproduce",
+            "--out",
+            "absent-out",
+            "--hybrid",
+            "--hybrid-joint-population",
+            "8",
+        ][..],
+    ] {
+        let out = run(args);
+        let err = stderr(&out);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains("--hybrid-joint"), "{args:?}: {err}");
+    }
+}

@@ -1,6 +1,7 @@
-//! Two general figures: named curves over one axis (for example cumulative energy against
-//! position), and a strip chart of one value per member of several groups with each group's
-//! mean (for example each participant's runs).
+//! Three general figures: named curves over one axis (for example cumulative energy against
+//! position), a grid of such panels sharing one legend (for example every test run's drives in
+//! time and in position), and a strip chart of one value per member of several groups with
+//! each group's mean (for example each participant's runs).
 
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -8,7 +9,7 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use super::series::{Sample, Xy, check_xy};
 use super::style::{
-    DATA, Dash, Entry, REFERENCE, Stroke, TICKS, colour, dash, decimate, line, mesh, range,
+    DATA, Dash, Entry, PANEL, REFERENCE, Stroke, TICKS, colour, dash, decimate, line, mesh, range,
     side_legend, side_legend_width, span, text, tick,
 };
 use super::{Draw, Drawn, Figure, FigureSize, render};
@@ -111,6 +112,118 @@ pub fn curves_figure(
             curves,
         },
     )
+}
+
+/// One panel of a [`panels_figure`]: its caption, axis descriptions and curves (the same
+/// names, in the same order, in every panel: they share the legend).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Panel<'a> {
+    /// Caption above the panel.
+    pub caption: &'a str,
+    /// Description of the x axis.
+    pub x_desc: &'a str,
+    /// Description of the y axis.
+    pub y_desc: &'a str,
+    /// The curves; the first is the data.
+    pub curves: &'a [Curve<'a>],
+}
+
+struct PanelsFigure<'a> {
+    columns: usize,
+    panels: &'a [Panel<'a>],
+}
+
+impl Draw for PanelsFigure<'_> {
+    fn draw<DB: DrawingBackend>(&self, area: &DrawingArea<DB, Shift>) -> Drawn<DB> {
+        let first = self.panels[0].curves;
+        let strokes: Vec<Stroke> = (0..first.len())
+            .map(|i| {
+                if i == 0 {
+                    Stroke::new(DATA, 2, Dash::Solid)
+                } else {
+                    Stroke::new(colour(i - 1), 2, dash(i))
+                }
+            })
+            .collect();
+        let entries: Vec<Entry> = first
+            .iter()
+            .zip(&strokes)
+            .map(|(c, &s)| Entry::new(c.name, s))
+            .collect();
+        let w = area.dim_in_pixel().0;
+        let legend_w = side_legend_width(area, &entries).min(w / 4);
+        let (main, side) = area.split_horizontally(w - legend_w);
+        let rows = self.panels.len().div_ceil(self.columns);
+        let cells = main.split_evenly((rows, self.columns));
+        let buckets = BUCKETS / self.columns;
+        for (panel, cell) in self.panels.iter().zip(&cells) {
+            let x = span(panel.curves.iter().flat_map(|c| c.xy.x.iter().copied()));
+            let y = range(
+                panel.curves.iter().flat_map(|c| c.xy.y.iter().copied()),
+                true,
+            );
+            let mut c = ChartBuilder::on(cell)
+                .caption(panel.caption, text(PANEL))
+                .margin(6)
+                .margin_right(18)
+                .x_label_area_size(44)
+                .y_label_area_size(64)
+                .build_cartesian_2d(x, y)?;
+            mesh(&mut c, panel.x_desc, panel.y_desc)?;
+            for (curve, &stroke) in panel.curves.iter().zip(&strokes).rev() {
+                line(
+                    &mut c,
+                    decimate(curve.xy.x, curve.xy.y, buckets),
+                    stroke,
+                    None,
+                )?;
+            }
+        }
+        side_legend(&side, 8, &entries)
+    }
+}
+
+/// Panels of named curves in a grid of `columns` columns (filled row by row), with one legend
+/// beside them: every panel has the same curve names in the same order, the first drawn as the
+/// data. At least one panel and one curve; each curve non-empty, finite, its `x` and `y` of
+/// equal length; `columns` at least 1.
+pub fn panels_figure(
+    title: &str,
+    columns: usize,
+    panels: &[Panel<'_>],
+    size: FigureSize,
+) -> Result<Figure, MetricsError> {
+    let Some(first) = panels.first() else {
+        return Err(MetricsError::empty("panels"));
+    };
+    if first.curves.is_empty() {
+        return Err(MetricsError::empty("curves"));
+    }
+    if columns == 0 {
+        return Err(MetricsError::Invalid {
+            field: "columns",
+            value: "0".to_owned(),
+            reason: "a grid needs at least one column",
+        });
+    }
+    for p in panels {
+        let names = p.curves.iter().map(|c| c.name);
+        if p.curves.len() != first.curves.len() || !names.eq(first.curves.iter().map(|c| c.name)) {
+            return Err(MetricsError::Invalid {
+                field: "panels",
+                value: format!("{}: {} curves", p.caption, p.curves.len()),
+                reason: "every panel needs the first panel's curve names, in its order",
+            });
+        }
+        for c in p.curves {
+            check_xy(
+                &format!("{}: curve '{}'", p.caption, c.name),
+                c.xy.x,
+                c.xy.y,
+            )?;
+        }
+    }
+    render(title, size, &PanelsFigure { columns, panels })
 }
 
 struct StripFigure<'a> {

@@ -22,7 +22,7 @@ use std::sync::OnceLock;
 use crate::MetricsError;
 
 pub use bands::{Band, band_figure};
-pub use curves::{Curve, curves_figure, strip_figure};
+pub use curves::{Curve, Panel, curves_figure, panels_figure, strip_figure};
 pub use histograms::{histogram_comparison, parameter_distributions};
 pub use horizon::horizon_rmse_figure;
 pub use scatter::scatter_figure;

@@ -3,10 +3,10 @@
 //! inputs are refused with typed errors; the same input gives the same bytes.
 
 use metrics::figure::{
-    Curve, FONT_FAMILY, Parameter, RunSeries, Sample, Trajectory, Xy, cohort_speed_figure,
+    Curve, FONT_FAMILY, Panel, Parameter, RunSeries, Sample, Trajectory, Xy, cohort_speed_figure,
     cohort_speed_figure_for, curves_figure, histogram_comparison, horizon_rmse_figure,
-    parameter_distributions, prediction_figure, run_figure, scatter_figure, speed_limit_steps,
-    strip_figure,
+    panels_figure, parameter_distributions, prediction_figure, run_figure, scatter_figure,
+    speed_limit_steps, strip_figure,
 };
 use metrics::{Bins, Figure, FigureSize, MetricsError};
 use traces::{Channels, Phase, RouteSpec, Run, RunRules, ZoneSpec};
@@ -412,6 +412,78 @@ fn curves_render_with_a_legend_and_refuse_bad_input() {
     ));
     let nan = [f64::NAN; 200];
     assert!(curves_figure("c", "x", "y", &[Curve::new("r", Xy::new(&x, &nan))], size).is_err());
+}
+
+#[test]
+fn panels_render_in_a_grid_with_one_legend_and_refuse_bad_input() {
+    let t: Vec<f64> = (0..300).map(f64::from).collect();
+    let x: Vec<f64> = t.iter().map(|t| 12.0 * t).collect();
+    let rec: Vec<f64> = t.iter().map(|t| 12.0 + (t / 20.0).sin()).collect();
+    let model: Vec<f64> = t.iter().map(|t| 12.0 + 0.8 * (t / 20.0).sin()).collect();
+    let by_t = [
+        Curve::new("data", Xy::new(&t, &rec)),
+        Curve::new("EDM", Xy::new(&t, &model)),
+    ];
+    let by_x = [
+        Curve::new("data", Xy::new(&x, &rec)),
+        Curve::new("EDM", Xy::new(&x, &model)),
+    ];
+    let panel = |caption, x_desc, curves| Panel {
+        caption,
+        x_desc,
+        y_desc: "speed (m/s)",
+        curves,
+    };
+    let panels = [
+        panel("r1: over time", "time (s)", &by_t[..]),
+        panel("r1: over position", "position (m)", &by_x[..]),
+        panel("r2: over time", "time (s)", &by_t[..]),
+        panel("r2: over position", "position (m)", &by_x[..]),
+    ];
+    let size = FigureSize::new(1600, 900).unwrap();
+    let title = "Closed loop: every run";
+    let fig = panels_figure(title, 2, &panels, size).unwrap();
+    assert_figure(&fig, title, size);
+    for caption in ["r1: over time", "r2: over position"] {
+        assert!(has_text(&fig.svg, caption), "{caption}");
+    }
+    // One legend for all panels: each name once.
+    let edm = svg_texts(&fig.svg).iter().filter(|t| *t == "EDM").count();
+    assert_eq!(edm, 1, "legend entries");
+    assert_eq!(
+        fig,
+        panels_figure(title, 2, &panels, size).unwrap(),
+        "same bytes"
+    );
+
+    assert!(matches!(
+        panels_figure("p", 2, &[], size),
+        Err(MetricsError::Empty { .. })
+    ));
+    assert!(matches!(
+        panels_figure("p", 0, &panels, size),
+        Err(MetricsError::Invalid {
+            field: "columns",
+            ..
+        })
+    ));
+    let other = [
+        Curve::new("data", Xy::new(&t, &rec)),
+        Curve::new("IDM", Xy::new(&t, &model)),
+    ];
+    let mixed = [panels[0], panel("r2", "time (s)", &other[..])];
+    assert!(matches!(
+        panels_figure("p", 2, &mixed, size),
+        Err(MetricsError::Invalid {
+            field: "panels",
+            ..
+        })
+    ));
+    let short = [Curve::new("data", Xy::new(&t, &rec[..10]))];
+    assert!(matches!(
+        panels_figure("p", 1, &[panel("r", "t", &short[..])], size),
+        Err(MetricsError::LengthMismatch { .. })
+    ));
 }
 
 #[test]
