@@ -424,6 +424,6 @@ fn closed_loop(cases: &[TestCase<'_>], ev: &Evaluation) -> Result<Figure> {
         &format!("Closed loop (protocol 3): every test run{shown}"),
         2,
         &panels,
-        FigureSize::new(1600, height)?,
+        FigureSize::new(1800, height)?,
     )?)
 }

@@ -151,7 +151,7 @@ impl Draw for PanelsFigure<'_> {
             .map(|(c, &s)| Entry::new(c.name, s))
             .collect();
         let w = area.dim_in_pixel().0;
-        let legend_w = side_legend_width(area, &entries).min(w / 4);
+        let legend_w = side_legend_width(area, &entries).min(w / 3);
         let (main, side) = area.split_horizontally(w - legend_w);
         let rows = self.panels.len().div_ceil(self.columns);
         let cells = main.split_evenly((rows, self.columns));

@@ -19,6 +19,8 @@ use crate::{ModelId, Result};
 pub struct JointRun {
     /// The run.
     pub run_id: String,
+    /// The objective of the EDM fitted to the advisory, driving alone, m/s.
+    pub edm_cost: f64,
     /// The objective of the hybrid on the EDM fitted to the advisory (the start), m/s.
     pub start_cost: f64,
     /// The objective of the hybrid on the fitted backbone, m/s.
@@ -65,6 +67,19 @@ pub fn add(
         cfg,
         joint,
     )?;
+    let edm_run = &d
+        .by_model
+        .get(&backbone)
+        .ok_or(crate::PipelineError::Missing {
+            stage: crate::Stage::Evaluation,
+            run_id: case.id.to_owned(),
+            what: "the advisory fit's closed-loop drive",
+        })?
+        .0;
+    let edm_cost = match joint.raw().objective {
+        hybrid::Objective::Time => hybrid::speed_rmse_in_time(edm_run, case.run_1hz),
+        hybrid::Objective::Position => hybrid::speed_rmse_in_position(edm_run, case.run_1hz),
+    };
     let lstm = &f.by_model[&ModelId::LstmEd];
     let fc = super::forecasts::hybrid(&fit.params, route, case, lstm, cfg)?;
     f.by_model.insert(id, fc);
@@ -75,6 +90,7 @@ pub fn add(
     d.by_model.insert(id, (sim, aligned));
     Ok(Some(JointRun {
         run_id: case.id.to_owned(),
+        edm_cost,
         start_cost: fit.start_cost,
         cost: fit.cost,
         evaluations: fit.evaluations,
@@ -96,8 +112,8 @@ pub fn report_section(s: &mut String, summary: Option<&JointSummary>) {
         s,
         "Per test run, the EDM's genes refitted by the GA (population {}, {} generations, \
          seed {}, starting from the EDM fitted to the run's advisory) so that the hybrid's own \
-         closed-loop drive matches the recording (objective: speed RMSE in {}); in sample, as \
-         the EDM it starts from (docs/hybrid.md). Its drives and forecasts are the variant \
+         closed-loop drive matches the recording (objective: speed RMSE in {}, also given for \
+         the EDM alone); in sample, as the EDM it starts from (docs/hybrid.md). Its drives and forecasts are the variant \
          `{}` of protocols 2 and 3.\n",
         j.population,
         j.generations,
@@ -110,9 +126,9 @@ pub fn report_section(s: &mut String, summary: Option<&JointSummary>) {
     );
     let _ = writeln!(
         s,
-        "| run | objective at the start, m/s | fitted, m/s | hybrid drives | a | b | δ | θ0 | c1 |"
+        "| run | EDM alone, m/s | hybrid at the start, m/s | fitted, m/s | hybrid drives | a | b | δ | θ0 | c1 |"
     );
-    let _ = writeln!(s, "|---|---:|---:|---:|---:|---:|---:|---:|---:|");
+    let _ = writeln!(s, "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
     for r in &summary.runs {
         let p = &r.params;
         let _ = writeln!(

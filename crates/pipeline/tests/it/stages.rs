@@ -857,6 +857,10 @@ fn the_joint_hybrid_starts_from_the_advisory_fit_and_never_loses_to_it() {
         let tol = 1e-12 * r.start_cost.max(1.0);
         assert!((rmse(&d.by_model[&ModelId::HybridAdvisoryFit].1) - r.start_cost).abs() <= tol);
         assert!((rmse(&d.by_model[&joint].1) - r.cost).abs() <= tol, "{r:?}");
+        assert!(
+            (rmse(&d.by_model[&start].1) - r.edm_cost).abs() <= tol,
+            "{r:?}"
+        );
         assert!(d.violations.contains_key(&joint));
         assert!(f.by_model.contains_key(&joint));
         assert!(d.by_model.contains_key(&start));
