@@ -7,8 +7,9 @@
 use std::path::PathBuf;
 
 use metrics::figure::{
-    Parameter, RunSeries, Sample, Trajectory, Xy, cohort_speed_figure, histogram_comparison,
-    horizon_rmse_figure, parameter_distributions, prediction_figure, run_figure,
+    Curve, Panel, Parameter, RunSeries, Sample, Trajectory, Xy, cohort_speed_figure,
+    histogram_comparison, horizon_rmse_figure, panels_figure, parameter_distributions,
+    prediction_figure, run_figure,
 };
 use metrics::{Bins, Figure, FigureSize};
 
@@ -59,6 +60,20 @@ fn drive(seed: f64) -> Drive {
         v_ref,
         err,
     }
+}
+
+/// The data and a model over time and over position, for one row of the closed-loop panels.
+fn run_curves<'a>(data: &'a Drive, model: &'a Drive) -> [[Curve<'a>; 2]; 2] {
+    [
+        [
+            Curve::new("data", Xy::new(&data.t, &data.v)),
+            Curve::new("model", Xy::new(&model.t, &model.v)),
+        ],
+        [
+            Curve::new("data", Xy::new(&data.x, &data.v)),
+            Curve::new("model", Xy::new(&model.x, &model.v)),
+        ],
+    ]
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -212,6 +227,30 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 Sample::new("hold speed", &hold),
             ],
             size,
+        )?,
+    ));
+
+    // Closed loop: two runs (data and a model), each over time and over position.
+    let (d1, m1, d2, m2) = (&drives[0], &drives[1], &drives[2], &drives[3]);
+    let (c1, c2) = (run_curves(d1, m1), run_curves(d2, m2));
+    let panel = |caption, x_desc, curves| Panel {
+        caption,
+        x_desc,
+        y_desc: "speed (m/s)",
+        curves,
+    };
+    figures.push((
+        "closed_loop",
+        panels_figure(
+            "Closed loop: every run over time and over position",
+            2,
+            &[
+                panel("run 1: over time", "time (s)", &c1[0][..]),
+                panel("run 1: over position", "position (m)", &c1[1][..]),
+                panel("run 2: over time", "time (s)", &c2[0][..]),
+                panel("run 2: over position", "position (m)", &c2[1][..]),
+            ],
+            FigureSize::new(1800, 900)?,
         )?,
     ));
 
