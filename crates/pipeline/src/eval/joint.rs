@@ -133,8 +133,17 @@ pub fn report_section(s: &mut String, summary: Option<&JointSummary>) {
         let p = &r.params;
         let _ = writeln!(
             s,
-            "| {} | {:.3} | {:.3} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} |",
-            r.run_id, r.start_cost, r.cost, r.evaluations, p.a, p.b, p.delta, p.theta0, p.c1
+            "| {} | {:.3} | {:.3} | {:.3} | {} | {:.3} | {:.3} | {:.3} | {:.3} | {:.3} |",
+            r.run_id,
+            r.edm_cost,
+            r.start_cost,
+            r.cost,
+            r.evaluations,
+            p.a,
+            p.b,
+            p.delta,
+            p.theta0,
+            p.c1
         );
     }
     let _ = writeln!(s);

@@ -867,6 +867,21 @@ fn the_joint_hybrid_starts_from_the_advisory_fit_and_never_loses_to_it() {
     }
     assert!(ev.protocol2.pooled.contains_key(&joint));
     assert!(ev.protocol3.pooled.contains_key(&joint));
+    // The report's section: one row per run, every column filled, the three objectives in
+    // order.
+    let mut section = String::new();
+    pipeline::eval::joint::report_section(&mut section, Some(summary));
+    for r in &summary.runs {
+        let row = section
+            .lines()
+            .find(|l| l.starts_with(&format!("| {} |", r.run_id)))
+            .expect("a row per run");
+        let cells: Vec<&str> = row.trim_matches('|').split('|').map(str::trim).collect();
+        assert_eq!(cells.len(), 10, "{row}");
+        let want = [r.edm_cost, r.start_cost, r.cost].map(|c| format!("{c:.3}"));
+        assert_eq!(&cells[1..4], &want.each_ref().map(String::as_str), "{row}");
+        assert_eq!(cells[4], r.evaluations.to_string(), "{row}");
+    }
     // Without the setting there is no such variant.
     assert!(o.results.hybrid_joint.is_none());
     assert!(!o.results.protocol3.pooled.contains_key(&joint));
