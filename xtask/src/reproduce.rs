@@ -111,6 +111,11 @@ pub struct ReproduceArgs {
         requires = "hybrid"
     )]
     hybrid_joint: Option<JointObjective>,
+    /// The advise stage's designers as hybrids: each training participant's EDM the backbone
+    /// of the LSTM's residual bounded by R m/s² (0–3; 0.5 when given without one;
+    /// docs/advisory.md). Default: the EDMs alone.
+    #[arg(long, num_args = 0..=1, default_missing_value = "0.5", value_name = "R")]
+    hybrid_designers: Option<f64>,
     /// GA population of the joint fit, 4–1000; with `--hybrid-joint`.
     #[arg(long, default_value_t = 24, value_parser = crate::cmd_ranges::count::<4, 1000>, requires = "hybrid_joint")]
     hybrid_joint_population: usize,
@@ -247,6 +252,7 @@ pub fn plan_of(a: &ReproduceArgs) -> PlanRaw {
                 ..pipeline::plan::JointFitRaw::default()
             }),
         }),
+        hybrid_designers: a.hybrid_designers,
         accel: match a.accel {
             Accel::Recorded => traces::learn::AccelInput::Recorded,
             Accel::BackwardDifference => traces::learn::AccelInput::BackwardDifference,
@@ -300,6 +306,9 @@ pub fn run(a: &ReproduceArgs) -> anyhow::Result<std::process::ExitCode> {
         }
         if a.hybrid.is_some() {
             drop.push("--hybrid".to_owned());
+        }
+        if a.hybrid_designers.is_some() {
+            drop.push("--hybrid-designers".to_owned());
         }
         if a.vehicle != pipeline::energy::DEFAULT_VEHICLE {
             drop.push(format!("--vehicle {}", a.vehicle));

@@ -11,7 +11,9 @@
 //!
 //! Invariants: deterministic for a seed (the GA's stream; the drives have no randomness);
 //! the returned cost is the objective of the returned parameters' drive, and never above the
-//! start's.
+//! start's. A candidate whose drive ends short of the recording's last position costs `+∞`
+//! (the objectives only score the span both cover), and a start that cannot be scored so is
+//! an error.
 
 use calibrate::{GaConfigRaw, Problem};
 use edm::{EdmParams, SimOptions, gene_bounds};
@@ -33,16 +35,16 @@ pub enum Objective {
     Position,
 }
 
-/// The joint calibration's settings, unchecked (docs/hybrid.md has the table).
+/// The joint calibration's settings, unchecked (docs/hybrid.md has the table). Missing fields
+/// take the defaults of [`Default`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct JointFitRaw {
     /// GA population (4–1000).
     pub population: usize,
     /// Most GA generations after the first (0–1000).
     pub generations: usize,
     /// The objective.
-    #[serde(default)]
     pub objective: Objective,
     /// Seed of the GA's stream.
     pub seed: u64,
@@ -158,6 +160,19 @@ impl Joint<'_> {
             self.opts,
             self.cfg,
         )?;
+        // A drive that stops short of the recording's end would be scored over the part it
+        // covers only; the GA must not find that cheaper.
+        let reached = d
+            .run
+            .channels()
+            .x_m
+            .last()
+            .copied()
+            .unwrap_or(f64::NEG_INFINITY);
+        let needed = self.recorded.channels().x_m.last().copied().unwrap_or(0.0);
+        if reached < needed.min(self.route.length_m()) {
+            return Ok(f64::INFINITY);
+        }
         Ok(match self.objective {
             Objective::Time => speed_rmse_in_time(&d.run, self.recorded),
             Objective::Position => speed_rmse_in_position(&d.run, self.recorded),
@@ -207,8 +222,12 @@ pub fn fit_backbone(
         objective: j.objective,
         bounds: gene_bounds(),
     };
-    // The start must drive: its error is the caller's to see, not a silent `+∞`.
+    // The start must drive and be scored: its error is the caller's to see, not a silent
+    // `+∞` that every candidate would tie with.
     let start_cost = problem.score(start)?;
+    if !start_cost.is_finite() {
+        return Err(HybridError::StartNotScored { cost: start_cost });
+    }
     let ga = GaConfigRaw {
         population: j.population,
         generations: j.generations,

@@ -73,6 +73,13 @@ pub enum HybridError {
     /// The learned model refused.
     #[error(transparent)]
     Lstmed(#[from] lstmed::LstmedError),
+    /// The joint calibration's start drives short of the recording's end, or shares no
+    /// sample with it, so it has no finite objective to improve on.
+    #[error("the joint calibration's start has no finite objective against the recording ({cost})")]
+    StartNotScored {
+        /// Its objective, m/s (`+∞` or NaN).
+        cost: f64,
+    },
     /// The joint calibration's optimiser refused its settings.
     #[error(transparent)]
     Calibrate(#[from] calibrate::CalibrateError),

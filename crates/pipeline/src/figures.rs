@@ -364,8 +364,21 @@ const CLOSED_LOOP_MODELS: [ModelId; 6] = [
 /// against position on the right, the recording and every closed-loop model that drove each
 /// drawn run.
 fn closed_loop(cases: &[TestCase<'_>], ev: &Evaluation) -> Result<Figure> {
-    let n = cases.len().min(ev.drives.len()).min(CLOSED_LOOP_RUNS);
-    let drives = &ev.drives[..n];
+    let n = cases.len().min(CLOSED_LOOP_RUNS);
+    // Each case's drives found by its run id.
+    let drives: Vec<&crate::eval::CaseDrives> = cases[..n]
+        .iter()
+        .map(|c| {
+            ev.drives
+                .iter()
+                .find(|d| d.run_id == c.id)
+                .ok_or(PipelineError::Missing {
+                    stage: Stage::Figures,
+                    run_id: c.id.to_owned(),
+                    what: "closed-loop drives",
+                })
+        })
+        .collect::<Result<_>>()?;
     let models: Vec<ModelId> = CLOSED_LOOP_MODELS
         .into_iter()
         .filter(|m| drives.iter().all(|d| d.by_model.contains_key(m)))
@@ -381,7 +394,7 @@ fn closed_loop(cases: &[TestCase<'_>], ev: &Evaluation) -> Result<Figure> {
         .collect();
     let curves: Vec<[Vec<fig::Curve<'_>>; 2]> = cases[..n]
         .iter()
-        .zip(drives)
+        .zip(&drives)
         .map(|(case, d)| {
             let rec = case.run_1hz.channels();
             let mut by_t = vec![fig::Curve::new("data", Xy::new(&rec.t_s, &rec.v_mps))];

@@ -195,13 +195,17 @@ fn run_on(
         energy::run(plan.vehicle(), &data, &calibration, &cases, &evaluation)
     })?;
     let advise = timed(progress, t, Stage::Advise, 0, |_| {
-        advise::run(
+        advise::run_opts(
             plan,
             &data,
             &learning,
             &calibration,
             Some(model),
             &advisory::Design::default(),
+            &advise::StageOptions {
+                designers: plan.designers(),
+                ..advise::StageOptions::default()
+            },
         )
     })?;
     let figures = timed(progress, t, Stage::Figures, 0, |_| {

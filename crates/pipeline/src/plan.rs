@@ -127,6 +127,11 @@ pub struct PlanRaw {
     /// variants of protocols 2 and 3 (`None`: not evaluated; left out of `results.json` then).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub hybrid: Option<hybrid::HybridConfigRaw>,
+    /// The advise stage's designers: `None` the training participants' EDMs; `Some(R)` the
+    /// same EDMs as backbones of the hybrid with the LSTM's residual bounded by `R` m/s²
+    /// (0–3; `docs/advisory.md`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hybrid_designers: Option<f64>,
 }
 
 /// The uncertainty and adaptation stages: a participant split of their own, and the epochs of
@@ -193,6 +198,7 @@ impl PlanRaw {
             vehicle: default_vehicle(),
             closed_loop_training: None,
             hybrid: None,
+            hybrid_designers: None,
             uncertainty: Some(UncertaintyPlan {
                 test_participants: 8,
                 val_participants: 6,
@@ -223,6 +229,7 @@ impl PlanRaw {
             vehicle: default_vehicle(),
             closed_loop_training: None,
             hybrid: None,
+            hybrid_designers: None,
             uncertainty: Some(UncertaintyPlan {
                 test_participants: 3,
                 val_participants: 2,
@@ -386,13 +393,32 @@ impl PlanRaw {
             base: edm::calibration("moderate")?.params,
             hybrid: match self.hybrid {
                 None => None,
-                Some(h) => Some(h.check().map_err(|e| {
-                    bad(
-                        "hybrid.bound_mps2",
-                        h.bound_mps2.to_string(),
+                // Named by the hybrid's own field (`joint.population`, `residual.hidden`, …),
+                // the bound as `hybrid.bound_mps2`.
+                Some(h) => Some(h.check().map_err(|e| match e {
+                    hybrid::HybridError::Config { field, value, .. } => bad(
+                        if field == "bound_mps2" {
+                            "hybrid.bound_mps2"
+                        } else {
+                            field
+                        },
+                        value.to_string(),
                         &e.to_string(),
-                    )
+                    ),
+                    e => bad("hybrid", format!("{h:?}"), &e.to_string()),
                 })?),
+            },
+            hybrid_designers: match self.hybrid_designers {
+                None => None,
+                Some(r) => Some(
+                    hybrid::HybridConfigRaw {
+                        bound_mps2: r,
+                        residual: None,
+                        joint: None,
+                    }
+                    .check()
+                    .map_err(|e| bad("hybrid_designers", r.to_string(), &e.to_string()))?,
+                ),
             },
         })
     }
@@ -424,6 +450,7 @@ pub struct Plan {
     vehicle: energy::RoadLoadModel,
     dad: Option<(usize, lstmed::DadConfig, LstmedConfig)>,
     hybrid: Option<hybrid::HybridConfig>,
+    hybrid_designers: Option<hybrid::HybridConfig>,
 }
 
 impl Plan {
@@ -475,6 +502,16 @@ impl Plan {
     /// The hybrid variants' settings (`None`: not evaluated).
     pub fn hybrid(&self) -> Option<&hybrid::HybridConfig> {
         self.hybrid.as_ref()
+    }
+
+    /// The advise stage's designers (`docs/advisory.md`): the EDMs, or the hybrids on them.
+    pub fn designers(&self) -> crate::advise::Designers {
+        match self.hybrid_designers {
+            Some(cfg) => crate::advise::Designers::Hybrid {
+                bound_mps2: cfg.bound_mps2(),
+            },
+            None => crate::advise::Designers::default(),
+        }
     }
 
     /// The energy stage's vehicle.

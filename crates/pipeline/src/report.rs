@@ -38,8 +38,8 @@ pub const FIGURES: [(&str, &str); 14] = [
     ("horizon_rmse", "speed RMSE per horizon step, protocol 2"),
     (
         "closed_loop",
-        "every test run's closed-loop drive (protocol 3) in time and in position: data, the \
-         EDMs fitted to the run, the LSTM and the hybrids on the advisory fit",
+        "every test run's closed-loop drive (protocol 3; the first 12 runs) in time and in \
+         position: data, the EDMs fitted to the run, the LSTM and the hybrids on the advisory fit",
     ),
     (
         "energy_lost",

@@ -124,6 +124,27 @@ fn the_objectives_match_hand_computed_values() {
 }
 
 #[test]
+fn a_start_that_stops_short_of_the_recording_is_refused() {
+    let (route, adv, p) = scene();
+    let model = random_model(3);
+    let cfg = config(0.5, JointFitRaw::default());
+    let j = cfg.joint().expect("asked for");
+    let recorded = hybrid::drive(&model, &route, &adv, &p, &SimOptions::default(), &cfg)
+        .expect("drive")
+        .run;
+    // A minute is not enough to reach the recording's end: every candidate, the start too,
+    // would be scored over a part only, so the start has no objective.
+    let short = SimOptions {
+        max_duration_s: 60.0,
+        ..SimOptions::default()
+    };
+    match fit_backbone(&model, &route, &adv, &recorded, &p, &short, &cfg, j) {
+        Err(HybridError::StartNotScored { cost }) => assert_eq!(cost, f64::INFINITY),
+        other => panic!("{other:?}"),
+    }
+}
+
+#[test]
 fn bad_joint_settings_are_refused_by_name() {
     let d = JointFitRaw::default();
     for (raw, field) in [
@@ -159,4 +180,13 @@ fn bad_joint_settings_are_refused_by_name() {
         );
     }
     assert!(d.check().is_ok());
+    // Missing fields take the defaults.
+    let parsed: JointFitRaw = serde_json::from_str(r#"{"objective":"position"}"#).expect("json");
+    assert_eq!(
+        parsed,
+        JointFitRaw {
+            objective: Objective::Position,
+            ..d
+        }
+    );
 }

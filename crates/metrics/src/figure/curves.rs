@@ -186,7 +186,7 @@ impl Draw for PanelsFigure<'_> {
 /// Panels of named curves in a grid of `columns` columns (filled row by row), with one legend
 /// beside them: every panel has the same curve names in the same order, the first drawn as the
 /// data. At least one panel and one curve; each curve non-empty, finite, its `x` and `y` of
-/// equal length; `columns` at least 1.
+/// equal length; `columns` from 1 to the number of panels.
 pub fn panels_figure(
     title: &str,
     columns: usize,
@@ -199,11 +199,11 @@ pub fn panels_figure(
     if first.curves.is_empty() {
         return Err(MetricsError::empty("curves"));
     }
-    if columns == 0 {
+    if columns == 0 || columns > panels.len() {
         return Err(MetricsError::Invalid {
             field: "columns",
-            value: "0".to_owned(),
-            reason: "a grid needs at least one column",
+            value: columns.to_string(),
+            reason: "a grid needs 1 to as many columns as it has panels",
         });
     }
     for p in panels {

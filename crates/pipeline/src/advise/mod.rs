@@ -77,7 +77,7 @@ const _: () = assert!(SEEDS <= ORACLE_SEED_OFFSET && ORACLE_SEED_OFFSET + MAX_OR
 pub const ORACLE_PREFIX: &str = "oracle:";
 
 /// Who designs the human-aware advisories.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Designers {
     /// The EDMs fitted to the first kept run of each training participant (the stage's
     /// design), each with `noise_seeds` draws of its residual noise ([`residual_noise`]; 0:
@@ -103,7 +103,17 @@ pub enum Designers {
         /// Seeds per training participant, 1–[`MAX_ORACLE_SEEDS`].
         seeds: u64,
     },
+    /// The same EDMs as [`Designers::Edm`], each the backbone of the hybrid with the trained
+    /// LSTM's bounded residual (`hybrid::drive` from rest; docs/advisory.md): the closed-loop
+    /// learned model of the training participants. Needs the LSTM; ids [`HYBRID_PREFIX`]`run`.
+    Hybrid {
+        /// The residual's bound `R`, m/s² (0–3, `hybrid::HybridConfigRaw::bound_mps2`).
+        bound_mps2: f64,
+    },
 }
+
+/// Prefix of the hybrid designers' ids in [`AdviseResults::designers`].
+pub const HYBRID_PREFIX: &str = "hybrid:";
 
 impl Default for Designers {
     /// The EDMs as fitted, [`DESIGN_NOISE_SEEDS`] noise draws each: never the oracle.
@@ -116,7 +126,7 @@ impl Default for Designers {
 
 /// Options of the stage beyond the design ([`run_opts`]); the default is the stage the
 /// reproduction runs.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct StageOptions {
     /// Who designs.
     pub designers: Designers,

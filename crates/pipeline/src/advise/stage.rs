@@ -14,8 +14,8 @@ use traces::{Advisory, Route, Run};
 use super::tables::{light_rows, mean_sd, prediction_check, row, summary};
 use super::{
     Advise, AdviseResults, CONVENTIONAL_VEHICLE, DT_S, Designers, ELECTRIC_VEHICLE, EdmDriver,
-    LstmCheck, LstmDriver, ORACLE_PREFIX, PAPER_ADVISORY, SEEDS, StageOptions, StudyDriver,
-    VehicleAdvice, drive_seed, evaluators_of, loss_split, oracle_designers_of, per_km,
+    HYBRID_PREFIX, LstmCheck, LstmDriver, ORACLE_PREFIX, PAPER_ADVISORY, SEEDS, StageOptions,
+    StudyDriver, VehicleAdvice, drive_seed, evaluators_of, loss_split, oracle_designers_of, per_km,
     residual_noise,
 };
 use crate::calibration::Calibration;
@@ -27,26 +27,39 @@ use crate::{PipelineError, Plan, Result};
 
 /// A designer of the stage: a (noisy) EDM, or an oracle's study driver.
 #[derive(Debug, Clone)]
-enum DesignDriver {
+enum DesignDriver<'m> {
     Edm(EdmDriver),
+    /// The designer's EDM as the backbone of the hybrid with the LSTM's residual.
+    Hybrid(EdmDriver, &'m lstmed::Lstmed, &'m hybrid::HybridConfig),
     // Boxed: a study driver carries its population (about 1 KB).
     Oracle(Box<StudyDriver>),
 }
 
-impl DesignDriver {
+impl DesignDriver<'_> {
     fn id(&self) -> String {
         match self {
             DesignDriver::Edm(d) => d.id.clone(),
+            DesignDriver::Hybrid(d, _, _) => format!("{HYBRID_PREFIX}{}", d.id),
             DesignDriver::Oracle(d) => format!("{ORACLE_PREFIX}{}", d.driver_id),
         }
     }
 }
 
-impl DriverModel for DesignDriver {
+impl DriverModel for DesignDriver<'_> {
     type Error = PipelineError;
     fn drive(&self, route: &Route, advisory: &Advisory) -> std::result::Result<Run, Self::Error> {
         Ok(match self {
             DesignDriver::Edm(d) => d.drive(route, advisory)?,
+            DesignDriver::Hybrid(d, model, cfg) => {
+                let opts = edm::SimOptions {
+                    dt_s: DT_S,
+                    max_duration_s: super::MAX_DRIVE_S,
+                    run_id: format!("{}-advise", d.id),
+                    driver_id: d.id.clone(),
+                    ..edm::SimOptions::default()
+                };
+                hybrid::drive(model, route, advisory, &d.params, &opts, cfg)?.run
+            }
             DesignDriver::Oracle(d) => d.drive(route, advisory)?,
         })
     }
@@ -148,7 +161,7 @@ pub fn run_opts(
         .collect::<Result<Vec<_>>>()?;
     let noise_seeds = match opts.designers {
         Designers::Edm { noise_seeds } => noise_seeds,
-        Designers::Oracle { .. } | Designers::TrainingTruth { .. } => 0,
+        Designers::Oracle { .. } | Designers::TrainingTruth { .. } | Designers::Hybrid { .. } => 0,
     };
     let edm_designers: Vec<EdmDriver> = edm_designers
         .into_iter()
@@ -178,8 +191,28 @@ pub fn run_opts(
         (Source::VirtualStudy(cfg), false) => Some(cfg.population()),
         _ => None,
     };
-    let designers: Vec<DesignDriver> = match opts.designers {
+    let hybrid_cfg = match opts.designers {
+        Designers::Hybrid { bound_mps2 } => Some(
+            hybrid::HybridConfigRaw {
+                bound_mps2,
+                residual: None,
+                joint: None,
+            }
+            .check()?,
+        ),
+        _ => None,
+    };
+    let designers: Vec<DesignDriver<'_>> = match opts.designers {
         Designers::Edm { .. } => edm_designers.into_iter().map(DesignDriver::Edm).collect(),
+        Designers::Hybrid { .. } => {
+            let (Some(model), Some(cfg)) = (lstm, hybrid_cfg.as_ref()) else {
+                return Err(empty("the hybrid designers need the trained LSTM"));
+            };
+            edm_designers
+                .into_iter()
+                .map(|d| DesignDriver::Hybrid(d, model, cfg))
+                .collect()
+        }
         Designers::Oracle { seeds } => {
             let Some(population) = study else {
                 return Err(empty(

@@ -80,7 +80,14 @@ pub fn add(
         hybrid::Objective::Time => hybrid::speed_rmse_in_time(edm_run, case.run_1hz),
         hybrid::Objective::Position => hybrid::speed_rmse_in_position(edm_run, case.run_1hz),
     };
-    let lstm = &f.by_model[&ModelId::LstmEd];
+    let lstm = f
+        .by_model
+        .get(&ModelId::LstmEd)
+        .ok_or(crate::PipelineError::Missing {
+            stage: crate::Stage::Evaluation,
+            run_id: case.id.to_owned(),
+            what: "the LSTM's forecasts",
+        })?;
     let fc = super::forecasts::hybrid(&fit.params, route, case, lstm, cfg)?;
     f.by_model.insert(id, fc);
     let sim = hybrid::drive(model, route, case.advisory, &fit.params, &opts, cfg)?.run;

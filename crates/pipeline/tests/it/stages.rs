@@ -645,6 +645,20 @@ fn a_bad_hybrid_bound_is_refused_by_its_field() {
             }
             other => panic!("{b}: {other:?}"),
         }
+    } // A bad joint setting is named by its own field.
+    let raw = PlanRaw {
+        hybrid: Some(pipeline::plan::HybridConfigRaw {
+            joint: Some(pipeline::plan::JointFitRaw {
+                population: 3,
+                ..pipeline::plan::JointFitRaw::default()
+            }),
+            ..pipeline::plan::HybridConfigRaw::default()
+        }),
+        ..tiny()
+    };
+    match raw.check() {
+        Err(pipeline::PipelineError::Plan { field, .. }) => assert_eq!(field, "joint.population"),
+        other => panic!("{other:?}"),
     }
 }
 
@@ -885,4 +899,82 @@ fn the_joint_hybrid_starts_from_the_advisory_fit_and_never_loses_to_it() {
     // Without the setting there is no such variant.
     assert!(o.results.hybrid_joint.is_none());
     assert!(!o.results.protocol3.pooled.contains_key(&joint));
+}
+
+/// `Designers::Hybrid`: with a zero bound the hybrid designers drive as their EDMs bit for bit,
+/// so the whole advise stage equals the default one but for the designers' ids; with a bound
+/// the designers' drives change and the held-out evaluation does not; without the LSTM, and
+/// with a bound out of range, it is refused.
+#[test]
+fn hybrid_designers_are_the_edms_with_the_lstms_residual() {
+    use pipeline::advise::{Designers, HYBRID_PREFIX, StageOptions};
+    let (o, _) = outcome();
+    let (plan, data, learning) = stages_1_2();
+    let model = &o.training.trained.model;
+    let design = advisory::Design::default();
+    let with = |bound: f64, lstm: Option<&lstmed::Lstmed>| {
+        let opts = StageOptions {
+            designers: Designers::Hybrid { bound_mps2: bound },
+            loss_split: false,
+        };
+        pipeline::advise::run_opts(
+            &plan,
+            &data,
+            &learning,
+            &o.calibration,
+            lstm,
+            &design,
+            &opts,
+        )
+        // The error's kind, to keep the closure's type small.
+        .map_err(|e| matches!(e, pipeline::PipelineError::Empty { .. }))
+    };
+    let default = o.results.advise.as_ref().expect("the default stage");
+    let zero = with(0.0, Some(model)).expect("R = 0").results;
+    let ids: Vec<String> = default
+        .designers
+        .iter()
+        .map(|d| format!("{HYBRID_PREFIX}{d}"))
+        .collect();
+    assert_eq!(zero.designers, ids);
+    assert_eq!(zero.vehicles, default.vehicles);
+    let half = with(0.5, Some(model)).expect("R = 0.5").results;
+    for (h, d) in half.vehicles.iter().zip(&default.vehicles) {
+        let row = |v: &pipeline::advise::VehicleAdvice, name: &str| {
+            v.rows
+                .iter()
+                .find(|x| x.advisory == name)
+                .expect("row")
+                .clone()
+        };
+        // The held-out drivers drive eco as before; the designers' prediction of it moves.
+        let (he, de) = (row(h, "eco"), row(d, "eco"));
+        assert_eq!(he.held_out_kwh_per_100km, de.held_out_kwh_per_100km);
+        assert_ne!(he.designers_kwh_per_100km, de.designers_kwh_per_100km);
+    }
+    assert_eq!(
+        with(0.5, None).map(|_| ()),
+        Err(true),
+        "refused as nothing to design with"
+    );
+    for r in [-0.1, 3.5, f64::NAN] {
+        let raw = PlanRaw {
+            hybrid_designers: Some(r),
+            ..tiny()
+        };
+        match raw.check() {
+            Err(pipeline::PipelineError::Plan { field, .. }) => {
+                assert_eq!(field, "hybrid_designers")
+            }
+            other => panic!("{r}: {other:?}"),
+        }
+    }
+    let plan = PlanRaw {
+        hybrid_designers: Some(0.5),
+        ..tiny()
+    }
+    .check()
+    .expect("plan");
+    assert!(matches!(plan.designers(), Designers::Hybrid { .. }));
+    assert!(!plan.is_reference());
 }
