@@ -566,3 +566,23 @@ fn the_joint_hybrid_flags_have_ranges_and_need_the_hybrid() {
         assert!(err.contains("--hybrid-joint"), "{args:?}: {err}");
     }
 }
+
+#[test]
+fn the_hybrid_designers_bound_is_checked_before_any_work() {
+    for v in ["3.5", "-1", "NaN"] {
+        let flag = format!("--hybrid-designers={v}");
+        let out = run(&["reproduce", "--out", "absent-out", &flag]);
+        let err = stderr(&out);
+        assert_eq!(out.status.code(), Some(1), "{v}: {err}");
+        assert!(err.contains("hybrid_designers"), "{v}: {err}");
+        assert!(!Path::new("absent-out").exists());
+    }
+    let out = run(&[
+        "reproduce",
+        "--out",
+        "absent-out",
+        "--hybrid-designers",
+        "x",
+    ]);
+    assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
+}
