@@ -9,8 +9,8 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use super::series::{Sample, Xy, check_xy};
 use super::style::{
-    DATA, Dash, Entry, PANEL, REFERENCE, Stroke, TICKS, colour, dash, decimate, line, mesh, range,
-    side_legend, side_legend_width, span, text, tick,
+    DATA, Dash, Entry, PANEL, REFERENCE, Stroke, TICKS, beside, colour, dash, decimate, line, mesh,
+    range, side_legend, span, text, tick,
 };
 use super::{Draw, Drawn, Figure, FigureSize, render};
 use crate::MetricsError;
@@ -34,6 +34,27 @@ impl<'a> Curve<'a> {
     }
 }
 
+/// The strokes and legend entries of curves whose first is the data: near-black, solid and
+/// `data_width` px wide; the others take the palette and a dash pattern each, so that they
+/// differ without colour too.
+fn data_first(curves: &[Curve<'_>], data_width: u32) -> (Vec<Stroke>, Vec<Entry>) {
+    let strokes: Vec<Stroke> = (0..curves.len())
+        .map(|i| {
+            if i == 0 {
+                Stroke::new(DATA, data_width, Dash::Solid)
+            } else {
+                Stroke::new(colour(i - 1), 2, dash(i))
+            }
+        })
+        .collect();
+    let entries = curves
+        .iter()
+        .zip(&strokes)
+        .map(|(c, &s)| Entry::new(c.name, s))
+        .collect();
+    (strokes, entries)
+}
+
 struct CurvesFigure<'a> {
     x_desc: &'a str,
     y_desc: &'a str,
@@ -42,26 +63,8 @@ struct CurvesFigure<'a> {
 
 impl Draw for CurvesFigure<'_> {
     fn draw<DB: DrawingBackend>(&self, area: &DrawingArea<DB, Shift>) -> Drawn<DB> {
-        // The first curve is the data: near-black and thickest; the others take the palette
-        // and a dash pattern each, so that they differ without colour too.
-        let strokes: Vec<Stroke> = (0..self.curves.len())
-            .map(|i| {
-                if i == 0 {
-                    Stroke::new(DATA, 3, Dash::Solid)
-                } else {
-                    Stroke::new(colour(i - 1), 2, dash(i))
-                }
-            })
-            .collect();
-        let entries: Vec<Entry> = self
-            .curves
-            .iter()
-            .zip(&strokes)
-            .map(|(c, &s)| Entry::new(c.name, s))
-            .collect();
-        let w = area.dim_in_pixel().0;
-        let legend_w = side_legend_width(area, &entries).min(w / 3);
-        let (main, side) = area.split_horizontally(w - legend_w);
+        let (strokes, entries) = data_first(self.curves, 3);
+        let (main, side) = beside(area, &entries);
         let x = span(self.curves.iter().flat_map(|c| c.xy.x.iter().copied()));
         let y = range(
             self.curves.iter().flat_map(|c| c.xy.y.iter().copied()),
@@ -135,24 +138,8 @@ struct PanelsFigure<'a> {
 
 impl Draw for PanelsFigure<'_> {
     fn draw<DB: DrawingBackend>(&self, area: &DrawingArea<DB, Shift>) -> Drawn<DB> {
-        let first = self.panels[0].curves;
-        let strokes: Vec<Stroke> = (0..first.len())
-            .map(|i| {
-                if i == 0 {
-                    Stroke::new(DATA, 2, Dash::Solid)
-                } else {
-                    Stroke::new(colour(i - 1), 2, dash(i))
-                }
-            })
-            .collect();
-        let entries: Vec<Entry> = first
-            .iter()
-            .zip(&strokes)
-            .map(|(c, &s)| Entry::new(c.name, s))
-            .collect();
-        let w = area.dim_in_pixel().0;
-        let legend_w = side_legend_width(area, &entries).min(w / 3);
-        let (main, side) = area.split_horizontally(w - legend_w);
+        let (strokes, entries) = data_first(self.panels[0].curves, 2);
+        let (main, side) = beside(area, &entries);
         let rows = self.panels.len().div_ceil(self.columns);
         let cells = main.split_evenly((rows, self.columns));
         let buckets = BUCKETS / self.columns;

@@ -138,6 +138,17 @@ const SWATCH_PX: i32 = 40;
 /// Height of a legend line, px.
 const ENTRY_PX: i32 = 28;
 
+/// The charts' area and, to its right, a column wide enough for a legend of `entries`.
+pub(crate) fn beside<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    entries: &[Entry],
+) -> (DrawingArea<DB, Shift>, DrawingArea<DB, Shift>) {
+    let w = area.dim_in_pixel().0;
+    // Never more than a third of the width, whatever the labels.
+    let legend_w = side_legend_width(area, entries).min(w / 3);
+    area.split_horizontally(w - legend_w)
+}
+
 /// Width a [`side_legend`] of `entries` needs, px.
 pub(crate) fn side_legend_width<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,

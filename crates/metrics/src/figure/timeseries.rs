@@ -6,8 +6,8 @@ use traces::{Route, Run};
 
 use super::series::{RunSeries, Trajectory, Xy, check_xy, speed_limit_steps};
 use super::style::{
-    CHART_FRAME_PX, Chart, DATA, Dash, Entry, REFERENCE, Stroke, colour, dash, decimate, headroom,
-    legend, line, mesh, range, side_legend, side_legend_width, span,
+    CHART_FRAME_PX, Chart, DATA, Dash, Entry, REFERENCE, Stroke, beside, colour, dash, decimate,
+    headroom, legend, line, mesh, range, side_legend, span,
 };
 use super::{Draw, Drawn, Figure, FigureSize, render};
 use crate::MetricsError;
@@ -37,17 +37,6 @@ fn chart<'a, DB: DrawingBackend>(
 
 /// Legend lines start this far below the top of their panel, px (level with the plot's top).
 const LEGEND_TOP_PX: i32 = 8;
-
-/// The charts' area and, to its right, a column wide enough for a legend of `entries`.
-fn beside<DB: DrawingBackend>(
-    area: &DrawingArea<DB, Shift>,
-    entries: &[Entry],
-) -> (DrawingArea<DB, Shift>, DrawingArea<DB, Shift>) {
-    let w = area.dim_in_pixel().0;
-    // Never more than a third of the width, whatever the labels.
-    let legend_w = side_legend_width(area, entries).min(w / 3);
-    area.split_horizontally(w - legend_w)
-}
 
 /// Upper and lower panel of `area`.
 fn panels<DB: DrawingBackend>(
