@@ -35,6 +35,16 @@ pub enum Objective {
     Position,
 }
 
+impl Objective {
+    /// This objective of `drive` against `recorded`, m/s.
+    pub fn score(self, drive: &Run, recorded: &Run) -> f64 {
+        match self {
+            Objective::Time => speed_rmse_in_time(drive, recorded),
+            Objective::Position => speed_rmse_in_position(drive, recorded),
+        }
+    }
+}
+
 /// The joint calibration's settings, unchecked (docs/hybrid.md has the table). Missing fields
 /// take the defaults of [`Default`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -173,10 +183,7 @@ impl Joint<'_> {
         if reached < needed.min(self.route.length_m()) {
             return Ok(f64::INFINITY);
         }
-        Ok(match self.objective {
-            Objective::Time => speed_rmse_in_time(&d.run, self.recorded),
-            Objective::Position => speed_rmse_in_position(&d.run, self.recorded),
-        })
+        Ok(self.objective.score(&d.run, self.recorded))
     }
 }
 

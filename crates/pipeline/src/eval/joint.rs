@@ -76,10 +76,7 @@ pub fn add(
             what: "the advisory fit's closed-loop drive",
         })?
         .0;
-    let edm_cost = match joint.raw().objective {
-        hybrid::Objective::Time => hybrid::speed_rmse_in_time(edm_run, case.run_1hz),
-        hybrid::Objective::Position => hybrid::speed_rmse_in_position(edm_run, case.run_1hz),
-    };
+    let edm_cost = joint.raw().objective.score(edm_run, case.run_1hz);
     let lstm = f
         .by_model
         .get(&ModelId::LstmEd)
