@@ -122,6 +122,33 @@ pub struct ReproduceArgs {
     /// GA generations of the joint fit, 0–1000; with `--hybrid-joint`.
     #[arg(long, default_value_t = 16, value_parser = crate::cmd_ranges::count::<0, 1000>, requires = "hybrid_joint")]
     hybrid_joint_generations: usize,
+    /// Choose the hybrid's bound before the test runs are seen (docs/hybrid.md): the smallest
+    /// of these bounds (m/s², ascending, each 0–3; 0.5,1,2,3 when given without a list) whose
+    /// 5-s forecasts on the validation runs (training runs when the split has none) are within
+    /// --hybrid-select-ratio × the EDM's; the bound of --hybrid is then not used. With
+    /// `--hybrid`.
+    #[arg(
+        long,
+        num_args = 0..=1,
+        value_delimiter = ',',
+        default_missing_value = "0.5,1,2,3",
+        value_name = "BOUNDS",
+        requires = "hybrid"
+    )]
+    hybrid_select: Option<Vec<f64>>,
+    /// The selection rule's ratio to the EDM's 5-s speed RMSE, in (0, 10]; with
+    /// `--hybrid-select`.
+    #[arg(long, default_value_t = pipeline::eval::select::DEFAULT_FORECAST_RATIO, value_parser = select_ratio, requires = "hybrid_select")]
+    hybrid_select_ratio: f64,
+    /// Training runs the bound is chosen on when the split holds no validation runs, 1–1000;
+    /// with `--hybrid-select`.
+    #[arg(long, default_value_t = pipeline::eval::select::DEFAULT_TRAINING_RUNS, value_parser = crate::cmd_ranges::count::<1, 1000>, requires = "hybrid_select")]
+    hybrid_select_runs: usize,
+}
+
+/// A selection ratio in (0, `pipeline::eval::select::MAX_FORECAST_RATIO`].
+fn select_ratio(s: &str) -> Result<f64, String> {
+    crate::cmd_ranges::real_in(s, 0.0, true, pipeline::eval::select::MAX_FORECAST_RATIO)
 }
 
 /// The joint fit's objectives of the command line (`hybrid::Objective`).
@@ -253,6 +280,14 @@ pub fn plan_of(a: &ReproduceArgs) -> PlanRaw {
             }),
         }),
         hybrid_designers: a.hybrid_designers,
+        hybrid_select: a
+            .hybrid_select
+            .as_ref()
+            .map(|bounds| pipeline::eval::select::SelectRaw {
+                bounds: bounds.clone(),
+                forecast_ratio: a.hybrid_select_ratio,
+                training_runs: a.hybrid_select_runs,
+            }),
         accel: match a.accel {
             Accel::Recorded => traces::learn::AccelInput::Recorded,
             Accel::BackwardDifference => traces::learn::AccelInput::BackwardDifference,

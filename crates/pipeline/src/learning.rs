@@ -48,15 +48,28 @@ impl Learning {
 
     /// Indices into `data.test` of the windows cut from test run `id`, in time order.
     pub fn test_windows_of(&self, id: &str) -> Vec<usize> {
+        self.windows_in(&self.data.test, &self.data.split.test, id)
+    }
+
+    /// Indices into `data.val` of the validation windows cut from run `id`, in time order.
+    pub fn val_windows_of(&self, id: &str) -> Vec<usize> {
+        self.windows_in(&self.data.val, self.data.split.val_window_runs(), id)
+    }
+
+    /// Indices into `data.train` of the training windows cut from run `id`, in time order.
+    pub fn train_windows_of(&self, id: &str) -> Vec<usize> {
+        self.windows_in(&self.data.train, &self.data.split.train, id)
+    }
+
+    /// The windows of `set` (whose `origin.run` indexes `runs`) cut from run `id`.
+    fn windows_in(&self, set: &traces::learn::WindowSet, runs: &[usize], id: &str) -> Vec<usize> {
         let Some(&run) = self.index.get(id) else {
             return Vec::new();
         };
-        let Some(k) = self.data.split.test.iter().position(|&i| i == run) else {
+        let Some(k) = runs.iter().position(|&i| i == run) else {
             return Vec::new();
         };
-        (0..self.data.test.len())
-            .filter(|&w| self.data.test.origin[w].run == k)
-            .collect()
+        (0..set.len()).filter(|&w| set.origin[w].run == k).collect()
     }
 }
 

@@ -153,23 +153,53 @@ fn run_on(
     let training = timed(progress, t, Stage::Training, epochs, |p| {
         training::run(plan, &data, &learning, p)
     })?;
-    let cases = eval::test_cases(&data, &learning, &calibration, plan.base_params())?;
+    let base = plan.base_params();
+    let cases = eval::test_cases(&data, &learning, &calibration, base)?;
     let model = &training.trained.model;
-    let evaluation = timed(progress, t, Stage::Evaluation, cases.len() as u64, |p| {
+    // The runs the hybrid's bound is chosen on: the validation runs, else training runs.
+    let selection_cases = match plan.hybrid_select() {
+        None => None,
+        Some(sel) => {
+            let val = eval::validation_cases(&data, &learning, &calibration, base)?;
+            Some(if val.is_empty() {
+                let n = sel.raw().training_runs;
+                let train = eval::training_cases(&data, &learning, &calibration, base, n)?;
+                (eval::select::SelectedOn::Training, train)
+            } else {
+                (eval::select::SelectedOn::Validation, val)
+            })
+        }
+    };
+    let units = cases.len() as u64
+        + match (plan.hybrid_select(), &selection_cases) {
+            (Some(sel), Some((_, c))) => eval::select::progress_units(sel, c.len()),
+            _ => 0,
+        };
+    let evaluation = timed(progress, t, Stage::Evaluation, units, |p| {
+        let (hybrid_cfg, selection) = match (plan.hybrid(), plan.hybrid_select()) {
+            (Some(h), Some(sel)) => {
+                let (on, sc) = selection_cases.as_ref().expect("made with the selection");
+                let chosen = eval::select::choose(&data.route, model, sc, *on, h, sel, p)?;
+                let cfg = eval::select::with_bound(h, chosen.chosen_mps2)?;
+                (Some(cfg), Some(chosen))
+            }
+            (h, _) => (h.copied(), None),
+        };
         // The trained residuals (docs/hybrid.md) on the training runs, with the hybrids.
-        let trained = match plan.hybrid() {
+        let trained = match &hybrid_cfg {
             None => None,
             Some(h) => Some(eval::residual::train(
                 &data,
                 &learning,
                 &calibration,
-                plan.base_params(),
+                base,
                 h,
             )?),
         };
-        let (h, tr) = (plan.hybrid(), trained.as_ref());
-        let mut ev = eval::evaluate_with(&data.route, model, &learning, &cases, h, tr, p)?;
+        let (h, tr) = (hybrid_cfg.as_ref(), trained.as_ref());
+        let mut ev = eval::evaluate_with(&data.route, model, &cases, h, tr, p)?;
         ev.residuals = trained.map(|t| t.summary());
+        ev.selection = selection;
         Ok(ev)
     })?;
     let uncertainty = match plan.uncertainty() {
@@ -244,6 +274,7 @@ fn run_on(
         timings_s: Some(timings),
         hybrid_residual: evaluation.residuals.clone(),
         hybrid_joint: evaluation.joint.clone(),
+        hybrid_select: evaluation.selection.clone(),
     };
     let report = report::render(&results)?;
     Ok(Outcome {

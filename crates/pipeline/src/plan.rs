@@ -132,6 +132,10 @@ pub struct PlanRaw {
     /// (0–3; `docs/advisory.md`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub hybrid_designers: Option<f64>,
+    /// The hybrid's bound chosen before the test runs are seen, on the validation runs or
+    /// training runs (`crate::eval::select`; `None`: the bound of `hybrid`). Needs `hybrid`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hybrid_select: Option<crate::eval::select::SelectRaw>,
 }
 
 /// The uncertainty and adaptation stages: a participant split of their own, and the epochs of
@@ -199,6 +203,7 @@ impl PlanRaw {
             closed_loop_training: None,
             hybrid: None,
             hybrid_designers: None,
+            hybrid_select: None,
             uncertainty: Some(UncertaintyPlan {
                 test_participants: 8,
                 val_participants: 6,
@@ -230,6 +235,7 @@ impl PlanRaw {
             closed_loop_training: None,
             hybrid: None,
             hybrid_designers: None,
+            hybrid_select: None,
             uncertainty: Some(UncertaintyPlan {
                 test_participants: 3,
                 val_participants: 2,
@@ -420,6 +426,17 @@ impl PlanRaw {
                     .map_err(|e| bad("hybrid_designers", r.to_string(), &e.to_string()))?,
                 ),
             },
+            hybrid_select: match &self.hybrid_select {
+                None => None,
+                Some(_) if self.hybrid.is_none() => {
+                    return Err(bad(
+                        "hybrid_select",
+                        "set".to_owned(),
+                        "needs `hybrid` (the variants whose bound it chooses)",
+                    ));
+                }
+                Some(sel) => Some(sel.check()?),
+            },
         })
     }
 }
@@ -451,6 +468,7 @@ pub struct Plan {
     dad: Option<(usize, lstmed::DadConfig, LstmedConfig)>,
     hybrid: Option<hybrid::HybridConfig>,
     hybrid_designers: Option<hybrid::HybridConfig>,
+    hybrid_select: Option<crate::eval::select::Select>,
 }
 
 impl Plan {
@@ -502,6 +520,11 @@ impl Plan {
     /// The hybrid variants' settings (`None`: not evaluated).
     pub fn hybrid(&self) -> Option<&hybrid::HybridConfig> {
         self.hybrid.as_ref()
+    }
+
+    /// How the hybrid's bound is chosen before the test (`None`: the bound of [`Plan::hybrid`]).
+    pub fn hybrid_select(&self) -> Option<&crate::eval::select::Select> {
+        self.hybrid_select.as_ref()
     }
 
     /// The advise stage's designers (`docs/advisory.md`): the EDMs, or the hybrids on them.

@@ -134,6 +134,7 @@ pub fn render(r: &Results) -> Result<String> {
     calibration_section(&mut s, r);
     training_section(&mut s, r);
     crate::eval::residual::report_section(&mut s, r.hybrid_residual.as_ref());
+    crate::eval::select::report_section(&mut s, r.hybrid_select.as_ref());
     crate::eval::joint::report_section(&mut s, r.hybrid_joint.as_ref());
     let _ = writeln!(s, "## Figures\n");
     for (f, what) in FIGURES {

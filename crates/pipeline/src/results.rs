@@ -59,6 +59,10 @@ pub struct Results {
     /// `None` unless the hybrid's settings ask for it).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub hybrid_joint: Option<crate::eval::joint::JointSummary>,
+    /// The hybrid's bound chosen before the test, with the scores it was chosen on
+    /// (docs/hybrid.md; `None` unless the plan asks for it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hybrid_select: Option<crate::eval::select::Selection>,
 }
 
 /// Wall time per stage and in total, s.

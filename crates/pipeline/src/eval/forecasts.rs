@@ -103,12 +103,8 @@ pub struct CaseForecasts {
 
 /// The LSTM's forecasts from every window the learning stage cut from the run (already scaled
 /// with the model's scaler), with the recorded truth at the model rate.
-pub fn lstm(
-    model: &Lstmed,
-    learning: &crate::learning::Learning,
-    case: &TestCase<'_>,
-) -> Result<RunForecasts> {
-    let set = &learning.data.test;
+pub fn lstm(model: &Lstmed, case: &TestCase<'_>) -> Result<RunForecasts> {
+    let set = case.set;
     let spec = model.spec();
     let (h, p) = (spec.history, spec.horizon);
     if set.spec.history != h
@@ -297,11 +293,10 @@ pub fn hybrid(
 pub fn all_models(
     route: &Route,
     model: &Lstmed,
-    learning: &crate::learning::Learning,
     case: &TestCase<'_>,
     hybrid_cfg: Option<&hybrid::HybridConfig>,
 ) -> Result<CaseForecasts> {
-    let lstm = lstm(model, learning, case)?;
+    let lstm = lstm(model, case)?;
     let horizon = lstm.horizon;
     let mut by_model = BTreeMap::new();
     for id in ModelId::EDM.into_iter().chain(ModelId::BASELINES) {

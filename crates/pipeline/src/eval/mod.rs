@@ -13,6 +13,7 @@ pub mod protocol1;
 pub mod protocol2;
 pub mod protocol3;
 pub mod residual;
+pub mod select;
 
 use std::collections::BTreeMap;
 
@@ -45,7 +46,10 @@ pub struct TestCase<'a> {
     /// The parameters of each EDM variant for this run (a variant without parameters, such as
     /// the other-run EDM of a participant whose other run was removed, is absent).
     pub edm: BTreeMap<ModelId, EdmParams>,
-    /// Its windows, as indices into the learning stage's test set, in time order.
+    /// The learning stage's window set the case's windows index (the test set for a test
+    /// run, the validation set for a validation run).
+    pub set: &'a traces::learn::WindowSet,
+    /// Its windows, as indices into `set`, in time order.
     pub windows: Vec<usize>,
     /// How the LSTM's acceleration input is defined; the constant-acceleration baseline
     /// reads the same value at each origin.
@@ -66,6 +70,59 @@ pub fn test_cases<'a>(
     calibration: &'a Calibration,
     base: &EdmParams,
 ) -> Result<Vec<TestCase<'a>>> {
+    cases(data, learning, calibration, base, Part::Test)
+}
+
+/// [`test_cases`] for the runs the validation windows come from (`Learning::val_ids`), each
+/// with its validation windows: what a setting is chosen on before the test runs are seen
+/// ([`select`]). Under the paper's split (`SplitSpec::RunTail`) these are training runs whose
+/// last part gave the windows.
+pub fn validation_cases<'a>(
+    data: &'a StudyData,
+    learning: &'a Learning,
+    calibration: &'a Calibration,
+    base: &EdmParams,
+) -> Result<Vec<TestCase<'a>>> {
+    cases(data, learning, calibration, base, Part::Validation)
+}
+
+/// [`test_cases`] for `n` training runs evenly spaced over the training list (all of them
+/// when there are fewer), each with its training windows: what a setting is chosen on when the
+/// split holds no validation runs. The LSTM has trained on these windows.
+pub fn training_cases<'a>(
+    data: &'a StudyData,
+    learning: &'a Learning,
+    calibration: &'a Calibration,
+    base: &EdmParams,
+    n: usize,
+) -> Result<Vec<TestCase<'a>>> {
+    cases(data, learning, calibration, base, Part::Training(n))
+}
+
+/// Which runs [`cases`] joins.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Part {
+    Test,
+    Validation,
+    Training(usize),
+}
+
+/// `n` of `ids` evenly spaced, the first included (all of them when `n ≥ ids.len()`).
+fn spaced<'a>(ids: Vec<&'a str>, n: usize) -> Vec<&'a str> {
+    let len = ids.len();
+    if n >= len {
+        return ids;
+    }
+    (0..n).map(|k| ids[k * len / n]).collect()
+}
+
+fn cases<'a>(
+    data: &'a StudyData,
+    learning: &'a Learning,
+    calibration: &'a Calibration,
+    base: &EdmParams,
+    part: Part,
+) -> Result<Vec<TestCase<'a>>> {
     let missing = |id: &str, what| PipelineError::Missing {
         stage: Stage::Evaluation,
         run_id: id.to_owned(),
@@ -74,9 +131,12 @@ pub fn test_cases<'a>(
     let population = calibration
         .speed_limit
         .median_params(&learning.train_ids(), base)?;
-    learning
-        .test_ids()
-        .into_iter()
+    let (ids, set) = match part {
+        Part::Test => (learning.test_ids(), &learning.data.test),
+        Part::Validation => (learning.val_ids(), &learning.data.val),
+        Part::Training(n) => (spaced(learning.train_ids(), n), &learning.data.train),
+    };
+    ids.into_iter()
         .map(|id| {
             let sr = data.run(id).ok_or_else(|| missing(id, "recorded run"))?;
             let own = |fits: &crate::calibration::RunFits| {
@@ -105,7 +165,12 @@ pub fn test_cases<'a>(
                 run_1hz: learning.run(id).ok_or_else(|| missing(id, "1 Hz run"))?,
                 advisory: &sr.advisory,
                 edm,
-                windows: learning.test_windows_of(id),
+                set,
+                windows: match part {
+                    Part::Test => learning.test_windows_of(id),
+                    Part::Validation => learning.val_windows_of(id),
+                    Part::Training(_) => learning.train_windows_of(id),
+                },
                 accel: learning.data.config.windows().accel,
             })
         })
@@ -129,6 +194,8 @@ pub struct Evaluation {
     /// The joint calibrations of the hybrid's backbone (`None` unless the hybrid's settings
     /// ask for them).
     pub joint: Option<joint::JointSummary>,
+    /// The choice of the hybrid's bound before the test (`None` unless the plan asks for it).
+    pub selection: Option<select::Selection>,
 }
 
 /// Runs protocols 2 and 3 on every test case (one progress unit per case), with the hybrid
@@ -136,19 +203,17 @@ pub struct Evaluation {
 pub fn evaluate(
     route: &Route,
     model: &Lstmed,
-    learning: &Learning,
     cases: &[TestCase<'_>],
     hybrid: Option<&hybrid::HybridConfig>,
     progress: &mut impl Progress,
 ) -> Result<Evaluation> {
-    evaluate_with(route, model, learning, cases, hybrid, None, progress)
+    evaluate_with(route, model, cases, hybrid, None, progress)
 }
 
 /// [`evaluate`], with the hybrid variants of `trained`'s residuals too.
 pub fn evaluate_with(
     route: &Route,
     model: &Lstmed,
-    learning: &Learning,
     cases: &[TestCase<'_>],
     hybrid: Option<&hybrid::HybridConfig>,
     trained: Option<&residual::TrainedResiduals>,
@@ -165,7 +230,7 @@ pub fn evaluate_with(
     let joint_cfg = hybrid.and_then(|h| h.joint().map(|j| (h, j)));
     let mut joint_runs = Vec::new();
     for case in cases {
-        let mut f = forecasts::all_models(route, model, learning, case, hybrid)?;
+        let mut f = forecasts::all_models(route, model, case, hybrid)?;
         let mut d = protocol3::drives(route, model, case, hybrid)?;
         if let Some(tr) = trained {
             forecasts::add_trained(route, case, tr, &mut f)?;
@@ -191,5 +256,6 @@ pub fn evaluate_with(
             settings: *j.raw(),
             runs: joint_runs,
         }),
+        selection: None,
     })
 }

@@ -68,6 +68,7 @@ pub(super) fn group(
             run_1hz,
             advisory: &sr.advisory,
             edm: BTreeMap::new(),
+            set,
             windows: windows.clone(),
             accel: spec.accel,
         };

@@ -511,7 +511,6 @@ fn hybrids_with_a_zero_bound_score_exactly_as_their_backbones() {
     let ev = pipeline::eval::evaluate(
         &data.route,
         model,
-        &learning,
         &cases,
         Some(&zero),
         &mut pipeline::Silent,
@@ -550,7 +549,6 @@ fn hybrids_with_a_zero_bound_score_exactly_as_their_backbones() {
     let ev = pipeline::eval::evaluate(
         &data.route,
         model,
-        &learning,
         &cases,
         Some(&cfg),
         &mut pipeline::Silent,
@@ -587,7 +585,6 @@ fn trained_residual_hybrids_are_scored_and_keep_the_stop_rules() {
     let ev = pipeline::eval::evaluate_with(
         &data.route,
         model,
-        &learning,
         &cases,
         Some(&cfg),
         Some(&trained),
@@ -845,7 +842,6 @@ fn the_joint_hybrid_starts_from_the_advisory_fit_and_never_loses_to_it() {
     let ev = pipeline::eval::evaluate(
         &data.route,
         model,
-        &learning,
         &cases,
         Some(&cfg),
         &mut pipeline::Silent,
@@ -977,4 +973,179 @@ fn hybrid_designers_are_the_edms_with_the_lstms_residual() {
     .expect("plan");
     assert!(matches!(plan.designers(), Designers::Hybrid { .. }));
     assert!(!plan.is_reference());
+}
+
+/// The hybrid's bound chosen before the test (`eval::select`): the selection runs are the
+/// validation runs (here the training runs' tails) or evenly spaced training runs; every
+/// candidate's row is the variant's own pooled scores there; the rule picks the smallest bound
+/// within the ratio and scores no bound after it, or the best forecast when none is within it;
+/// and a reproduction with the selection scores the test runs exactly as one given that bound.
+#[test]
+fn the_hybrids_bound_is_chosen_before_the_test_by_the_forecast_rule() {
+    use pipeline::eval::select::{self, SelectRaw, SelectedOn};
+    let (o, _) = outcome();
+    let (plan, data, learning) = stages_1_2();
+    let base = plan.base_params();
+    let val =
+        pipeline::eval::validation_cases(&data, &learning, &o.calibration, base).expect("val");
+    assert_eq!(
+        val.iter().map(|c| c.id).collect::<Vec<_>>(),
+        learning.val_ids()
+    );
+    for c in &val {
+        assert!(!c.windows.is_empty(), "{}", c.id);
+        assert!(std::ptr::eq(c.set, &learning.data.val));
+        assert!(!o.results.data.test_runs.iter().any(|t| t == c.id));
+    }
+    let train = pipeline::eval::training_cases(&data, &learning, &o.calibration, base, 2)
+        .expect("training runs");
+    let all = learning.train_ids();
+    let picked: Vec<&str> = train.iter().map(|c| c.id).collect();
+    assert_eq!(picked, [all[0], all[all.len() / 2]]);
+    for c in &train {
+        assert!(std::ptr::eq(c.set, &learning.data.train) && !c.windows.is_empty());
+    }
+
+    let model = &o.training.trained.model;
+    let cfg = pipeline::plan::HybridConfigRaw {
+        bound_mps2: 0.5,
+        residual: None,
+        joint: None,
+    }
+    .check()
+    .expect("cfg");
+    let bounds = vec![0.0, 0.5, 2.0];
+    let choose = |q: f64| {
+        let sel = SelectRaw {
+            bounds: bounds.clone(),
+            forecast_ratio: q,
+            training_runs: 6,
+        }
+        .check()
+        .expect("selection");
+        select::choose(
+            &data.route,
+            model,
+            &val,
+            SelectedOn::Validation,
+            &cfg,
+            &sel,
+            &mut pipeline::Silent,
+        )
+        .expect("choose")
+    };
+    // No bound is within a tiny ratio: each is scored and the best forecast chosen.
+    let none = choose(1e-3);
+    assert_eq!(none.variant, ModelId::HybridAdvisoryFit);
+    assert_eq!(none.rows.len(), bounds.len());
+    assert!(none.rows.iter().all(|r| !r.meets));
+    let best = none
+        .rows
+        .iter()
+        .min_by(|a, b| a.p2_v_rmse.total_cmp(&b.p2_v_rmse))
+        .expect("rows");
+    assert_eq!(none.chosen_mps2, best.bound_mps2);
+    for row in &none.rows {
+        let at = select::with_bound(&cfg, row.bound_mps2).expect("bound");
+        let ev =
+            pipeline::eval::evaluate(&data.route, model, &val, Some(&at), &mut pipeline::Silent)
+                .expect("evaluation");
+        let (p2, p3) = (&ev.protocol2.pooled, &ev.protocol3.pooled);
+        assert_eq!(row.p2_v_rmse, p2[&ModelId::HybridAdvisoryFit].v_rmse);
+        assert_eq!(row.p3_v_rmse, p3[&ModelId::HybridAdvisoryFit].v_rmse);
+        assert_eq!(
+            row.p3_v_rmse_position,
+            p3[&ModelId::HybridAdvisoryFit].v_rmse_position
+        );
+        assert_eq!(
+            none.reference.edm_p2_v_rmse,
+            p2[&ModelId::EdmLimitFit].v_rmse
+        );
+        assert_eq!(none.reference.lstm_p2_v_rmse, p2[&ModelId::LstmEd].v_rmse);
+        assert_eq!(
+            none.reference.edm_p3_v_rmse,
+            p3[&ModelId::EdmAdvisoryFit].v_rmse
+        );
+    }
+    let edm = none.reference.edm_p2_v_rmse;
+    // A ratio just at each row's own: the first bound within it wins, nothing after it runs.
+    for row in &none.rows {
+        let q = row.p2_v_rmse / edm * (1.0 + 1e-9);
+        let sel = choose(q);
+        let first = none
+            .rows
+            .iter()
+            .position(|r| r.p2_v_rmse <= q * edm)
+            .expect("this row at least");
+        assert_eq!(sel.chosen_mps2, none.rows[first].bound_mps2);
+        assert_eq!(sel.rows.len(), first + 1);
+        assert!(sel.rows[first].meets && sel.rows[..first].iter().all(|r| !r.meets));
+        assert_eq!(sel.rows[first].p2_v_rmse, none.rows[first].p2_v_rmse);
+    }
+
+    // Through the plan: only the candidate bound is used, whatever the hybrid's own says.
+    let hybrid_at = |r: f64| pipeline::plan::HybridConfigRaw {
+        bound_mps2: r,
+        residual: None,
+        joint: None,
+    };
+    let selecting = PlanRaw {
+        hybrid: Some(hybrid_at(0.5)),
+        hybrid_select: Some(SelectRaw {
+            bounds: vec![2.0],
+            forecast_ratio: 10.0,
+            training_runs: 6,
+        }),
+        ..tiny()
+    }
+    .check()
+    .expect("plan");
+    let mut rec = Recorder::default();
+    let chosen = pipeline::run(&selecting, &mut rec).expect("with the selection");
+    let given = pipeline::run(
+        &PlanRaw {
+            hybrid: Some(hybrid_at(2.0)),
+            ..tiny()
+        }
+        .check()
+        .expect("plan"),
+        &mut pipeline::Silent,
+    )
+    .expect("with the bound given");
+    let sel = chosen.results.hybrid_select.as_ref().expect("recorded");
+    assert_eq!((sel.chosen_mps2, sel.on), (2.0, SelectedOn::Validation));
+    assert_eq!(chosen.results.protocol2, given.results.protocol2);
+    assert_eq!(chosen.results.protocol3, given.results.protocol3);
+    assert!(given.results.hybrid_select.is_none());
+    // The evaluation stage reports as many units as it announced.
+    let ev: Vec<&String> = rec
+        .events
+        .iter()
+        .filter(|(s, _)| *s == Stage::Evaluation)
+        .map(|(_, e)| e)
+        .collect();
+    let total: u64 = ev[0]["start ".len()..].parse().expect("units");
+    assert_eq!(total, (val.len() + o.results.data.test_runs.len()) as u64);
+    let done: u64 = ev
+        .iter()
+        .filter_map(|e| e.strip_prefix("advance "))
+        .map(|u| u.parse::<u64>().expect("units"))
+        .sum();
+    assert_eq!(done, total);
+    // The report's section names the choice and has a row per bound.
+    assert!(
+        chosen.report.contains("**Chosen: R = 2 m/s²**"),
+        "{}",
+        chosen.report
+    );
+    assert!(chosen.report.contains("\n| 2 | "));
+    // Without the hybrid there is nothing to choose.
+    let lone = PlanRaw {
+        hybrid_select: Some(SelectRaw::default()),
+        ..tiny()
+    };
+    match lone.check() {
+        Err(pipeline::PipelineError::Plan { field, .. }) => assert_eq!(field, "hybrid_select"),
+        other => panic!("{other:?}"),
+    }
 }

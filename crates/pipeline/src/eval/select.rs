@@ -1,0 +1,429 @@
+//! The hybrid's bound `R` chosen before the test runs are seen: the hybrid variants of
+//! protocols 2 and 3 run on the validation runs (or, when the split holds none, on training
+//! runs) at each candidate bound, in ascending order, and the first bound whose 5-s speed
+//! forecasts are within `forecast_ratio` × the EDM's is the one the test runs get
+//! (docs/hybrid.md, "The bound chosen before the test").
+//!
+//! Why the smallest such bound: the bound is the learned residual's authority over the
+//! physics. The closed loop is stable because the backbone is; the residual is there for the
+//! human detail the forecasts need. So the rule asks for the least authority that delivers
+//! the forecast, and the closed-loop scores at each bound are reported beside it.
+
+use std::fmt::Write as _;
+
+use lstmed::Lstmed;
+use serde::{Deserialize, Serialize};
+use traces::Route;
+
+use super::{TestCase, evaluate};
+use crate::progress::{Progress, Stage};
+use crate::{ModelId, PipelineError, Result};
+
+/// The candidate bounds of [`SelectRaw::default`], m/s² (doubling from the hybrid's default,
+/// up to its largest bound).
+pub const DEFAULT_BOUNDS: [f64; 4] = [0.5, 1.0, 2.0, 3.0];
+/// The forecast rule's ratio of [`SelectRaw::default`]: issue #14's protocol-2 target.
+pub const DEFAULT_FORECAST_RATIO: f64 = 0.6;
+/// Training runs selected on when the split holds no validation runs.
+pub const DEFAULT_TRAINING_RUNS: usize = 6;
+
+/// How the bound is chosen, as written in the plan.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SelectRaw {
+    /// Candidate bounds, m/s², strictly ascending, each within the hybrid's range.
+    pub bounds: Vec<f64>,
+    /// A bound meets the rule when the variant's pooled 5-s speed RMSE is at most this many
+    /// times the EDM's fitted to the speed limit, on the same windows.
+    pub forecast_ratio: f64,
+    /// Without validation runs, the number of training runs to select on (evenly spaced over
+    /// the training list).
+    pub training_runs: usize,
+}
+
+impl Default for SelectRaw {
+    fn default() -> Self {
+        Self {
+            bounds: DEFAULT_BOUNDS.to_vec(),
+            forecast_ratio: DEFAULT_FORECAST_RATIO,
+            training_runs: DEFAULT_TRAINING_RUNS,
+        }
+    }
+}
+
+/// Largest forecast ratio accepted.
+pub const MAX_FORECAST_RATIO: f64 = 10.0;
+/// Most training runs selected on.
+pub const MAX_TRAINING_RUNS: usize = 1000;
+
+impl SelectRaw {
+    /// Checks every field; errors name it as `hybrid_select.<field>`.
+    pub fn check(&self) -> Result<Select> {
+        let bad = |field: &'static str, value: String, reason: String| PipelineError::Plan {
+            field,
+            value,
+            reason,
+        };
+        let b = &self.bounds;
+        if b.is_empty() {
+            return Err(bad(
+                "hybrid_select.bounds",
+                "[]".to_owned(),
+                "at least one bound".to_owned(),
+            ));
+        }
+        for &r in b {
+            hybrid::HybridConfigRaw {
+                bound_mps2: r,
+                residual: None,
+                joint: None,
+            }
+            .check()
+            .map_err(|e| bad("hybrid_select.bounds", r.to_string(), e.to_string()))?;
+        }
+        if let Some(w) = b.windows(2).find(|w| w[1] <= w[0]) {
+            return Err(bad(
+                "hybrid_select.bounds",
+                format!("{b:?}"),
+                format!("strictly ascending ({} then {})", w[0], w[1]),
+            ));
+        }
+        let q = self.forecast_ratio;
+        if !(q.is_finite() && q > 0.0 && q <= MAX_FORECAST_RATIO) {
+            return Err(bad(
+                "hybrid_select.forecast_ratio",
+                q.to_string(),
+                format!("a ratio in (0, {MAX_FORECAST_RATIO}]"),
+            ));
+        }
+        if !(1..=MAX_TRAINING_RUNS).contains(&self.training_runs) {
+            return Err(bad(
+                "hybrid_select.training_runs",
+                self.training_runs.to_string(),
+                format!("1–{MAX_TRAINING_RUNS}"),
+            ));
+        }
+        Ok(Select(self.clone()))
+    }
+}
+
+/// Checked [`SelectRaw`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Select(SelectRaw);
+
+impl Select {
+    /// The settings as given.
+    pub fn raw(&self) -> &SelectRaw {
+        &self.0
+    }
+}
+
+/// Which runs the bound was chosen on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SelectedOn {
+    /// Runs held out from the LSTM's training (their validation windows).
+    Validation,
+    /// Training runs: the LSTM has seen their windows, so its forecasts there are in sample
+    /// (the split holds no validation runs).
+    Training,
+}
+
+/// One candidate bound's scores on the selection runs.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct BoundRow {
+    /// The bound, m/s².
+    pub bound_mps2: f64,
+    /// The variant's pooled 5-s speed RMSE, m/s.
+    pub p2_v_rmse: f64,
+    /// The variant's closed-loop speed RMSE in time, m/s.
+    pub p3_v_rmse: f64,
+    /// The variant's closed-loop speed RMSE in position, m/s.
+    pub p3_v_rmse_position: f64,
+    /// The variant's mean absolute arrival-time error, s.
+    pub p3_arrival_abs_s: f64,
+    /// Whether the forecast rule holds.
+    pub meets: bool,
+}
+
+/// The models' scores on the selection runs that do not depend on the bound.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Reference {
+    /// The LSTM's pooled 5-s speed RMSE, m/s.
+    pub lstm_p2_v_rmse: f64,
+    /// The EDM fitted to the speed limit: pooled 5-s speed RMSE, m/s (the rule's reference).
+    pub edm_p2_v_rmse: f64,
+    /// The EDM fitted to the advisory: closed-loop speed RMSE in time, m/s.
+    pub edm_p3_v_rmse: f64,
+    /// The same in position, m/s.
+    pub edm_p3_v_rmse_position: f64,
+    /// Its mean absolute arrival-time error, s.
+    pub edm_p3_arrival_abs_s: f64,
+}
+
+/// What the selection measured and chose.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Selection {
+    /// The settings.
+    pub settings: SelectRaw,
+    /// The runs it ran on, and which part of the split they are.
+    pub on: SelectedOn,
+    /// Their ids.
+    pub runs: Vec<String>,
+    /// The variant the rule reads: the joint fit's when it is made, else the hybrid on the
+    /// EDM fitted to the advisory.
+    pub variant: ModelId,
+    /// The bound-independent scores.
+    pub reference: Reference,
+    /// The bounds evaluated, ascending (the selection stops at the first that meets the rule).
+    pub rows: Vec<BoundRow>,
+    /// The bound chosen: the first that meets the rule, or, if none does, the one with the
+    /// lowest 5-s speed RMSE (the smaller on a tie).
+    pub chosen_mps2: f64,
+}
+
+/// Progress units [`choose`] reports: one per case and candidate bound.
+pub fn progress_units(select: &Select, cases: usize) -> u64 {
+    (select.raw().bounds.len() * cases) as u64
+}
+
+/// Runs the hybrid variants of `cfg` on `cases` at each candidate bound of `select` in
+/// ascending order and chooses one (see [`Selection::chosen_mps2`]); reports one progress
+/// unit per case and bound, the skipped bounds' units when it stops early.
+pub fn choose(
+    route: &Route,
+    model: &Lstmed,
+    cases: &[TestCase<'_>],
+    on: SelectedOn,
+    cfg: &hybrid::HybridConfig,
+    select: &Select,
+    progress: &mut impl Progress,
+) -> Result<Selection> {
+    let s = select.raw();
+    let variant = if cfg.joint().is_some() {
+        ModelId::HybridJointFit
+    } else {
+        ModelId::HybridAdvisoryFit
+    };
+    let missing = |what| PipelineError::Missing {
+        stage: Stage::Evaluation,
+        run_id: cases.first().map_or("", |c| c.id).to_owned(),
+        what,
+    };
+    let mut reference = None;
+    let mut rows: Vec<BoundRow> = Vec::with_capacity(s.bounds.len());
+    for (k, &bound) in s.bounds.iter().enumerate() {
+        let at = with_bound(cfg, bound)?;
+        let ev = evaluate(route, model, cases, Some(&at), progress)?;
+        let (p2, p3) = (&ev.protocol2.pooled, &ev.protocol3.pooled);
+        let r = match reference {
+            Some(r) => r,
+            None => {
+                let (lstm, edm) = (p2.get(&ModelId::LstmEd), p2.get(&ModelId::EdmLimitFit));
+                let closed = p3.get(&ModelId::EdmAdvisoryFit);
+                let (Some(lstm), Some(edm), Some(closed)) = (lstm, edm, closed) else {
+                    return Err(missing(
+                        "the LSTM's and the EDMs' scores on the selection runs",
+                    ));
+                };
+                let r = Reference {
+                    lstm_p2_v_rmse: lstm.v_rmse,
+                    edm_p2_v_rmse: edm.v_rmse,
+                    edm_p3_v_rmse: closed.v_rmse,
+                    edm_p3_v_rmse_position: closed.v_rmse_position,
+                    edm_p3_arrival_abs_s: closed.arrival_abs_s,
+                };
+                reference = Some(r);
+                r
+            }
+        };
+        let (Some(f), Some(d)) = (p2.get(&variant), p3.get(&variant)) else {
+            return Err(missing("the hybrid's scores on the selection runs"));
+        };
+        let meets = f.v_rmse <= s.forecast_ratio * r.edm_p2_v_rmse;
+        rows.push(BoundRow {
+            bound_mps2: bound,
+            p2_v_rmse: f.v_rmse,
+            p3_v_rmse: d.v_rmse,
+            p3_v_rmse_position: d.v_rmse_position,
+            p3_arrival_abs_s: d.arrival_abs_s,
+            meets,
+        });
+        if meets {
+            let skipped = (s.bounds.len() - k - 1) * cases.len();
+            progress.advance(Stage::Evaluation, skipped as u64, "bound chosen");
+            break;
+        }
+    }
+    let chosen = rows.iter().find(|r| r.meets).copied().unwrap_or_else(|| {
+        // No bound meets the rule: the best forecast (rows are ascending, so `min_by` keeps
+        // the smaller bound on a tie).
+        *rows
+            .iter()
+            .min_by(|a, b| a.p2_v_rmse.total_cmp(&b.p2_v_rmse))
+            .expect("at least one bound (checked)")
+    });
+    Ok(Selection {
+        settings: s.clone(),
+        on,
+        runs: cases.iter().map(|c| c.id.to_owned()).collect(),
+        variant,
+        reference: reference.expect("at least one bound (checked)"),
+        rows,
+        chosen_mps2: chosen.bound_mps2,
+    })
+}
+
+/// `cfg` with its bound replaced by `bound` (the residual's and the joint fit's settings
+/// kept).
+pub fn with_bound(cfg: &hybrid::HybridConfig, bound: f64) -> Result<hybrid::HybridConfig> {
+    hybrid::HybridConfigRaw {
+        bound_mps2: bound,
+        ..*cfg.raw()
+    }
+    .check()
+    .map_err(|e| PipelineError::Plan {
+        field: "hybrid_select.bounds",
+        value: bound.to_string(),
+        reason: e.to_string(),
+    })
+}
+
+/// The report's section on the selection (nothing without it).
+pub fn report_section(s: &mut String, sel: Option<&Selection>) {
+    let Some(sel) = sel else {
+        return;
+    };
+    let r = &sel.reference;
+    let _ = writeln!(s, "## Hybrid: the bound chosen before the test\n");
+    let on = match sel.on {
+        SelectedOn::Validation => "validation runs, held out from the LSTM's training",
+        SelectedOn::Training => {
+            "training runs (the split holds no validation runs; the LSTM's forecasts there are \
+             in sample, so the rule is easier to meet than on unseen runs)"
+        }
+    };
+    let _ = writeln!(
+        s,
+        "The variant `{}` run at each candidate bound on {} {on}: {}. Rule: the smallest bound \
+         whose 5-s speed RMSE is at most {} × the EDM's fitted to the speed limit ({:.3} m/s, so \
+         at most {:.3}); the LSTM's own is {:.3}. **Chosen: R = {} m/s²**, which every hybrid \
+         variant of protocols 2 and 3 then uses on the test runs (docs/hybrid.md).\n",
+        sel.variant,
+        sel.runs.len(),
+        sel.runs.join(", "),
+        sel.settings.forecast_ratio,
+        r.edm_p2_v_rmse,
+        sel.settings.forecast_ratio * r.edm_p2_v_rmse,
+        r.lstm_p2_v_rmse,
+        sel.chosen_mps2,
+        on = on,
+    );
+    let _ = writeln!(
+        s,
+        "| R, m/s² | 5-s speed RMSE, m/s | meets the rule | closed loop in time, m/s | in position, m/s | \\|Δ arrival\\|, s |"
+    );
+    let _ = writeln!(s, "|---:|---:|---|---:|---:|---:|");
+    let _ = writeln!(
+        s,
+        "| EDM | {:.3} (fitted to the limit) | | {:.3} (fitted to the advisory) | {:.3} | {:.1} |",
+        r.edm_p2_v_rmse, r.edm_p3_v_rmse, r.edm_p3_v_rmse_position, r.edm_p3_arrival_abs_s
+    );
+    for row in &sel.rows {
+        let _ = writeln!(
+            s,
+            "| {} | {:.3} | {} | {:.3} | {:.3} | {:.1} |",
+            row.bound_mps2,
+            row.p2_v_rmse,
+            if row.meets { "yes" } else { "no" },
+            row.p3_v_rmse,
+            row.p3_v_rmse_position,
+            row.p3_arrival_abs_s
+        );
+    }
+    let _ = writeln!(s);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn field_of(raw: SelectRaw) -> &'static str {
+        match raw.check() {
+            Err(PipelineError::Plan { field, .. }) => field,
+            other => panic!("{raw:?}: {other:?}"),
+        }
+    }
+
+    #[test]
+    fn the_defaults_pass_and_every_bad_field_is_named() {
+        let ok = SelectRaw::default().check().expect("defaults");
+        assert_eq!(ok.raw().bounds, DEFAULT_BOUNDS);
+        let with = |bounds: Vec<f64>| SelectRaw {
+            bounds,
+            ..SelectRaw::default()
+        };
+        for b in [
+            vec![],
+            vec![0.5, 3.5],
+            vec![-0.1],
+            vec![f64::NAN],
+            vec![1.0, 0.5],
+            vec![0.5, 0.5],
+        ] {
+            assert_eq!(field_of(with(b)), "hybrid_select.bounds");
+        }
+        for q in [0.0, -1.0, 10.5, f64::NAN, f64::INFINITY] {
+            let raw = SelectRaw {
+                forecast_ratio: q,
+                ..SelectRaw::default()
+            };
+            assert_eq!(field_of(raw), "hybrid_select.forecast_ratio");
+        }
+        for n in [0, MAX_TRAINING_RUNS + 1] {
+            let raw = SelectRaw {
+                training_runs: n,
+                ..SelectRaw::default()
+            };
+            assert_eq!(field_of(raw), "hybrid_select.training_runs");
+        }
+        // The edges are accepted.
+        let edges = SelectRaw {
+            bounds: vec![0.0, hybrid::MAX_BOUND_MPS2],
+            forecast_ratio: MAX_FORECAST_RATIO,
+            training_runs: 1,
+        };
+        assert!(edges.check().is_ok());
+    }
+
+    #[test]
+    fn missing_fields_take_the_defaults_and_unknown_ones_are_refused() {
+        let raw: SelectRaw = serde_json::from_str(r#"{"bounds": [1.0]}"#).expect("parse");
+        assert_eq!(raw.bounds, [1.0]);
+        assert_eq!(raw.forecast_ratio, DEFAULT_FORECAST_RATIO);
+        assert_eq!(raw.training_runs, DEFAULT_TRAINING_RUNS);
+        let err = serde_json::from_str::<SelectRaw>(r#"{"bound": [1.0]}"#).expect_err("unknown");
+        assert!(err.to_string().contains("bound"), "{err}");
+    }
+
+    #[test]
+    fn with_bound_keeps_the_other_settings() {
+        let cfg = hybrid::HybridConfigRaw {
+            bound_mps2: 0.5,
+            residual: None,
+            joint: Some(hybrid::JointFitRaw::default()),
+        }
+        .check()
+        .expect("cfg");
+        let at = with_bound(&cfg, 2.0).expect("2");
+        assert_eq!(at.bound_mps2(), 2.0);
+        assert_eq!(at.raw().joint, cfg.raw().joint);
+        assert!(matches!(
+            with_bound(&cfg, 4.0),
+            Err(PipelineError::Plan {
+                field: "hybrid_select.bounds",
+                ..
+            })
+        ));
+    }
+}
