@@ -419,3 +419,55 @@ fn write_outcome(dir: &Path, o: &pipeline::Outcome) -> anyhow::Result<()> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use clap::Parser;
+
+    use super::*;
+
+    #[derive(Debug, Parser)]
+    struct Cli {
+        #[command(flatten)]
+        a: ReproduceArgs,
+    }
+
+    fn plan(args: &[&str]) -> PlanRaw {
+        let cli = Cli::try_parse_from(std::iter::once("reproduce").chain(args.iter().copied()))
+            .expect("arguments");
+        plan_of(&cli.a)
+    }
+
+    #[test]
+    fn the_bound_selection_reaches_the_plan() {
+        assert_eq!(plan(&["--hybrid"]).hybrid_select, None);
+        let bare = plan(&["--hybrid", "--hybrid-select"]);
+        assert_eq!(
+            bare.hybrid_select,
+            Some(pipeline::eval::select::SelectRaw::default())
+        );
+        let listed = plan(&[
+            "--hybrid",
+            "--hybrid-select",
+            "1,2",
+            "--hybrid-select-ratio",
+            "0.8",
+            "--hybrid-select-runs",
+            "3",
+        ]);
+        assert_eq!(
+            listed.hybrid_select,
+            Some(pipeline::eval::select::SelectRaw {
+                bounds: vec![1.0, 2.0],
+                forecast_ratio: 0.8,
+                training_runs: 3,
+            })
+        );
+        // A bare flag before another flag takes no value.
+        let before = plan(&["--hybrid-select", "--hybrid"]);
+        assert_eq!(
+            before.hybrid_select.map(|s| s.bounds),
+            Some(pipeline::eval::select::DEFAULT_BOUNDS.to_vec())
+        );
+    }
+}

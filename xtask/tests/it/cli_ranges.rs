@@ -586,3 +586,54 @@ fn the_hybrid_designers_bound_is_checked_before_any_work() {
     ]);
     assert_eq!(out.status.code(), Some(2), "{}", stderr(&out));
 }
+
+#[test]
+fn the_bound_selection_is_checked_before_any_work() {
+    let select: &[&str] = &[
+        "reproduce",
+        "--out",
+        "absent-out",
+        "--hybrid",
+        "--hybrid-select",
+    ];
+    for v in ["0", "-1", "10.5", "NaN", "x"] {
+        refused_by_parser(select, "--hybrid-select-ratio", v);
+    }
+    for v in ["0", "1001"] {
+        refused_by_parser(select, "--hybrid-select-runs", v);
+    }
+    // Bounds out of range, or not ascending, are the plan's error, named by its field.
+    for v in ["0.5,3.5", "1,0.5", "1,1"] {
+        let flag = format!("--hybrid-select={v}");
+        let out = run(&["reproduce", "--out", "absent-out", "--hybrid", &flag]);
+        let err = stderr(&out);
+        assert_eq!(out.status.code(), Some(1), "{v}: {err}");
+        assert!(err.contains("hybrid_select.bounds"), "{v}: {err}");
+        assert!(!Path::new("absent-out").exists());
+    }
+    // Without the hybrid, or its settings without the selection, are usage errors.
+    for args in [
+        &["reproduce", "--out", "absent-out", "--hybrid-select"][..],
+        &[
+            "reproduce",
+            "--out",
+            "absent-out",
+            "--hybrid",
+            "--hybrid-select-ratio",
+            "0.5",
+        ][..],
+        &[
+            "reproduce",
+            "--out",
+            "absent-out",
+            "--hybrid",
+            "--hybrid-select",
+            "0.5,x",
+        ][..],
+    ] {
+        let out = run(args);
+        let err = stderr(&out);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains("--hybrid"), "{args:?}: {err}");
+    }
+}
