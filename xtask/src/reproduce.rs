@@ -140,9 +140,9 @@ pub struct ReproduceArgs {
     /// `--hybrid-select`.
     #[arg(long, default_value_t = pipeline::eval::select::DEFAULT_FORECAST_RATIO, value_parser = select_ratio, requires = "hybrid_select")]
     hybrid_select_ratio: f64,
-    /// Training runs the bound is chosen on when the split holds no validation runs, 1–1000;
-    /// with `--hybrid-select`.
-    #[arg(long, default_value_t = pipeline::eval::select::DEFAULT_TRAINING_RUNS, value_parser = crate::cmd_ranges::count::<1, 1000>, requires = "hybrid_select")]
+    /// Most runs the bound is chosen on, 1–1000, evenly spaced over the validation runs (over
+    /// the training runs when the split has none); with `--hybrid-select`.
+    #[arg(long, default_value_t = pipeline::eval::select::DEFAULT_RUNS, value_parser = crate::cmd_ranges::count::<1, 1000>, requires = "hybrid_select")]
     hybrid_select_runs: usize,
 }
 
@@ -286,7 +286,7 @@ pub fn plan_of(a: &ReproduceArgs) -> PlanRaw {
             .map(|bounds| pipeline::eval::select::SelectRaw {
                 bounds: bounds.clone(),
                 forecast_ratio: a.hybrid_select_ratio,
-                training_runs: a.hybrid_select_runs,
+                runs: a.hybrid_select_runs,
             }),
         accel: match a.accel {
             Accel::Recorded => traces::learn::AccelInput::Recorded,
@@ -460,7 +460,7 @@ mod tests {
             Some(pipeline::eval::select::SelectRaw {
                 bounds: vec![1.0, 2.0],
                 forecast_ratio: 0.8,
-                training_runs: 3,
+                runs: 3,
             })
         );
         // A bare flag before another flag takes no value.

@@ -160,9 +160,9 @@ fn run_on(
     let selection_cases = match plan.hybrid_select() {
         None => None,
         Some(sel) => {
-            let val = eval::validation_cases(&data, &learning, &calibration, base)?;
+            let n = sel.raw().runs;
+            let val = eval::validation_cases(&data, &learning, &calibration, base, n)?;
             Some(if val.is_empty() {
-                let n = sel.raw().training_runs;
                 let train = eval::training_cases(&data, &learning, &calibration, base, n)?;
                 (eval::select::SelectedOn::Training, train)
             } else {

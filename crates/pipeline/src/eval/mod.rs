@@ -73,17 +73,18 @@ pub fn test_cases<'a>(
     cases(data, learning, calibration, base, Part::Test)
 }
 
-/// [`test_cases`] for the runs the validation windows come from (`Learning::val_ids`), each
-/// with its validation windows: what a setting is chosen on before the test runs are seen
-/// ([`select`]). Under the paper's split (`SplitSpec::RunTail`) these are training runs whose
-/// last part gave the windows.
+/// [`test_cases`] for `n` of the runs the validation windows come from (`Learning::val_ids`,
+/// evenly spaced; all of them when there are fewer), each with its validation windows: what a
+/// setting is chosen on before the test runs are seen ([`select`]). Under
+/// `SplitSpec::RunTail` these are training runs whose last part gave the windows.
 pub fn validation_cases<'a>(
     data: &'a StudyData,
     learning: &'a Learning,
     calibration: &'a Calibration,
     base: &EdmParams,
+    n: usize,
 ) -> Result<Vec<TestCase<'a>>> {
-    cases(data, learning, calibration, base, Part::Validation)
+    cases(data, learning, calibration, base, Part::Validation(n))
 }
 
 /// [`test_cases`] for `n` training runs evenly spaced over the training list (all of them
@@ -103,12 +104,12 @@ pub fn training_cases<'a>(
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Part {
     Test,
-    Validation,
+    Validation(usize),
     Training(usize),
 }
 
 /// `n` of `ids` evenly spaced, the first included (all of them when `n ≥ ids.len()`).
-fn spaced<'a>(ids: Vec<&'a str>, n: usize) -> Vec<&'a str> {
+fn spaced(ids: Vec<&str>, n: usize) -> Vec<&str> {
     let len = ids.len();
     if n >= len {
         return ids;
@@ -133,7 +134,7 @@ fn cases<'a>(
         .median_params(&learning.train_ids(), base)?;
     let (ids, set) = match part {
         Part::Test => (learning.test_ids(), &learning.data.test),
-        Part::Validation => (learning.val_ids(), &learning.data.val),
+        Part::Validation(n) => (spaced(learning.val_ids(), n), &learning.data.val),
         Part::Training(n) => (spaced(learning.train_ids(), n), &learning.data.train),
     };
     ids.into_iter()
@@ -168,7 +169,7 @@ fn cases<'a>(
                 set,
                 windows: match part {
                     Part::Test => learning.test_windows_of(id),
-                    Part::Validation => learning.val_windows_of(id),
+                    Part::Validation(_) => learning.val_windows_of(id),
                     Part::Training(_) => learning.train_windows_of(id),
                 },
                 accel: learning.data.config.windows().accel,

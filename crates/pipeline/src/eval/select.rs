@@ -24,8 +24,8 @@ use crate::{ModelId, PipelineError, Result};
 pub const DEFAULT_BOUNDS: [f64; 4] = [0.5, 1.0, 2.0, 3.0];
 /// The forecast rule's ratio of [`SelectRaw::default`]: issue #14's protocol-2 target.
 pub const DEFAULT_FORECAST_RATIO: f64 = 0.6;
-/// Training runs selected on when the split holds no validation runs.
-pub const DEFAULT_TRAINING_RUNS: usize = 6;
+/// Most runs selected on.
+pub const DEFAULT_RUNS: usize = 6;
 
 /// How the bound is chosen, as written in the plan.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -36,9 +36,9 @@ pub struct SelectRaw {
     /// A bound meets the rule when the variant's pooled 5-s speed RMSE is at most this many
     /// times the EDM's fitted to the speed limit, on the same windows.
     pub forecast_ratio: f64,
-    /// Without validation runs, the number of training runs to select on (evenly spaced over
-    /// the training list).
-    pub training_runs: usize,
+    /// Most runs to select on, evenly spaced over the validation runs (over the training runs
+    /// when the split has none).
+    pub runs: usize,
 }
 
 impl Default for SelectRaw {
@@ -46,15 +46,15 @@ impl Default for SelectRaw {
         Self {
             bounds: DEFAULT_BOUNDS.to_vec(),
             forecast_ratio: DEFAULT_FORECAST_RATIO,
-            training_runs: DEFAULT_TRAINING_RUNS,
+            runs: DEFAULT_RUNS,
         }
     }
 }
 
 /// Largest forecast ratio accepted.
 pub const MAX_FORECAST_RATIO: f64 = 10.0;
-/// Most training runs selected on.
-pub const MAX_TRAINING_RUNS: usize = 1000;
+/// Largest accepted [`SelectRaw::runs`].
+pub const MAX_RUNS: usize = 1000;
 
 impl SelectRaw {
     /// Checks every field; errors name it as `hybrid_select.<field>`.
@@ -96,11 +96,11 @@ impl SelectRaw {
                 format!("a ratio in (0, {MAX_FORECAST_RATIO}]"),
             ));
         }
-        if !(1..=MAX_TRAINING_RUNS).contains(&self.training_runs) {
+        if !(1..=MAX_RUNS).contains(&self.runs) {
             return Err(bad(
-                "hybrid_select.training_runs",
-                self.training_runs.to_string(),
-                format!("1–{MAX_TRAINING_RUNS}"),
+                "hybrid_select.runs",
+                self.runs.to_string(),
+                format!("1–{MAX_RUNS}"),
             ));
         }
         Ok(Select(self.clone()))
@@ -380,18 +380,18 @@ mod tests {
             };
             assert_eq!(field_of(raw), "hybrid_select.forecast_ratio");
         }
-        for n in [0, MAX_TRAINING_RUNS + 1] {
+        for n in [0, MAX_RUNS + 1] {
             let raw = SelectRaw {
-                training_runs: n,
+                runs: n,
                 ..SelectRaw::default()
             };
-            assert_eq!(field_of(raw), "hybrid_select.training_runs");
+            assert_eq!(field_of(raw), "hybrid_select.runs");
         }
         // The edges are accepted.
         let edges = SelectRaw {
             bounds: vec![0.0, hybrid::MAX_BOUND_MPS2],
             forecast_ratio: MAX_FORECAST_RATIO,
-            training_runs: 1,
+            runs: 1,
         };
         assert!(edges.check().is_ok());
     }
@@ -401,7 +401,7 @@ mod tests {
         let raw: SelectRaw = serde_json::from_str(r#"{"bounds": [1.0]}"#).expect("parse");
         assert_eq!(raw.bounds, [1.0]);
         assert_eq!(raw.forecast_ratio, DEFAULT_FORECAST_RATIO);
-        assert_eq!(raw.training_runs, DEFAULT_TRAINING_RUNS);
+        assert_eq!(raw.runs, DEFAULT_RUNS);
         let err = serde_json::from_str::<SelectRaw>(r#"{"bound": [1.0]}"#).expect_err("unknown");
         assert!(err.to_string().contains("bound"), "{err}");
     }

@@ -986,8 +986,13 @@ fn the_hybrids_bound_is_chosen_before_the_test_by_the_forecast_rule() {
     let (o, _) = outcome();
     let (plan, data, learning) = stages_1_2();
     let base = plan.base_params();
-    let val =
-        pipeline::eval::validation_cases(&data, &learning, &o.calibration, base).expect("val");
+    let val = pipeline::eval::validation_cases(&data, &learning, &o.calibration, base, 1000)
+        .expect("val");
+    let two =
+        pipeline::eval::validation_cases(&data, &learning, &o.calibration, base, 2).expect("two");
+    let all_val = learning.val_ids();
+    let picked: Vec<&str> = two.iter().map(|c| c.id).collect();
+    assert_eq!(picked, [all_val[0], all_val[all_val.len() / 2]]);
     assert_eq!(
         val.iter().map(|c| c.id).collect::<Vec<_>>(),
         learning.val_ids()
@@ -1019,7 +1024,7 @@ fn the_hybrids_bound_is_chosen_before_the_test_by_the_forecast_rule() {
         let sel = SelectRaw {
             bounds: bounds.clone(),
             forecast_ratio: q,
-            training_runs: 6,
+            runs: 6,
         }
         .check()
         .expect("selection");
@@ -1094,7 +1099,7 @@ fn the_hybrids_bound_is_chosen_before_the_test_by_the_forecast_rule() {
         hybrid_select: Some(SelectRaw {
             bounds: vec![2.0],
             forecast_ratio: 10.0,
-            training_runs: 6,
+            runs: 6,
         }),
         ..tiny()
     }
