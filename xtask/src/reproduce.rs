@@ -123,16 +123,19 @@ pub struct ReproduceArgs {
     #[arg(long, default_value_t = 16, value_parser = crate::cmd_ranges::count::<0, 1000>, requires = "hybrid_joint")]
     hybrid_joint_generations: usize,
     /// Choose the hybrid's bound before the test runs are seen (docs/hybrid.md): the smallest
-    /// of these bounds (m/s², ascending, each 0–3; 0.5,1,2,3 when given without a list) whose
+    /// of these comma-separated bounds (m/s², ascending, each 0–3; 0.5,1,2,3 when given without
+    /// a list; given once) whose
     /// 5-s forecasts on the validation runs (training runs when the split has none) are within
     /// --hybrid-select-ratio × the EDM's; the bound of --hybrid is then not used. With
     /// `--hybrid`.
+    // The bare flag's list is `pipeline::eval::select::DEFAULT_BOUNDS` (a unit test checks).
     #[arg(
         long,
         num_args = 0..=1,
         value_delimiter = ',',
         default_missing_value = "0.5,1,2,3",
-        value_name = "BOUNDS",
+        value_name = "R1,R2,...",
+        action = clap::ArgAction::Set,
         requires = "hybrid"
     )]
     hybrid_select: Option<Vec<f64>>,
@@ -463,6 +466,18 @@ mod tests {
                 runs: 3,
             })
         );
+        // A repeated flag is refused, not appended to the list.
+        for again in [&["--hybrid-select"][..], &["--hybrid-select", "1,2"][..]] {
+            let mut args = vec!["reproduce", "--hybrid"];
+            args.extend_from_slice(again);
+            args.extend(["--hybrid-select", "3"]);
+            let err = Cli::try_parse_from(&args).expect_err("repeated");
+            assert_eq!(
+                err.kind(),
+                clap::error::ErrorKind::ArgumentConflict,
+                "{args:?}"
+            );
+        }
         // A bare flag before another flag takes no value.
         let before = plan(&["--hybrid-select", "--hybrid"]);
         assert_eq!(

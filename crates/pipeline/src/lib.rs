@@ -156,17 +156,22 @@ fn run_on(
     let base = plan.base_params();
     let cases = eval::test_cases(&data, &learning, &calibration, base)?;
     let model = &training.trained.model;
-    // The runs the hybrid's bound is chosen on: the validation runs, else training runs.
+    // The runs the hybrid's bound is chosen on: never the test runs, which would then no
+    // longer test it. The validation runs if the split has them; under the paper's split,
+    // which has none, training runs (the report says their forecasts are in sample).
     let selection_cases = match plan.hybrid_select() {
         None => None,
         Some(sel) => {
+            use eval::select::SelectedOn;
             let n = sel.raw().runs;
             let val = eval::validation_cases(&data, &learning, &calibration, base, n)?;
             Some(if val.is_empty() {
                 let train = eval::training_cases(&data, &learning, &calibration, base, n)?;
-                (eval::select::SelectedOn::Training, train)
+                (SelectedOn::Training, train)
+            } else if learning.data.split.val_tail.is_empty() {
+                (SelectedOn::Validation, val)
             } else {
-                (eval::select::SelectedOn::Validation, val)
+                (SelectedOn::ValidationTail, val)
             })
         }
     };

@@ -431,7 +431,7 @@ impl PlanRaw {
                 Some(_) if self.hybrid.is_none() => {
                     return Err(bad(
                         "hybrid_select",
-                        "set".to_owned(),
+                        format!("{:?}", self.hybrid_select),
                         "needs `hybrid` (the variants whose bound it chooses)",
                     ));
                 }

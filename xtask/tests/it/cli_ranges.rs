@@ -612,28 +612,37 @@ fn the_bound_selection_is_checked_before_any_work() {
         assert!(!Path::new("absent-out").exists());
     }
     // Without the hybrid, or its settings without the selection, are usage errors.
-    for args in [
-        &["reproduce", "--out", "absent-out", "--hybrid-select"][..],
-        &[
-            "reproduce",
-            "--out",
-            "absent-out",
-            "--hybrid",
-            "--hybrid-select-ratio",
-            "0.5",
-        ][..],
-        &[
-            "reproduce",
-            "--out",
-            "absent-out",
-            "--hybrid",
-            "--hybrid-select",
-            "0.5,x",
-        ][..],
+    for (args, says) in [
+        (
+            &["reproduce", "--out", "absent-out", "--hybrid-select"][..],
+            "required arguments were not provided",
+        ),
+        (
+            &[
+                "reproduce",
+                "--out",
+                "absent-out",
+                "--hybrid",
+                "--hybrid-select-ratio",
+                "0.5",
+            ][..],
+            "required arguments were not provided",
+        ),
+        (
+            &[
+                "reproduce",
+                "--out",
+                "absent-out",
+                "--hybrid",
+                "--hybrid-select",
+                "0.5,x",
+            ][..],
+            "invalid value 'x'",
+        ),
     ] {
         let out = run(args);
         let err = stderr(&out);
         assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
-        assert!(err.contains("--hybrid"), "{args:?}: {err}");
+        assert!(err.contains(says), "{args:?}: {err}");
     }
 }

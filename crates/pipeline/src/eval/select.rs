@@ -15,7 +15,13 @@ use lstmed::Lstmed;
 use serde::{Deserialize, Serialize};
 use traces::Route;
 
-use super::{TestCase, evaluate};
+use std::collections::BTreeMap;
+
+use traces::sanity::{DriveRules, drive_violations};
+
+use super::forecasts::{self, CaseForecasts};
+use super::protocol3::{self, CaseDrives, Drive, recorded_start_named};
+use super::{TestCase, joint, protocol2};
 use crate::progress::{Progress, Stage};
 use crate::{ModelId, PipelineError, Result};
 
@@ -122,10 +128,14 @@ impl Select {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum SelectedOn {
-    /// Runs held out from the LSTM's training (their validation windows).
+    /// Runs held out whole from the LSTM's training (their validation windows).
     Validation,
-    /// Training runs: the LSTM has seen their windows, so its forecasts there are in sample
-    /// (the split holds no validation runs).
+    /// Training runs whose last part gave the validation windows (`SplitSpec::RunTail`): the
+    /// forecasts are scored on windows the LSTM has not trained on, but the closed loop drives
+    /// the whole run, most of which it has.
+    ValidationTail,
+    /// Training runs: the LSTM has trained on their windows, so its forecasts there are in
+    /// sample (the split holds no validation runs).
     Training,
 }
 
@@ -187,9 +197,13 @@ pub fn progress_units(select: &Select, cases: usize) -> u64 {
     (select.raw().bounds.len() * cases) as u64
 }
 
-/// Runs the hybrid variants of `cfg` on `cases` at each candidate bound of `select` in
+/// Runs the hybrid variant the rule reads on `cases` at each candidate bound of `select` in
 /// ascending order and chooses one (see [`Selection::chosen_mps2`]); reports one progress
 /// unit per case and bound, the skipped bounds' units when it stops early.
+///
+/// What does not depend on the bound (the LSTM's and the EDMs' forecasts, the EDM's drive) is
+/// computed once; at each bound only the variant is run, exactly as [`super::evaluate`] runs
+/// it, so its scores are those of an evaluation at that bound.
 pub fn choose(
     route: &Route,
     model: &Lstmed,
@@ -200,47 +214,64 @@ pub fn choose(
     progress: &mut impl Progress,
 ) -> Result<Selection> {
     let s = select.raw();
+    if cases.is_empty() {
+        return Err(PipelineError::Empty {
+            stage: Stage::Evaluation,
+            what: "no run to choose the hybrid's bound on".to_owned(),
+        });
+    }
     let variant = if cfg.joint().is_some() {
         ModelId::HybridJointFit
     } else {
         ModelId::HybridAdvisoryFit
     };
-    let missing = |what| PipelineError::Missing {
+    let horizon = model.spec().horizon;
+    let bases = cases
+        .iter()
+        .map(|c| bound_free(route, model, c))
+        .collect::<Result<Vec<_>>>()?;
+    let (p2, p3) = (
+        protocol2::score(
+            &bases.iter().map(|b| b.0.clone()).collect::<Vec<_>>(),
+            horizon,
+        )?,
+        protocol3::score(&bases.iter().map(|b| b.1.clone()).collect::<Vec<_>>())?,
+    );
+    let pooled_missing = |what| PipelineError::Empty {
         stage: Stage::Evaluation,
-        run_id: cases.first().map_or("", |c| c.id).to_owned(),
-        what,
+        what: format!("choosing the hybrid's bound: no pooled score of {what}"),
     };
-    let mut reference = None;
+    let (lstm, edm) = (
+        &p2.pooled[&ModelId::LstmEd],
+        &p2.pooled[&ModelId::EdmLimitFit],
+    );
+    let closed = &p3.pooled[&ModelId::EdmAdvisoryFit];
+    let reference = Reference {
+        lstm_p2_v_rmse: lstm.v_rmse,
+        edm_p2_v_rmse: edm.v_rmse,
+        edm_p3_v_rmse: closed.v_rmse,
+        edm_p3_v_rmse_position: closed.v_rmse_position,
+        edm_p3_arrival_abs_s: closed.arrival_abs_s,
+    };
     let mut rows: Vec<BoundRow> = Vec::with_capacity(s.bounds.len());
     for (k, &bound) in s.bounds.iter().enumerate() {
         let at = with_bound(cfg, bound)?;
-        let ev = evaluate(route, model, cases, Some(&at), progress)?;
-        let (p2, p3) = (&ev.protocol2.pooled, &ev.protocol3.pooled);
-        let r = match reference {
-            Some(r) => r,
-            None => {
-                let (lstm, edm) = (p2.get(&ModelId::LstmEd), p2.get(&ModelId::EdmLimitFit));
-                let closed = p3.get(&ModelId::EdmAdvisoryFit);
-                let (Some(lstm), Some(edm), Some(closed)) = (lstm, edm, closed) else {
-                    return Err(missing(
-                        "the LSTM's and the EDMs' scores on the selection runs",
-                    ));
-                };
-                let r = Reference {
-                    lstm_p2_v_rmse: lstm.v_rmse,
-                    edm_p2_v_rmse: edm.v_rmse,
-                    edm_p3_v_rmse: closed.v_rmse,
-                    edm_p3_v_rmse_position: closed.v_rmse_position,
-                    edm_p3_arrival_abs_s: closed.arrival_abs_s,
-                };
-                reference = Some(r);
-                r
-            }
+        let mut fs = Vec::with_capacity(cases.len());
+        let mut ds = Vec::with_capacity(cases.len());
+        for (case, (f, d)) in cases.iter().zip(&bases) {
+            let (mut f, mut d) = (f.clone(), d.clone());
+            add_variant(route, model, case, &at, &mut f, &mut d)?;
+            fs.push(f);
+            ds.push(d);
+            progress.advance(Stage::Evaluation, 1, case.id);
+        }
+        let (p2, p3) = (protocol2::score(&fs, horizon)?, protocol3::score(&ds)?);
+        let (Some(f), Some(d)) = (p2.pooled.get(&variant), p3.pooled.get(&variant)) else {
+            return Err(pooled_missing(
+                "the hybrid (no selection run has the backbone)",
+            ));
         };
-        let (Some(f), Some(d)) = (p2.get(&variant), p3.get(&variant)) else {
-            return Err(missing("the hybrid's scores on the selection runs"));
-        };
-        let meets = f.v_rmse <= s.forecast_ratio * r.edm_p2_v_rmse;
+        let meets = f.v_rmse <= s.forecast_ratio * reference.edm_p2_v_rmse;
         rows.push(BoundRow {
             bound_mps2: bound,
             p2_v_rmse: f.v_rmse,
@@ -268,10 +299,85 @@ pub fn choose(
         on,
         runs: cases.iter().map(|c| c.id.to_owned()).collect(),
         variant,
-        reference: reference.expect("at least one bound (checked)"),
+        reference,
         rows,
         chosen_mps2: chosen.bound_mps2,
     })
+}
+
+/// One case's scores that do not depend on the bound: the LSTM's and the EDM fitted to the
+/// speed limit's forecasts, and the drive of the EDM fitted to the advisory.
+fn bound_free(
+    route: &Route,
+    model: &Lstmed,
+    case: &TestCase<'_>,
+) -> Result<(CaseForecasts, CaseDrives)> {
+    let missing = |what| PipelineError::Missing {
+        stage: Stage::Evaluation,
+        run_id: case.id.to_owned(),
+        what,
+    };
+    let lstm = forecasts::lstm(model, case)?;
+    let limit = ModelId::EdmLimitFit;
+    let p = limit
+        .predictor(case.edm.get(&limit).copied())
+        .ok_or_else(|| missing("the EDM fitted to the speed limit"))?;
+    let edm = forecasts::physical(limit, p.as_ref(), route, case, &lstm.origins, lstm.horizon)?;
+    let f = CaseForecasts {
+        run_id: case.id.to_owned(),
+        by_model: BTreeMap::from([(ModelId::LstmEd, lstm), (limit, edm)]),
+    };
+    let adv = ModelId::EdmAdvisoryFit;
+    let params = case
+        .edm
+        .get(&adv)
+        .ok_or_else(|| missing("the EDM fitted to the advisory"))?;
+    let sim = protocol3::edm_drive(route, case.run, case.id, case.advisory, params)?;
+    Ok((f, one_drive(route, case, adv, sim)))
+}
+
+/// `d` with `sim`, the drive of `id`, aligned and checked as [`protocol3::drives`] does.
+fn one_drive(route: &Route, case: &TestCase<'_>, id: ModelId, sim: traces::Run) -> CaseDrives {
+    let rules = DriveRules::default();
+    let aligned = Drive::align(&sim, case.run_1hz, case.run.duration_s());
+    CaseDrives {
+        run_id: case.id.to_owned(),
+        violations: BTreeMap::from([(id, drive_violations(&sim, route, &rules))]),
+        by_model: BTreeMap::from([(id, (sim, aligned))]),
+        recorded_violations: drive_violations(case.run, route, &rules),
+    }
+}
+
+/// Adds the variant of `at` on the EDM fitted to the advisory to `f` and `d`: the joint fit
+/// ([`joint::add`]) when `at` asks for it, else the hybrid's forecasts and its drive from the
+/// recorded start, as [`super::evaluate`] makes them.
+fn add_variant(
+    route: &Route,
+    model: &Lstmed,
+    case: &TestCase<'_>,
+    at: &hybrid::HybridConfig,
+    f: &mut CaseForecasts,
+    d: &mut CaseDrives,
+) -> Result<()> {
+    if let Some(j) = at.joint() {
+        joint::add(route, model, case, at, j, f, d)?;
+        return Ok(());
+    }
+    let (Some(params), Some(lstm)) = (
+        case.edm.get(&ModelId::EdmAdvisoryFit),
+        f.by_model.get(&ModelId::LstmEd),
+    ) else {
+        return Ok(());
+    };
+    let id = ModelId::HybridAdvisoryFit;
+    let fc = forecasts::hybrid(params, route, case, lstm, at)?;
+    f.by_model.insert(id, fc);
+    let opts = recorded_start_named(case.run, format!("{}-hybrid", case.id));
+    let sim = hybrid::drive(model, route, case.advisory, params, &opts, at)?.run;
+    let one = one_drive(route, case, id, sim);
+    d.violations.extend(one.violations);
+    d.by_model.extend(one.by_model);
+    Ok(())
 }
 
 /// `cfg` with its bound replaced by `bound` (the residual's and the joint fit's settings
@@ -297,10 +403,15 @@ pub fn report_section(s: &mut String, sel: Option<&Selection>) {
     let r = &sel.reference;
     let _ = writeln!(s, "## Hybrid: the bound chosen before the test\n");
     let on = match sel.on {
-        SelectedOn::Validation => "validation runs, held out from the LSTM's training",
+        SelectedOn::Validation => "validation runs, held out whole from the LSTM's training",
+        SelectedOn::ValidationTail => {
+            "training runs whose last part gave the validation windows (the forecasts are \
+             scored there, on windows the LSTM has not trained on; the closed loop drives the \
+             whole run)"
+        }
         SelectedOn::Training => {
-            "training runs (the split holds no validation runs; the LSTM's forecasts there are \
-             in sample, so the rule is easier to meet than on unseen runs)"
+            "training runs (the split holds no validation runs; the LSTM has trained on these \
+             windows, so its forecasts there are in sample)"
         }
     };
     let _ = writeln!(

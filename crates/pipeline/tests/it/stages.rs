@@ -1032,7 +1032,7 @@ fn the_hybrids_bound_is_chosen_before_the_test_by_the_forecast_rule() {
             &data.route,
             model,
             &val,
-            SelectedOn::Validation,
+            SelectedOn::ValidationTail,
             &cfg,
             &sel,
             &mut pipeline::Silent,
@@ -1088,6 +1088,47 @@ fn the_hybrids_bound_is_chosen_before_the_test_by_the_forecast_rule() {
         assert_eq!(sel.rows[first].p2_v_rmse, none.rows[first].p2_v_rmse);
     }
 
+    // Stopping at the first bound still reports every unit announced.
+    let sel = SelectRaw {
+        bounds: bounds.clone(),
+        forecast_ratio: 10.0,
+        runs: 6,
+    }
+    .check()
+    .expect("selection");
+    let mut rec = Recorder::default();
+    let early = select::choose(
+        &data.route,
+        model,
+        &val,
+        SelectedOn::ValidationTail,
+        &cfg,
+        &sel,
+        &mut rec,
+    )
+    .expect("choose");
+    assert_eq!((early.rows.len(), early.chosen_mps2), (1, 0.0));
+    let advanced: u64 = rec
+        .events
+        .iter()
+        .filter_map(|(_, e)| e.strip_prefix("advance "))
+        .map(|u| u.parse::<u64>().expect("units"))
+        .sum();
+    assert_eq!(advanced, select::progress_units(&sel, val.len()));
+    assert_eq!(advanced, (bounds.len() * val.len()) as u64);
+    assert!(matches!(
+        select::choose(
+            &data.route,
+            model,
+            &[],
+            SelectedOn::Training,
+            &cfg,
+            &sel,
+            &mut pipeline::Silent
+        ),
+        Err(pipeline::PipelineError::Empty { .. })
+    ));
+
     // Through the plan: only the candidate bound is used, whatever the hybrid's own says.
     let hybrid_at = |r: f64| pipeline::plan::HybridConfigRaw {
         bound_mps2: r,
@@ -1118,7 +1159,9 @@ fn the_hybrids_bound_is_chosen_before_the_test_by_the_forecast_rule() {
     )
     .expect("with the bound given");
     let sel = chosen.results.hybrid_select.as_ref().expect("recorded");
-    assert_eq!((sel.chosen_mps2, sel.on), (2.0, SelectedOn::Validation));
+    // The tiny plan's split (`RunTail`) has validation windows from the training runs' tails.
+    assert_eq!((sel.chosen_mps2, sel.on), (2.0, SelectedOn::ValidationTail));
+    assert_eq!(sel.runs, learning.val_ids());
     assert_eq!(chosen.results.protocol2, given.results.protocol2);
     assert_eq!(chosen.results.protocol3, given.results.protocol3);
     assert!(given.results.hybrid_select.is_none());
@@ -1144,6 +1187,39 @@ fn the_hybrids_bound_is_chosen_before_the_test_by_the_forecast_rule() {
         chosen.report
     );
     assert!(chosen.report.contains("\n| 2 | "));
+    // A split with validation runs held out whole selects on them; one without any, on
+    // evenly spaced training runs (at most `runs`).
+    for (n_val, on) in [(1, SelectedOn::Validation), (0, SelectedOn::Training)] {
+        let raw = PlanRaw {
+            split: pipeline::SplitSpec::Run { n_test: 1, n_val },
+            uncertainty: None,
+            hybrid: Some(hybrid_at(0.5)),
+            hybrid_select: Some(SelectRaw {
+                bounds: vec![2.0],
+                forecast_ratio: 10.0,
+                runs: 3,
+            }),
+            ..tiny()
+        };
+        let o = pipeline::run(&raw.check().expect("plan"), &mut pipeline::Silent)
+            .expect("reproduction");
+        let sel = o.results.hybrid_select.as_ref().expect("recorded");
+        assert_eq!(sel.on, on);
+        let want = if n_val == 0 {
+            o.results.data.train_runs.min(3)
+        } else {
+            n_val
+        };
+        assert_eq!(sel.runs.len(), want, "{sel:?}");
+        assert!(
+            sel.runs
+                .iter()
+                .all(|r| !o.results.data.test_runs.contains(r))
+        );
+        if n_val > 0 {
+            assert_eq!(sel.runs, o.results.data.val_runs);
+        }
+    }
     // Without the hybrid there is nothing to choose.
     let lone = PlanRaw {
         hybrid_select: Some(SelectRaw::default()),
