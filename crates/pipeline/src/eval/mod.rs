@@ -74,7 +74,8 @@ pub fn test_cases<'a>(
 }
 
 /// [`test_cases`] for `n` of the runs the validation windows come from (`Learning::val_ids`,
-/// evenly spaced; all of them when there are fewer), each with its validation windows: what a
+/// those with at least one window, evenly spaced; all of them when there are fewer), each
+/// with its validation windows: what a
 /// setting is chosen on before the test runs are seen ([`select`]). Under
 /// `SplitSpec::RunTail` these are training runs whose last part gave the windows.
 pub fn validation_cases<'a>(
@@ -87,8 +88,8 @@ pub fn validation_cases<'a>(
     cases(data, learning, calibration, base, Part::Validation(n))
 }
 
-/// [`test_cases`] for `n` training runs evenly spaced over the training list (all of them
-/// when there are fewer), each with its training windows: what a setting is chosen on when the
+/// [`test_cases`] for `n` training runs with at least one window, evenly spaced over the
+/// training list (all of them when there are fewer), each with its training windows: what a setting is chosen on when the
 /// split holds no validation runs. The LSTM has trained on these windows.
 pub fn training_cases<'a>(
     data: &'a StudyData,
@@ -132,10 +133,29 @@ fn cases<'a>(
     let population = calibration
         .speed_limit
         .median_params(&learning.train_ids(), base)?;
+    // A selection run without windows (too short to cut one) has no forecast to score, so
+    // it is passed over before the runs are spaced.
+    let with_windows = |ids: Vec<&'a str>, of: fn(&Learning, &str) -> Vec<usize>| {
+        ids.into_iter()
+            .filter(|id| !of(learning, id).is_empty())
+            .collect::<Vec<_>>()
+    };
     let (ids, set) = match part {
         Part::Test => (learning.test_ids(), &learning.data.test),
-        Part::Validation(n) => (spaced(learning.val_ids(), n), &learning.data.val),
-        Part::Training(n) => (spaced(learning.train_ids(), n), &learning.data.train),
+        Part::Validation(n) => (
+            spaced(
+                with_windows(learning.val_ids(), Learning::val_windows_of),
+                n,
+            ),
+            &learning.data.val,
+        ),
+        Part::Training(n) => (
+            spaced(
+                with_windows(learning.train_ids(), Learning::train_windows_of),
+                n,
+            ),
+            &learning.data.train,
+        ),
     };
     ids.into_iter()
         .map(|id| {

@@ -1002,6 +1002,23 @@ fn the_hybrids_bound_is_chosen_before_the_test_by_the_forecast_rule() {
         assert!(std::ptr::eq(c.set, &learning.data.val));
         assert!(!o.results.data.test_runs.iter().any(|t| t == c.id));
     }
+    // A run left without windows is passed over.
+    let mut short = learning.clone();
+    let set = &learning.data.val;
+    let n = set.len();
+    let (xs, ys, ks) = (set.x.len() / n, set.y.len() / n, set.known.len() / n);
+    let v = &mut short.data.val;
+    (v.x.clear(), v.y.clear(), v.known.clear(), v.origin.clear());
+    for w in (0..n).filter(|&w| set.origin[w].run != 0) {
+        v.x.extend_from_slice(&set.x[w * xs..(w + 1) * xs]);
+        v.y.extend_from_slice(&set.y[w * ys..(w + 1) * ys]);
+        v.known.extend_from_slice(&set.known[w * ks..(w + 1) * ks]);
+        v.origin.push(set.origin[w]);
+    }
+    let rest = pipeline::eval::validation_cases(&data, &short, &o.calibration, base, 1000)
+        .expect("the others");
+    let ids: Vec<&str> = rest.iter().map(|c| c.id).collect();
+    assert_eq!(ids, learning.val_ids()[1..]);
     let train = pipeline::eval::training_cases(&data, &learning, &o.calibration, base, 2)
         .expect("training runs");
     let all = learning.train_ids();
