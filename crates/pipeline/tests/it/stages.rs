@@ -1008,7 +1008,10 @@ fn the_hybrids_bound_is_chosen_before_the_test_by_the_forecast_rule() {
     let n = set.len();
     let (xs, ys, ks) = (set.x.len() / n, set.y.len() / n, set.known.len() / n);
     let v = &mut short.data.val;
-    (v.x.clear(), v.y.clear(), v.known.clear(), v.origin.clear());
+    v.x.clear();
+    v.y.clear();
+    v.known.clear();
+    v.origin.clear();
     for w in (0..n).filter(|&w| set.origin[w].run != 0) {
         v.x.extend_from_slice(&set.x[w * xs..(w + 1) * xs]);
         v.y.extend_from_slice(&set.y[w * ys..(w + 1) * ys]);
