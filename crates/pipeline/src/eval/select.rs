@@ -263,7 +263,9 @@ pub fn choose(
             add_variant(route, model, case, &at, &mut f, &mut d)?;
             fs.push(f);
             ds.push(d);
-            progress.advance(Stage::Evaluation, 1, case.id);
+            // Named by bound, so that a plain progress line says what is being chosen.
+            let at_bound = format!("choosing R: {bound} m/s² on {}", case.id);
+            progress.advance(Stage::Evaluation, 1, &at_bound);
         }
         let (p2, p3) = (protocol2::score(&fs, horizon)?, protocol3::score(&ds)?);
         let (Some(f), Some(d)) = (p2.pooled.get(&variant), p3.pooled.get(&variant)) else {
@@ -282,7 +284,8 @@ pub fn choose(
         });
         if meets {
             let skipped = (s.bounds.len() - k - 1) * cases.len();
-            progress.advance(Stage::Evaluation, skipped as u64, "bound chosen");
+            let chosen = format!("R = {bound} m/s² chosen");
+            progress.advance(Stage::Evaluation, skipped as u64, &chosen);
             break;
         }
     }
