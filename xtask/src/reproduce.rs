@@ -144,7 +144,8 @@ pub struct ReproduceArgs {
     #[arg(long, default_value_t = pipeline::eval::select::DEFAULT_FORECAST_RATIO, value_parser = select_ratio, requires = "hybrid_select")]
     hybrid_select_ratio: f64,
     /// Most runs the bound is chosen on, 1–1000, evenly spaced over the validation runs (over
-    /// the training runs when the split has none); with `--hybrid-select`.
+    /// the training runs when the split has none) that have at least one window; with
+    /// `--hybrid-select`.
     #[arg(long, default_value_t = pipeline::eval::select::DEFAULT_RUNS, value_parser = crate::cmd_ranges::count::<1, 1000>, requires = "hybrid_select")]
     hybrid_select_runs: usize,
 }

@@ -37,7 +37,7 @@ impl Learning {
     }
 
     /// Ids of the runs the validation windows come from: validation runs held out whole, or
-    /// under the paper's split the training runs whose last part gave them.
+    /// under `SplitSpec::RunTail` the training runs whose last part gave them.
     pub fn val_ids(&self) -> Vec<&str> {
         self.ids(self.data.split.val_window_runs())
     }

@@ -431,7 +431,7 @@ impl PlanRaw {
                 Some(_) if self.hybrid.is_none() => {
                     return Err(bad(
                         "hybrid_select",
-                        format!("{:?}", self.hybrid_select),
+                        format!("{:?}", self.hybrid_select.as_ref().map(|s| &s.bounds)),
                         "needs `hybrid` (the variants whose bound it chooses)",
                     ));
                 }

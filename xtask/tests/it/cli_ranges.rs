@@ -611,7 +611,8 @@ fn the_bound_selection_is_checked_before_any_work() {
         assert!(err.contains("hybrid_select.bounds"), "{v}: {err}");
         assert!(!Path::new("absent-out").exists());
     }
-    // Without the hybrid, or its settings without the selection, are usage errors.
+    // The selection without the hybrid, its settings without the selection, and a bound that
+    // is not a number are usage errors.
     for (args, says) in [
         (
             &["reproduce", "--out", "absent-out", "--hybrid-select"][..],

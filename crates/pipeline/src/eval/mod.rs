@@ -73,11 +73,11 @@ pub fn test_cases<'a>(
     cases(data, learning, calibration, base, Part::Test)
 }
 
-/// [`test_cases`] for `n` of the runs the validation windows come from (`Learning::val_ids`,
-/// those with at least one window, evenly spaced; all of them when there are fewer), each
-/// with its validation windows: what a
-/// setting is chosen on before the test runs are seen ([`select`]). Under
-/// `SplitSpec::RunTail` these are training runs whose last part gave the windows.
+/// [`test_cases`] for `n` of the runs the validation windows come from (`Learning::val_ids`),
+/// those with at least one window, evenly spaced (all of them when there are fewer), each with
+/// its validation windows: what a setting is chosen on before the test runs are seen
+/// ([`select`]). Under `SplitSpec::RunTail` these are training runs whose last part gave the
+/// windows.
 pub fn validation_cases<'a>(
     data: &'a StudyData,
     learning: &'a Learning,
@@ -89,8 +89,9 @@ pub fn validation_cases<'a>(
 }
 
 /// [`test_cases`] for `n` training runs with at least one window, evenly spaced over the
-/// training list (all of them when there are fewer), each with its training windows: what a setting is chosen on when the
-/// split holds no validation runs. The LSTM has trained on these windows.
+/// training list (all of them when there are fewer), each with its training windows: what a
+/// setting is chosen on when the split holds no validation runs. The LSTM has trained on these
+/// windows.
 pub fn training_cases<'a>(
     data: &'a StudyData,
     learning: &'a Learning,

@@ -1,7 +1,7 @@
-//! The hybrid's bound `R` chosen before the test runs are seen: the hybrid variants of
-//! protocols 2 and 3 run on the validation runs (or, when the split holds none, on training
-//! runs) at each candidate bound, in ascending order, and the first bound whose 5-s speed
-//! forecasts are within `forecast_ratio` × the EDM's is the one the test runs get
+//! The hybrid's bound `R` chosen before the test runs are seen: the hybrid variant the rule
+//! reads runs in protocols 2 and 3 on the validation runs (or, when the split holds none, on
+//! training runs) at each candidate bound, in ascending order, and the first bound whose 5-s
+//! speed forecasts are within `forecast_ratio` × the EDM's is the one the test runs get
 //! (docs/hybrid.md, "The bound chosen before the test").
 //!
 //! Why the smallest such bound: the bound is the learned residual's authority over the
@@ -43,7 +43,7 @@ pub struct SelectRaw {
     /// times the EDM's fitted to the speed limit, on the same windows.
     pub forecast_ratio: f64,
     /// Most runs to select on, evenly spaced over the validation runs (over the training runs
-    /// when the split has none).
+    /// when the split has none) that have at least one window.
     pub runs: usize,
 }
 
@@ -254,7 +254,7 @@ pub fn choose(
         edm_p3_arrival_abs_s: closed.arrival_abs_s,
     };
     let mut rows: Vec<BoundRow> = Vec::with_capacity(s.bounds.len());
-    for (k, &bound) in s.bounds.iter().enumerate() {
+    for &bound in &s.bounds {
         let at = with_bound(cfg, bound)?;
         let mut fs = Vec::with_capacity(cases.len());
         let mut ds = Vec::with_capacity(cases.len());
@@ -283,9 +283,6 @@ pub fn choose(
             meets,
         });
         if meets {
-            let skipped = (s.bounds.len() - k - 1) * cases.len();
-            let chosen = format!("R = {bound} m/s² chosen");
-            progress.advance(Stage::Evaluation, skipped as u64, &chosen);
             break;
         }
     }
@@ -297,6 +294,10 @@ pub fn choose(
             .min_by(|a, b| a.p2_v_rmse.total_cmp(&b.p2_v_rmse))
             .expect("at least one bound (checked)")
     });
+    // The bounds not scored still count as done; the line names the choice either way.
+    let skipped = (s.bounds.len() - rows.len()) * cases.len();
+    let line = format!("R = {} m/s² chosen", chosen.bound_mps2);
+    progress.advance(Stage::Evaluation, skipped as u64, &line);
     Ok(Selection {
         settings: s.clone(),
         on,
@@ -366,11 +367,16 @@ fn add_variant(
         joint::add(route, model, case, at, j, f, d)?;
         return Ok(());
     }
+    // `bound_free` made both; an error, not a silent skip, if that ever changes.
     let (Some(params), Some(lstm)) = (
         case.edm.get(&ModelId::EdmAdvisoryFit),
         f.by_model.get(&ModelId::LstmEd),
     ) else {
-        return Ok(());
+        return Err(PipelineError::Missing {
+            stage: Stage::Evaluation,
+            run_id: case.id.to_owned(),
+            what: "the advisory fit or the LSTM's forecasts",
+        });
     };
     let id = ModelId::HybridAdvisoryFit;
     let fc = forecasts::hybrid(params, route, case, lstm, at)?;

@@ -1022,6 +1022,11 @@ fn the_hybrids_bound_is_chosen_before_the_test_by_the_forecast_rule() {
         .expect("the others");
     let ids: Vec<&str> = rest.iter().map(|c| c.id).collect();
     assert_eq!(ids, learning.val_ids()[1..]);
+    // ... before the others are spaced: two of the three left, not two of four then one less.
+    let rest = pipeline::eval::validation_cases(&data, &short, &o.calibration, base, 2)
+        .expect("two of the others");
+    let ids: Vec<&str> = rest.iter().map(|c| c.id).collect();
+    assert_eq!(ids, learning.val_ids()[1..3]);
     let train = pipeline::eval::training_cases(&data, &learning, &o.calibration, base, 2)
         .expect("training runs");
     let all = learning.train_ids();
@@ -1078,20 +1083,78 @@ fn the_hybrids_bound_is_chosen_before_the_test_by_the_forecast_rule() {
         let (p2, p3) = (&ev.protocol2.pooled, &ev.protocol3.pooled);
         assert_eq!(row.p2_v_rmse, p2[&ModelId::HybridAdvisoryFit].v_rmse);
         assert_eq!(row.p3_v_rmse, p3[&ModelId::HybridAdvisoryFit].v_rmse);
-        assert_eq!(
-            row.p3_v_rmse_position,
-            p3[&ModelId::HybridAdvisoryFit].v_rmse_position
+        let (h, e) = (
+            &p3[&ModelId::HybridAdvisoryFit],
+            &p3[&ModelId::EdmAdvisoryFit],
         );
+        assert_eq!(row.p3_v_rmse_position, h.v_rmse_position);
+        assert_eq!(row.p3_arrival_abs_s, h.arrival_abs_s);
+        let r = &none.reference;
+        assert_eq!(r.edm_p2_v_rmse, p2[&ModelId::EdmLimitFit].v_rmse);
+        assert_eq!(r.lstm_p2_v_rmse, p2[&ModelId::LstmEd].v_rmse);
         assert_eq!(
-            none.reference.edm_p2_v_rmse,
-            p2[&ModelId::EdmLimitFit].v_rmse
-        );
-        assert_eq!(none.reference.lstm_p2_v_rmse, p2[&ModelId::LstmEd].v_rmse);
-        assert_eq!(
-            none.reference.edm_p3_v_rmse,
-            p3[&ModelId::EdmAdvisoryFit].v_rmse
+            (
+                r.edm_p3_v_rmse,
+                r.edm_p3_v_rmse_position,
+                r.edm_p3_arrival_abs_s
+            ),
+            (e.v_rmse, e.v_rmse_position, e.arrival_abs_s)
         );
     }
+    // With the joint fit the rule reads its variant, scored as an evaluation scores it.
+    let joint = pipeline::plan::HybridConfigRaw {
+        bound_mps2: 0.5,
+        residual: None,
+        joint: Some(pipeline::plan::JointFitRaw {
+            population: 4,
+            generations: 1,
+            ..pipeline::plan::JointFitRaw::default()
+        }),
+    }
+    .check()
+    .expect("joint");
+    let one = SelectRaw {
+        bounds: vec![1.0],
+        forecast_ratio: 10.0,
+        runs: 6,
+    }
+    .check()
+    .expect("selection");
+    let two_runs = &val[..2];
+    let js = select::choose(
+        &data.route,
+        model,
+        two_runs,
+        SelectedOn::ValidationTail,
+        &joint,
+        &one,
+        &mut pipeline::Silent,
+    )
+    .expect("joint selection");
+    assert_eq!(js.variant, ModelId::HybridJointFit);
+    let at = select::with_bound(&joint, 1.0).expect("bound");
+    let ev = pipeline::eval::evaluate(
+        &data.route,
+        model,
+        two_runs,
+        Some(&at),
+        &mut pipeline::Silent,
+    )
+    .expect("evaluation");
+    let (f, d) = (
+        &ev.protocol2.pooled[&ModelId::HybridJointFit],
+        &ev.protocol3.pooled[&ModelId::HybridJointFit],
+    );
+    let row = js.rows[0];
+    assert_eq!(
+        (
+            row.p2_v_rmse,
+            row.p3_v_rmse,
+            row.p3_v_rmse_position,
+            row.p3_arrival_abs_s
+        ),
+        (f.v_rmse, d.v_rmse, d.v_rmse_position, d.arrival_abs_s)
+    );
     let edm = none.reference.edm_p2_v_rmse;
     // A ratio just at each row's own: the first bound within it wins, nothing after it runs.
     for row in &none.rows {
