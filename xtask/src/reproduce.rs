@@ -78,9 +78,10 @@ pub struct ReproduceArgs {
     dad_every: u64,
     /// Also evaluate the hybrid (the EDM with the LSTM's bounded residual on its acceleration,
     /// docs/hybrid.md) in protocols 2 and 3; the value is the bound R in m/s² (0–3; 0.5 when
-    /// the flag is given without one).
-    #[arg(long, num_args = 0..=1, default_missing_value = "0.5", value_name = "R")]
-    hybrid: Option<f64>,
+    /// the flag is given without one; give none with --hybrid-select, which chooses it).
+    // `Some(None)`: the bare flag, told apart from an explicit R for `--hybrid-select`.
+    #[arg(long, num_args = 0..=1, value_name = "R")]
+    hybrid: Option<Option<f64>>,
     /// GA population of every run's calibration, 10–100000 (at least the named calibrations
     /// that seed generation 0; default: the plan's reference budget, full 40, quick 24;
     /// `cargo xtask calibrate` defaults to 50). With --ga-generations, at most 10^7 evaluations
@@ -124,10 +125,9 @@ pub struct ReproduceArgs {
     hybrid_joint_generations: usize,
     /// Choose the hybrid's bound before the test runs are seen (docs/hybrid.md): the smallest
     /// of these comma-separated bounds (m/s², ascending, each 0–3; 0.5,1,2,3 when given without
-    /// a list; given once) whose
-    /// 5-s forecasts on the validation runs (training runs when the split has none) are within
-    /// --hybrid-select-ratio × the EDM's; the bound of --hybrid is then not used. With
-    /// `--hybrid`.
+    /// a list; given once) whose 5-s forecasts on the validation runs (training runs when the
+    /// split has none) are within --hybrid-select-ratio × the EDM's. With `--hybrid` (no
+    /// value).
     // The bare flag's list is `pipeline::eval::select::DEFAULT_BOUNDS` (a unit test checks).
     #[arg(
         long,
@@ -263,8 +263,8 @@ pub fn plan_of(a: &ReproduceArgs) -> PlanRaw {
             epochs: a.dad_epochs as usize,
         }),
         split,
-        hybrid: a.hybrid.map(|bound_mps2| pipeline::plan::HybridConfigRaw {
-            bound_mps2,
+        hybrid: a.hybrid.map(|r| pipeline::plan::HybridConfigRaw {
+            bound_mps2: r.unwrap_or(pipeline::plan::HybridConfigRaw::default().bound_mps2),
             residual: Some(pipeline::plan::ResidualTrainingRaw {
                 scheme: match a.hybrid_scheme {
                     HybridScheme::Teacher => pipeline::plan::ResidualScheme::TeacherForcing,
@@ -306,6 +306,12 @@ pub fn plan_of(a: &ReproduceArgs) -> PlanRaw {
 
 /// Runs `reproduce`.
 pub fn run(a: &ReproduceArgs) -> anyhow::Result<std::process::ExitCode> {
+    if let (Some(Some(r)), Some(_)) = (a.hybrid, &a.hybrid_select) {
+        anyhow::bail!(
+            "--hybrid {r} with --hybrid-select: the selection chooses the bound; give --hybrid \
+             without a value"
+        );
+    }
     let plan = plan_of(a).check()?;
     if (a.check || a.bless) && !plan.is_reference() {
         let mut drop = Vec::new();
@@ -445,6 +451,11 @@ mod tests {
     #[test]
     fn the_bound_selection_reaches_the_plan() {
         assert_eq!(plan(&["--hybrid"]).hybrid_select, None);
+        // The bare flag is the default bound, a value is that bound.
+        let bound = |args: &[&str]| plan(args).hybrid.map(|h| h.bound_mps2);
+        assert_eq!(bound(&["--hybrid"]), Some(0.5));
+        assert_eq!(bound(&["--hybrid", "2"]), Some(2.0));
+        assert_eq!(bound(&[]), None);
         let bare = plan(&["--hybrid", "--hybrid-select"]);
         assert_eq!(
             bare.hybrid_select,

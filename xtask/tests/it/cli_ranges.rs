@@ -602,6 +602,19 @@ fn the_bound_selection_is_checked_before_any_work() {
     for v in ["0", "1001"] {
         refused_by_parser(select, "--hybrid-select-runs", v);
     }
+    // An explicit bound beside the selection would be silently unused: refused before any work.
+    let out = run(&[
+        "reproduce",
+        "--out",
+        "absent-out",
+        "--hybrid",
+        "1",
+        "--hybrid-select",
+    ]);
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("give --hybrid without a value"), "{err}");
+    assert!(!Path::new("absent-out").exists());
     // Bounds out of range, or not ascending, are the plan's error, named by its field.
     for v in ["0.5,3.5", "1,0.5", "1,1"] {
         let flag = format!("--hybrid-select={v}");
