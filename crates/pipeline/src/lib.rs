@@ -156,25 +156,10 @@ fn run_on(
     let base = plan.base_params();
     let cases = eval::test_cases(&data, &learning, &calibration, base)?;
     let model = &training.trained.model;
-    // The runs the hybrid's bound is chosen on: never the test runs, which would then no
-    // longer test it. The validation runs if the split has them; under the paper's split,
-    // which has none, training runs (the report says their forecasts are in sample).
-    let selection_cases = match plan.hybrid_select() {
-        None => None,
-        Some(sel) => {
-            use eval::select::SelectedOn;
-            let n = sel.raw().runs;
-            let val = eval::validation_cases(&data, &learning, &calibration, base, n)?;
-            Some(if val.is_empty() {
-                let train = eval::training_cases(&data, &learning, &calibration, base, n)?;
-                (SelectedOn::Training, train)
-            } else if learning.data.split.val_tail.is_empty() {
-                (SelectedOn::Validation, val)
-            } else {
-                (SelectedOn::ValidationTail, val)
-            })
-        }
-    };
+    let selection_cases = plan
+        .hybrid_select()
+        .map(|sel| eval::select::cases(&data, &learning, &calibration, base, sel))
+        .transpose()?;
     let units = cases.len() as u64
         + match (plan.hybrid_select(), &selection_cases) {
             (Some(sel), Some((_, c))) => eval::select::progress_units(sel, c.len()),

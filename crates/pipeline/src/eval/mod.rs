@@ -134,28 +134,36 @@ fn cases<'a>(
     let population = calibration
         .speed_limit
         .median_params(&learning.train_ids(), base)?;
-    // A selection run without windows (too short to cut one) has no forecast to score, so
-    // it is passed over before the runs are spaced.
-    let with_windows = |ids: Vec<&'a str>, of: fn(&Learning, &str) -> Vec<usize>| {
-        ids.into_iter()
-            .filter(|id| !of(learning, id).is_empty())
-            .collect::<Vec<_>>()
-    };
-    let (ids, set) = match part {
-        Part::Test => (learning.test_ids(), &learning.data.test),
+    type WindowsOf = fn(&Learning, &str) -> Vec<usize>;
+    let (ids, set, windows_of, n): (_, _, WindowsOf, _) = match part {
+        Part::Test => (
+            learning.test_ids(),
+            &learning.data.test,
+            Learning::test_windows_of,
+            None,
+        ),
         Part::Validation(n) => (
-            spaced(
-                with_windows(learning.val_ids(), Learning::val_windows_of),
-                n,
-            ),
+            learning.val_ids(),
             &learning.data.val,
+            Learning::val_windows_of,
+            Some(n),
         ),
         Part::Training(n) => (
-            spaced(
-                with_windows(learning.train_ids(), Learning::train_windows_of),
-                n,
-            ),
+            learning.train_ids(),
             &learning.data.train,
+            Learning::train_windows_of,
+            Some(n),
+        ),
+    };
+    // A selection run without windows (too short to cut one) has no forecast to score, so
+    // it is passed over before the runs are spaced; every test run is kept.
+    let ids = match n {
+        None => ids,
+        Some(n) => spaced(
+            ids.into_iter()
+                .filter(|id| !windows_of(learning, id).is_empty())
+                .collect(),
+            n,
         ),
     };
     ids.into_iter()
@@ -188,11 +196,7 @@ fn cases<'a>(
                 advisory: &sr.advisory,
                 edm,
                 set,
-                windows: match part {
-                    Part::Test => learning.test_windows_of(id),
-                    Part::Validation(_) => learning.val_windows_of(id),
-                    Part::Training(_) => learning.train_windows_of(id),
-                },
+                windows: windows_of(learning, id),
                 accel: learning.data.config.windows().accel,
             })
         })

@@ -192,6 +192,29 @@ pub struct Selection {
     pub chosen_mps2: f64,
 }
 
+/// The runs the bound is chosen on, and which part of the split they are: never the test
+/// runs, which would then no longer test it. The validation runs if the split has them; under
+/// the paper's split, which has none, training runs (the report says their forecasts are in
+/// sample). At most `select`'s `runs` of them.
+pub fn cases<'a>(
+    data: &'a crate::StudyData,
+    learning: &'a crate::Learning,
+    calibration: &'a crate::Calibration,
+    base: &edm::EdmParams,
+    select: &Select,
+) -> Result<(SelectedOn, Vec<TestCase<'a>>)> {
+    let n = select.raw().runs;
+    let val = super::validation_cases(data, learning, calibration, base, n)?;
+    Ok(if val.is_empty() {
+        let train = super::training_cases(data, learning, calibration, base, n)?;
+        (SelectedOn::Training, train)
+    } else if learning.data.split.val_tail.is_empty() {
+        (SelectedOn::Validation, val)
+    } else {
+        (SelectedOn::ValidationTail, val)
+    })
+}
+
 /// Progress units [`choose`] reports: one per case and candidate bound.
 pub fn progress_units(select: &Select, cases: usize) -> u64 {
     (select.raw().bounds.len() * cases) as u64
