@@ -82,6 +82,11 @@ pub struct ReproduceArgs {
     // `Some(None)`: the bare flag, told apart from an explicit R for `--hybrid-select`.
     #[arg(long, num_args = 0..=1, value_name = "R")]
     hybrid: Option<Option<f64>>,
+    /// The hybrid's bound on a 5-s forecast's steps after its first, m/s² (0–3; default: R).
+    /// A drive takes one model step at a time, so only R bounds it (docs/hybrid.md); with
+    /// `--hybrid`, and none with `--hybrid-select-target horizon`, which chooses it.
+    #[arg(long, value_name = "R_H", requires = "hybrid")]
+    hybrid_horizon: Option<f64>,
     /// GA population of every run's calibration, 10–100000 (at least the named calibrations
     /// that seed generation 0; default: the plan's reference budget, full 40, quick 24;
     /// `cargo xtask calibrate` defaults to 50). With --ga-generations, at most 10^7 evaluations
@@ -148,6 +153,20 @@ pub struct ReproduceArgs {
     /// `--hybrid-select`.
     #[arg(long, default_value_t = pipeline::eval::select::DEFAULT_RUNS, value_parser = crate::cmd_ranges::count::<1, 1000>, requires = "hybrid_select")]
     hybrid_select_runs: usize,
+    /// Which bound --hybrid-select chooses: `bound`, R itself (the default), or `horizon`, the
+    /// bound of a forecast's later steps, R kept (the drives then do not depend on the
+    /// candidate); with `--hybrid-select`.
+    #[arg(long, value_enum, default_value_t = SelectTarget::Bound, requires = "hybrid_select")]
+    hybrid_select_target: SelectTarget,
+}
+
+/// The bounds `--hybrid-select-target` names (`pipeline::eval::select::Target`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum SelectTarget {
+    /// R, of every step.
+    Bound,
+    /// The bound of a forecast's steps after its first.
+    Horizon,
 }
 
 /// A selection ratio in (0, `pipeline::eval::select::MAX_FORECAST_RATIO`].
@@ -265,6 +284,7 @@ pub fn plan_of(a: &ReproduceArgs) -> PlanRaw {
         split,
         hybrid: a.hybrid.map(|r| pipeline::plan::HybridConfigRaw {
             bound_mps2: r.unwrap_or(pipeline::plan::HybridConfigRaw::default().bound_mps2),
+            horizon_bound_mps2: a.hybrid_horizon,
             residual: Some(pipeline::plan::ResidualTrainingRaw {
                 scheme: match a.hybrid_scheme {
                     HybridScheme::Teacher => pipeline::plan::ResidualScheme::TeacherForcing,
@@ -288,6 +308,10 @@ pub fn plan_of(a: &ReproduceArgs) -> PlanRaw {
             .hybrid_select
             .as_ref()
             .map(|bounds| pipeline::eval::select::SelectRaw {
+                target: match a.hybrid_select_target {
+                    SelectTarget::Bound => pipeline::eval::select::Target::Bound,
+                    SelectTarget::Horizon => pipeline::eval::select::Target::Horizon,
+                },
                 bounds: bounds.clone(),
                 forecast_ratio: a.hybrid_select_ratio,
                 runs: a.hybrid_select_runs,
@@ -306,10 +330,17 @@ pub fn plan_of(a: &ReproduceArgs) -> PlanRaw {
 
 /// Runs `reproduce`.
 pub fn run(a: &ReproduceArgs) -> anyhow::Result<std::process::ExitCode> {
-    if let (Some(Some(r)), Some(_)) = (a.hybrid, &a.hybrid_select) {
+    let chosen = a.hybrid_select.as_ref().map(|_| a.hybrid_select_target);
+    if let (Some(Some(r)), Some(SelectTarget::Bound)) = (a.hybrid, chosen) {
         anyhow::bail!(
             "--hybrid {r} with --hybrid-select: the selection chooses the bound; give --hybrid \
              without a value"
+        );
+    }
+    if let (Some(h), Some(SelectTarget::Horizon)) = (a.hybrid_horizon, chosen) {
+        anyhow::bail!(
+            "--hybrid-horizon {h} with --hybrid-select-target horizon: the selection chooses \
+             the horizon bound; leave --hybrid-horizon out"
         );
     }
     let plan = plan_of(a).check()?;
@@ -473,6 +504,7 @@ mod tests {
         assert_eq!(
             listed.hybrid_select,
             Some(pipeline::eval::select::SelectRaw {
+                target: pipeline::eval::select::Target::Bound,
                 bounds: vec![1.0, 2.0],
                 forecast_ratio: 0.8,
                 runs: 3,
@@ -490,6 +522,28 @@ mod tests {
                 "{args:?}"
             );
         }
+        // The horizon bound, and the selection of it with R given.
+        let h = plan(&["--hybrid", "0.5", "--hybrid-horizon", "2"]).hybrid;
+        assert_eq!(
+            h.map(|h| (h.bound_mps2, h.horizon_bound_mps2)),
+            Some((0.5, Some(2.0)))
+        );
+        assert_eq!(
+            plan(&["--hybrid"]).hybrid.map(|h| h.horizon_bound_mps2),
+            Some(None)
+        );
+        let target = plan(&[
+            "--hybrid",
+            "1",
+            "--hybrid-select",
+            "--hybrid-select-target",
+            "horizon",
+        ]);
+        assert_eq!(
+            target.hybrid_select.map(|s| s.target),
+            Some(pipeline::eval::select::Target::Horizon)
+        );
+        assert_eq!(target.hybrid.map(|h| h.bound_mps2), Some(1.0));
         // A bare flag before another flag takes no value.
         let before = plan(&["--hybrid-select", "--hybrid"]);
         assert_eq!(

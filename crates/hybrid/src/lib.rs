@@ -92,8 +92,13 @@ pub type Result<T> = std::result::Result<T, HybridError>;
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct HybridConfigRaw {
-    /// Bound `R` of the residual on the backbone's acceleration, m/s² (0–3; 0 is the EDM).
+    /// Bound `R` of the residual on the backbone's acceleration, m/s² (0–3; 0 is the EDM):
+    /// of every step of a drive, and of the first step of a forecast.
     pub bound_mps2: f64,
+    /// Bound of the residual on the steps of a forecast after its first, m/s² (0–3;
+    /// `None`: `bound_mps2`). A drive never uses it: it takes one model step at a time.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub horizon_bound_mps2: Option<f64>,
     /// Training of the residual trained as a residual ([`residual`]; `None`: the defaults).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub residual: Option<TrainConfigRaw>,
@@ -107,6 +112,7 @@ impl Default for HybridConfigRaw {
     fn default() -> Self {
         Self {
             bound_mps2: DEFAULT_BOUND_MPS2,
+            horizon_bound_mps2: None,
             residual: None,
             joint: None,
         }
@@ -121,13 +127,20 @@ pub const MAX_BOUND_MPS2: f64 = 3.0;
 impl HybridConfigRaw {
     /// Checks every field.
     pub fn check(&self) -> Result<HybridConfig> {
-        let b = self.bound_mps2;
-        if !(b.is_finite() && (0.0..=MAX_BOUND_MPS2).contains(&b)) {
-            return Err(HybridError::Config {
-                field: "bound_mps2",
-                value: b,
-                reason: "must be finite and in [0, 3] m/s²",
-            });
+        let fields = [
+            ("bound_mps2", Some(self.bound_mps2)),
+            ("horizon_bound_mps2", self.horizon_bound_mps2),
+        ];
+        for (field, b) in fields {
+            if let Some(b) = b
+                && !(b.is_finite() && (0.0..=MAX_BOUND_MPS2).contains(&b))
+            {
+                return Err(HybridError::Config {
+                    field,
+                    value: b,
+                    reason: "must be finite and in [0, 3] m/s²",
+                });
+            }
         }
         let residual = self.residual.unwrap_or_default().check()?;
         let joint = self.joint.map(|j| j.check()).transpose()?;
@@ -145,9 +158,14 @@ impl HybridConfig {
         &self.0
     }
 
-    /// The residual bound `R`, m/s².
+    /// The residual bound `R`, m/s²: of a drive's every step and a forecast's first.
     pub fn bound_mps2(&self) -> f64 {
         self.0.bound_mps2
+    }
+
+    /// The bound of a forecast's steps after its first, m/s² (`R` unless set).
+    pub fn horizon_bound_mps2(&self) -> f64 {
+        self.0.horizon_bound_mps2.unwrap_or(self.0.bound_mps2)
     }
 
     /// The trained residual's training settings.
@@ -356,8 +374,9 @@ pub fn drive(
 
 /// A hybrid forecast from `start`: `learned.len()` model steps of `model_dt_s` integrated at
 /// `dt_s`, the residual of model step `j` pulling towards the learned model's forecast speed
-/// `learned[j]` for its end (from the same origin). Returns the trajectory (every `dt_s`
-/// sample after the start) and the residual's statistics.
+/// `learned[j]` for its end (from the same origin), bounded by `R` at the first step and by
+/// the horizon bound after it. Returns the trajectory (every `dt_s` sample after the start)
+/// and the residual's statistics.
 #[allow(clippy::too_many_arguments)]
 pub fn forecast(
     route: &Route,
@@ -373,7 +392,7 @@ pub fn forecast(
         return Err(HybridError::NoForecast);
     }
     let per = ratio(model_dt_s, dt_s)?;
-    let bound = cfg.bound_mps2();
+    let (first, later) = (cfg.bound_mps2(), cfg.horizon_bound_mps2());
     let mut stats = ResidualStats::default();
     let mut r = 0.0;
     let mut corrector = |k: usize, _t: f64, _x: f64, v: f64, a: f64| {
@@ -381,6 +400,7 @@ pub fn forecast(
             && let Some(&target) = learned.get(k / per)
         {
             let raw = (target - v) / model_dt_s - a;
+            let bound = if k < per { first } else { later };
             r = squash(raw, bound);
             stats.note(raw, r, bound);
         }
@@ -394,7 +414,7 @@ pub fn forecast(
         start,
         horizon,
         dt_s,
-        bound,
+        first.max(later),
         &mut corrector,
     )?;
     Ok((tr, stats))

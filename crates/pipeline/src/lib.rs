@@ -170,7 +170,7 @@ fn run_on(
             (Some(h), Some(sel)) => {
                 let (on, sc) = selection_cases.as_ref().expect("made with the selection");
                 let chosen = eval::select::choose(&data.route, model, sc, *on, h, sel, p)?;
-                let cfg = eval::select::with_bound(h, chosen.chosen_mps2)?;
+                let cfg = eval::select::apply(h, &chosen)?;
                 (Some(cfg), Some(chosen))
             }
             (h, _) => (h.copied(), None),

@@ -403,10 +403,10 @@ impl PlanRaw {
                 // the bound as `hybrid.bound_mps2`.
                 Some(h) => Some(h.check().map_err(|e| match e {
                     hybrid::HybridError::Config { field, value, .. } => bad(
-                        if field == "bound_mps2" {
-                            "hybrid.bound_mps2"
-                        } else {
-                            field
+                        match field {
+                            "bound_mps2" => "hybrid.bound_mps2",
+                            "horizon_bound_mps2" => "hybrid.horizon_bound_mps2",
+                            _ => field,
                         },
                         value.to_string(),
                         &e.to_string(),
@@ -419,6 +419,7 @@ impl PlanRaw {
                 Some(r) => Some(
                     hybrid::HybridConfigRaw {
                         bound_mps2: r,
+                        horizon_bound_mps2: None,
                         residual: None,
                         joint: None,
                     }

@@ -615,6 +615,33 @@ fn the_bound_selection_is_checked_before_any_work() {
     assert_eq!(out.status.code(), Some(1), "{err}");
     assert!(err.contains("give --hybrid without a value"), "{err}");
     assert!(!Path::new("absent-out").exists());
+    // Likewise a horizon bound beside the selection of the horizon bound; R itself is then
+    // allowed (the selection keeps it).
+    let horizon: &[&str] = &[
+        "reproduce",
+        "--out",
+        "absent-out",
+        "--hybrid",
+        "--hybrid-horizon",
+        "2",
+        "--hybrid-select",
+        "--hybrid-select-target",
+        "horizon",
+    ];
+    let out = run(horizon);
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("leave --hybrid-horizon out"), "{err}");
+    assert!(!Path::new("absent-out").exists());
+    // A horizon bound out of range is the plan's error, named by its field.
+    for v in ["3.5", "-1", "NaN"] {
+        let flag = format!("--hybrid-horizon={v}");
+        let out = run(&["reproduce", "--out", "absent-out", "--hybrid", &flag]);
+        let err = stderr(&out);
+        assert_eq!(out.status.code(), Some(1), "{v}: {err}");
+        assert!(err.contains("hybrid.horizon_bound_mps2"), "{v}: {err}");
+        assert!(!Path::new("absent-out").exists());
+    }
     // Bounds out of range, or not ascending, are the plan's error, named by its field.
     for v in ["0.5,3.5", "1,0.5", "1,1"] {
         let flag = format!("--hybrid-select={v}");
@@ -652,6 +679,33 @@ fn the_bound_selection_is_checked_before_any_work() {
                 "0.5,x",
             ][..],
             "invalid value 'x'",
+        ),
+        (
+            &["reproduce", "--out", "absent-out", "--hybrid-horizon", "2"][..],
+            "required arguments were not provided",
+        ),
+        (
+            &[
+                "reproduce",
+                "--out",
+                "absent-out",
+                "--hybrid",
+                "--hybrid-select-target",
+                "horizon",
+            ][..],
+            "required arguments were not provided",
+        ),
+        (
+            &[
+                "reproduce",
+                "--out",
+                "absent-out",
+                "--hybrid",
+                "--hybrid-select",
+                "--hybrid-select-target",
+                "later",
+            ][..],
+            "invalid value 'later'",
         ),
     ] {
         let out = run(args);

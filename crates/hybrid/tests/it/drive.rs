@@ -1,6 +1,7 @@
-//! The hybrid's values: R = 0 is the EDM bit for bit, residuals stay within the bound, no
-//! residual pushes through a red light or a stop sign, same inputs give the same drive, and
-//! bad settings are refused by name.
+//! The hybrid's values: R = 0 is the EDM bit for bit, residuals stay within the bound, the
+//! horizon bound acts on a forecast's later steps only and never on a drive, no residual
+//! pushes through a red light or a stop sign, same inputs give the same drive, and bad
+//! settings are refused by name.
 
 use crate::scene;
 use edm::{SimOptions, Start, State};
@@ -47,6 +48,7 @@ fn a_zero_bound_is_the_edm_bit_for_bit() {
     let opts = SimOptions::default();
     let cfg = HybridConfigRaw {
         bound_mps2: 0.0,
+        horizon_bound_mps2: None,
         residual: None,
         joint: None,
     }
@@ -71,6 +73,62 @@ fn a_zero_bound_is_the_edm_bit_for_bit() {
 }
 
 #[test]
+fn the_horizon_bound_acts_after_a_forecasts_first_step_and_never_on_a_drive() {
+    let (route, adv, p) = scene();
+    let model = random_model(3);
+    let opts = SimOptions::default();
+    let at = |r: f64, h: Option<f64>| {
+        HybridConfigRaw {
+            bound_mps2: r,
+            horizon_bound_mps2: h,
+            residual: None,
+            joint: None,
+        }
+        .check()
+        .expect("bounds")
+    };
+    let plain = edm::simulate_run(&route, &adv, &p, &opts).expect("edm");
+    let c = plain.channels();
+    // From the drive's fastest moment: on free road, where the residual acts.
+    let k = (0..c.v_mps.len())
+        .max_by(|&i, &j| c.v_mps[i].total_cmp(&c.v_mps[j]))
+        .expect("samples");
+    let start = Start::from(State {
+        t_s: c.t_s[k],
+        x_m: c.x_m[k],
+        v_mps: c.v_mps[k],
+    });
+    // A learned forecast far above the EDM's: every step's residual saturates.
+    let learned = [60.0; 5];
+    let forecast = |cfg| {
+        hybrid::forecast(&route, &adv, &p, &start, &learned, 1.0, 0.1, &cfg).expect("forecast")
+    };
+    let (edm, _) = forecast(at(0.0, None));
+    let (later, stats) = forecast(at(0.0, Some(2.0)));
+    // R = 0: the first second is the EDM's, bit for bit (10 samples at 0.1 s) ...
+    assert_eq!(later.v_mps[..10], edm.v_mps[..10]);
+    // ... and the later seconds are pulled up by the horizon bound, by at most 2 m/s² more
+    // than the EDM's acceleration (speed gained over the EDM ≤ 2 m/s² × the time since 1 s).
+    for k in 10..later.v_mps.len() {
+        let gain = later.v_mps[k] - edm.v_mps[k];
+        let since = (k + 1 - 10) as f64 * 0.1;
+        assert!(gain >= 0.0 && gain <= 2.0 * since + 1e-9, "{k}: {gain}");
+    }
+    assert!(later.v_mps[49] > edm.v_mps[49] + 1.0);
+    // Five updates, each asking for more than its bound: the first at R = 0, four at
+    // 2 m/s² (tanh of at least 5).
+    assert_eq!((stats.updates, stats.saturated), (5, 5));
+    let mean = stats.mean_abs_mps2();
+    assert!(mean > 4.0 * 2.0 * 0.9999 / 5.0 && mean <= 1.6, "{stats:?}");
+    // Unset, the horizon bound is R: the forecast is the one of a uniform bound.
+    assert_eq!(at(0.7, None).horizon_bound_mps2(), 0.7);
+    assert_eq!(forecast(at(0.7, None)), forecast(at(0.7, Some(0.7))));
+    // A drive takes one model step at a time: the horizon bound never reaches it.
+    let d = |h| hybrid::drive(&model, &route, &adv, &p, &opts, &at(0.5, h)).expect("drive");
+    assert_eq!(d(None), d(Some(3.0)));
+}
+
+#[test]
 fn residuals_are_bounded_and_stops_stay_the_physics() {
     let (route, adv, p) = scene();
     let rules = DriveRules::default();
@@ -78,6 +136,7 @@ fn residuals_are_bounded_and_stops_stay_the_physics() {
         let model = random_model(seed);
         let cfg = HybridConfigRaw {
             bound_mps2: bound,
+            horizon_bound_mps2: None,
             residual: None,
             joint: None,
         }
@@ -115,6 +174,7 @@ fn bad_settings_are_refused_by_name() {
     for b in [-0.1, 3.5, f64::NAN, f64::INFINITY] {
         match (HybridConfigRaw {
             bound_mps2: b,
+            horizon_bound_mps2: None,
             residual: None,
             joint: None,
         })
@@ -125,6 +185,18 @@ fn bad_settings_are_refused_by_name() {
                 ..
             }) => {}
             other => panic!("{b}: {other:?}"),
+        }
+        match (HybridConfigRaw {
+            horizon_bound_mps2: Some(b),
+            ..HybridConfigRaw::default()
+        })
+        .check()
+        {
+            Err(HybridError::Config {
+                field: "horizon_bound_mps2",
+                ..
+            }) => {}
+            other => panic!("horizon {b}: {other:?}"),
         }
     }
     let (route, adv, p) = scene();

@@ -14,6 +14,7 @@ use traces::{Run, RunRules};
 fn config(bound: f64, joint: JointFitRaw) -> hybrid::HybridConfig {
     HybridConfigRaw {
         bound_mps2: bound,
+        horizon_bound_mps2: None,
         residual: None,
         joint: Some(joint),
     }
@@ -171,6 +172,7 @@ fn bad_joint_settings_are_refused_by_name() {
         );
         let h = HybridConfigRaw {
             bound_mps2: 0.5,
+            horizon_bound_mps2: None,
             residual: None,
             joint: Some(raw),
         };

@@ -210,6 +210,7 @@ fn bad_training_settings_are_refused_by_name() {
     // Through the hybrid's settings too.
     let h = hybrid::HybridConfigRaw {
         bound_mps2: 0.5,
+        horizon_bound_mps2: None,
         residual: Some(TrainConfigRaw { hidden: 0, ..d }),
         joint: None,
     };

@@ -195,6 +195,7 @@ pub fn run_opts(
         Designers::Hybrid { bound_mps2 } => Some(
             hybrid::HybridConfigRaw {
                 bound_mps2,
+                horizon_bound_mps2: None,
                 residual: None,
                 joint: None,
             }

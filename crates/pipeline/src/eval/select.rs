@@ -2,7 +2,9 @@
 //! reads runs in protocols 2 and 3 on the validation runs (or, when the split holds none, on
 //! training runs) at each candidate bound, in ascending order, and the first bound whose 5-s
 //! speed forecasts are within `forecast_ratio` × the EDM's is the one the test runs get
-//! (docs/hybrid.md, "The bound chosen before the test").
+//! (docs/hybrid.md, "The bound chosen before the test"). With [`Target::Horizon`] the
+//! candidates are the bound of a forecast's later steps instead, and `R`, which is all a drive
+//! uses, stays as the plan gives it.
 //!
 //! Why the smallest such bound: the bound is the learned residual's authority over the
 //! physics. The closed loop is stable because the backbone is; the residual is there for the
@@ -33,10 +35,34 @@ pub const DEFAULT_FORECAST_RATIO: f64 = 0.6;
 /// Most runs selected on.
 pub const DEFAULT_RUNS: usize = 6;
 
+/// Which of the hybrid's bounds the selection chooses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Target {
+    /// `R` (`hybrid.bound_mps2`), of every step of a drive and of a forecast.
+    #[default]
+    Bound,
+    /// The bound of a forecast's steps after its first (`hybrid.horizon_bound_mps2`); `R` is
+    /// kept, so the drives are the same at every candidate.
+    Horizon,
+}
+
+impl Target {
+    /// The symbol the report and the progress lines use.
+    pub fn symbol(self) -> &'static str {
+        match self {
+            Target::Bound => "R",
+            Target::Horizon => "R_h",
+        }
+    }
+}
+
 /// How the bound is chosen, as written in the plan.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SelectRaw {
+    /// Which bound is chosen.
+    pub target: Target,
     /// Candidate bounds, m/s², strictly ascending, each within the hybrid's range.
     pub bounds: Vec<f64>,
     /// A bound meets the rule when the variant's pooled 5-s speed RMSE is at most this many
@@ -50,6 +76,7 @@ pub struct SelectRaw {
 impl Default for SelectRaw {
     fn default() -> Self {
         Self {
+            target: Target::Bound,
             bounds: DEFAULT_BOUNDS.to_vec(),
             forecast_ratio: DEFAULT_FORECAST_RATIO,
             runs: DEFAULT_RUNS,
@@ -81,6 +108,7 @@ impl SelectRaw {
         for &r in b {
             hybrid::HybridConfigRaw {
                 bound_mps2: r,
+                horizon_bound_mps2: None,
                 residual: None,
                 joint: None,
             }
@@ -190,6 +218,10 @@ pub struct Selection {
     /// The bound chosen: the first that meets the rule, or, if none does, the one with the
     /// lowest 5-s speed RMSE (the smaller on a tie).
     pub chosen_mps2: f64,
+    /// The plan's `R`, m/s², which the horizon target keeps (with the bound target, the
+    /// plan's `R` the choice replaces).
+    #[serde(default)]
+    pub kept_bound_mps2: f64,
 }
 
 /// The runs the bound is chosen on, and which part of the split they are: never the test
@@ -276,18 +308,35 @@ pub fn choose(
         edm_p3_v_rmse_position: closed.v_rmse_position,
         edm_p3_arrival_abs_s: closed.arrival_abs_s,
     };
+    // With the horizon bound chosen, the variant's backbone and drive do not depend on the
+    // candidate: made once, at the first.
+    let mut fixed: Vec<Option<(edm::EdmParams, CaseDrives)>> = vec![None; cases.len()];
+    let symbol = s.target.symbol();
     let mut rows: Vec<BoundRow> = Vec::with_capacity(s.bounds.len());
     for &bound in &s.bounds {
-        let at = with_bound(cfg, bound)?;
+        let at = with_target(cfg, s.target, bound)?;
         let mut fs = Vec::with_capacity(cases.len());
         let mut ds = Vec::with_capacity(cases.len());
-        for (case, (f, d)) in cases.iter().zip(&bases) {
-            let (mut f, mut d) = (f.clone(), d.clone());
-            add_variant(route, model, case, &at, &mut f, &mut d)?;
+        for ((case, (f, d)), fixed) in cases.iter().zip(&bases).zip(&mut fixed) {
+            let mut f = f.clone();
+            let d = match (s.target, fixed.as_ref()) {
+                (Target::Horizon, Some((params, d))) => {
+                    add_forecasts(route, case, params, &at, &mut f)?;
+                    d.clone()
+                }
+                _ => {
+                    let mut d = d.clone();
+                    let params = add_variant(route, model, case, &at, &mut f, &mut d)?;
+                    if s.target == Target::Horizon {
+                        *fixed = params.map(|p| (p, d.clone()));
+                    }
+                    d
+                }
+            };
             fs.push(f);
             ds.push(d);
             // Named by bound, so that a plain progress line says what is being chosen.
-            let at_bound = format!("choosing R: {bound} m/s² on {}", case.id);
+            let at_bound = format!("choosing {symbol}: {bound} m/s² on {}", case.id);
             progress.advance(Stage::Evaluation, 1, &at_bound);
         }
         let (p2, p3) = (protocol2::score(&fs, horizon)?, protocol3::score(&ds)?);
@@ -319,7 +368,7 @@ pub fn choose(
     });
     // The bounds not scored still count as done; the line names the choice either way.
     let skipped = (s.bounds.len() - rows.len()) * cases.len();
-    let line = format!("R = {} m/s² chosen", chosen.bound_mps2);
+    let line = format!("{symbol} = {} m/s² chosen", chosen.bound_mps2);
     progress.advance(Stage::Evaluation, skipped as u64, &line);
     Ok(Selection {
         settings: s.clone(),
@@ -329,6 +378,7 @@ pub fn choose(
         reference,
         rows,
         chosen_mps2: chosen.bound_mps2,
+        kept_bound_mps2: cfg.bound_mps2(),
     })
 }
 
@@ -377,7 +427,8 @@ fn one_drive(route: &Route, case: &TestCase<'_>, id: ModelId, sim: traces::Run) 
 
 /// Adds the variant of `at` on the EDM fitted to the advisory to `f` and `d`: the joint fit
 /// ([`joint::add`]) when `at` asks for it, else the hybrid's forecasts and its drive from the
-/// recorded start, as [`super::evaluate`] makes them.
+/// recorded start, as [`super::evaluate`] makes them. Returns the variant's backbone (`None`
+/// when the run has no advisory fit to start a joint fit from).
 fn add_variant(
     route: &Route,
     model: &Lstmed,
@@ -385,46 +436,94 @@ fn add_variant(
     at: &hybrid::HybridConfig,
     f: &mut CaseForecasts,
     d: &mut CaseDrives,
-) -> Result<()> {
+) -> Result<Option<edm::EdmParams>> {
     if let Some(j) = at.joint() {
-        joint::add(route, model, case, at, j, f, d)?;
-        return Ok(());
+        let Some(run) = joint::add(route, model, case, at, j, f, d)? else {
+            return Ok(None);
+        };
+        return Ok(Some(run.params.check()?));
     }
-    // `bound_free` made both; an error, not a silent skip, if that ever changes.
-    let (Some(params), Some(lstm)) = (
-        case.edm.get(&ModelId::EdmAdvisoryFit),
-        f.by_model.get(&ModelId::LstmEd),
-    ) else {
-        return Err(PipelineError::Missing {
-            stage: Stage::Evaluation,
-            run_id: case.id.to_owned(),
-            what: "the advisory fit or the LSTM's forecasts",
-        });
-    };
-    let id = ModelId::HybridAdvisoryFit;
-    let fc = forecasts::hybrid(params, route, case, lstm, at)?;
-    f.by_model.insert(id, fc);
+    let params = advisory_fit(case)?;
+    add_forecasts(route, case, params, at, f)?;
     let opts = recorded_start_named(case.run, format!("{}-hybrid", case.id));
     let sim = hybrid::drive(model, route, case.advisory, params, &opts, at)?.run;
-    let one = one_drive(route, case, id, sim);
+    let one = one_drive(route, case, ModelId::HybridAdvisoryFit, sim);
     d.violations.extend(one.violations);
     d.by_model.extend(one.by_model);
+    Ok(Some(*params))
+}
+
+/// The EDM fitted to the advisory of `case` (`bound_free` needed it; an error, not a silent
+/// skip, if that ever changes).
+fn advisory_fit<'c>(case: &'c TestCase<'_>) -> Result<&'c edm::EdmParams> {
+    case.edm
+        .get(&ModelId::EdmAdvisoryFit)
+        .ok_or_else(|| PipelineError::Missing {
+            stage: Stage::Evaluation,
+            run_id: case.id.to_owned(),
+            what: "the EDM fitted to the advisory",
+        })
+}
+
+/// Adds (or replaces) the forecasts of the variant of `at` on the backbone `params` to `f`,
+/// as [`super::evaluate`] makes them.
+fn add_forecasts(
+    route: &Route,
+    case: &TestCase<'_>,
+    params: &edm::EdmParams,
+    at: &hybrid::HybridConfig,
+    f: &mut CaseForecasts,
+) -> Result<()> {
+    let lstm = f
+        .by_model
+        .get(&ModelId::LstmEd)
+        .ok_or_else(|| PipelineError::Missing {
+            stage: Stage::Evaluation,
+            run_id: case.id.to_owned(),
+            what: "the LSTM's forecasts",
+        })?;
+    let id = if at.joint().is_some() {
+        ModelId::HybridJointFit
+    } else {
+        ModelId::HybridAdvisoryFit
+    };
+    let fc = forecasts::hybrid(params, route, case, lstm, at)?;
+    f.by_model.insert(id, fc);
     Ok(())
 }
 
-/// `cfg` with its bound replaced by `bound` (the residual's and the joint fit's settings
-/// kept).
+/// `cfg` with its bound replaced by `bound` (the horizon bound, the residual's and the joint
+/// fit's settings kept).
 pub fn with_bound(cfg: &hybrid::HybridConfig, bound: f64) -> Result<hybrid::HybridConfig> {
-    hybrid::HybridConfigRaw {
-        bound_mps2: bound,
-        ..*cfg.raw()
-    }
-    .check()
-    .map_err(|e| PipelineError::Plan {
+    with_target(cfg, Target::Bound, bound)
+}
+
+/// `cfg` with the bound `target` names set to `bound`, every other setting kept.
+pub fn with_target(
+    cfg: &hybrid::HybridConfig,
+    target: Target,
+    bound: f64,
+) -> Result<hybrid::HybridConfig> {
+    let raw = match target {
+        Target::Bound => hybrid::HybridConfigRaw {
+            bound_mps2: bound,
+            ..*cfg.raw()
+        },
+        Target::Horizon => hybrid::HybridConfigRaw {
+            horizon_bound_mps2: Some(bound),
+            ..*cfg.raw()
+        },
+    };
+    raw.check().map_err(|e| PipelineError::Plan {
         field: "hybrid_select.bounds",
         value: bound.to_string(),
         reason: e.to_string(),
     })
+}
+
+/// `cfg` with the selection's choice applied.
+pub fn apply(cfg: &hybrid::HybridConfig, sel: &Selection) -> Result<hybrid::HybridConfig> {
+    with_target(cfg, sel.settings.target, sel.chosen_mps2)
 }
 
 /// The report's section on the selection (nothing without it).
@@ -433,6 +532,7 @@ pub fn report_section(s: &mut String, sel: Option<&Selection>) {
         return;
     };
     let r = &sel.reference;
+    let symbol = sel.settings.target.symbol();
     let _ = writeln!(s, "## Hybrid: the bound chosen before the test\n");
     let on = match sel.on {
         SelectedOn::Validation => "validation runs, held out whole from the LSTM's training",
@@ -446,12 +546,22 @@ pub fn report_section(s: &mut String, sel: Option<&Selection>) {
              windows, so its forecasts there are in sample)"
         }
     };
+    let what = match sel.settings.target {
+        Target::Bound => "the bound R of the residual".to_owned(),
+        Target::Horizon => format!(
+            "the bound R_h of the residual on a forecast's steps after its first (R = {} m/s², \
+             the bound of every step of a drive and of a forecast's first, is kept, so the \
+             closed-loop columns are the same in every row)",
+            sel.kept_bound_mps2
+        ),
+    };
     let _ = writeln!(
         s,
-        "The variant `{}` run at each candidate bound on {} {on}: {}. Rule: the smallest bound \
-         whose 5-s speed RMSE is at most {} × the EDM's fitted to the speed limit ({:.3} m/s, so \
-         at most {:.3}); the LSTM's own is {:.3}. **Chosen: R = {} m/s²**, which every hybrid \
-         variant of protocols 2 and 3 then uses on the test runs (docs/hybrid.md).\n",
+        "Chosen: {what}. The variant `{}` run at each candidate on {} {on}: {}. Rule: the \
+         smallest candidate whose 5-s speed RMSE is at most {} × the EDM's fitted to the speed \
+         limit ({:.3} m/s, so at most {:.3}); the LSTM's own is {:.3}. **Chosen: {symbol} = {} \
+         m/s²**, which every hybrid variant of protocols 2 and 3 then uses on the test runs \
+         (docs/hybrid.md).\n",
         sel.variant,
         sel.runs.len(),
         sel.runs.join(", "),
@@ -464,7 +574,7 @@ pub fn report_section(s: &mut String, sel: Option<&Selection>) {
     );
     let _ = writeln!(
         s,
-        "| R, m/s² | 5-s speed RMSE, m/s | meets the rule | closed loop in time, m/s | in position, m/s | \\|Δ arrival\\|, s |"
+        "| {symbol}, m/s² | 5-s speed RMSE, m/s | meets the rule | closed loop in time, m/s | in position, m/s | \\|Δ arrival\\|, s |"
     );
     let _ = writeln!(s, "|---:|---:|---|---:|---:|---:|");
     let _ = writeln!(
@@ -503,6 +613,7 @@ mod tests {
         let ok = SelectRaw::default().check().expect("defaults");
         assert_eq!(ok.raw().bounds, DEFAULT_BOUNDS);
         let with = |bounds: Vec<f64>| SelectRaw {
+            target: Target::Bound,
             bounds,
             ..SelectRaw::default()
         };
@@ -532,6 +643,7 @@ mod tests {
         }
         // The edges are accepted.
         let edges = SelectRaw {
+            target: Target::Bound,
             bounds: vec![0.0, hybrid::MAX_BOUND_MPS2],
             forecast_ratio: MAX_FORECAST_RATIO,
             runs: 1,
@@ -553,6 +665,7 @@ mod tests {
     fn with_bound_keeps_the_other_settings() {
         let cfg = hybrid::HybridConfigRaw {
             bound_mps2: 0.5,
+            horizon_bound_mps2: None,
             residual: None,
             joint: Some(hybrid::JointFitRaw::default()),
         }

@@ -503,6 +503,7 @@ fn hybrids_with_a_zero_bound_score_exactly_as_their_backbones() {
     let model = &o.training.trained.model;
     let zero = pipeline::plan::HybridConfigRaw {
         bound_mps2: 0.0,
+        horizon_bound_mps2: None,
         residual: None,
         joint: None,
     }
@@ -541,6 +542,7 @@ fn hybrids_with_a_zero_bound_score_exactly_as_their_backbones() {
     // With a bound, the residual acts and breaks no stop rule the backbone keeps.
     let cfg = pipeline::plan::HybridConfigRaw {
         bound_mps2: 0.5,
+        horizon_bound_mps2: None,
         residual: None,
         joint: None,
     }
@@ -631,6 +633,7 @@ fn a_bad_hybrid_bound_is_refused_by_its_field() {
         let raw = PlanRaw {
             hybrid: Some(pipeline::plan::HybridConfigRaw {
                 bound_mps2: b,
+                horizon_bound_mps2: None,
                 residual: None,
                 joint: None,
             }),
@@ -830,6 +833,7 @@ fn the_joint_hybrid_starts_from_the_advisory_fit_and_never_loses_to_it() {
     let model = &o.training.trained.model;
     let cfg = pipeline::plan::HybridConfigRaw {
         bound_mps2: 0.5,
+        horizon_bound_mps2: None,
         residual: None,
         joint: Some(pipeline::plan::JointFitRaw {
             population: 6,
@@ -1039,6 +1043,7 @@ fn the_hybrids_bound_is_chosen_before_the_test_by_the_forecast_rule() {
     let model = &o.training.trained.model;
     let cfg = pipeline::plan::HybridConfigRaw {
         bound_mps2: 0.5,
+        horizon_bound_mps2: None,
         residual: None,
         joint: None,
     }
@@ -1047,6 +1052,7 @@ fn the_hybrids_bound_is_chosen_before_the_test_by_the_forecast_rule() {
     let bounds = vec![0.0, 0.5, 2.0];
     let choose = |q: f64| {
         let sel = SelectRaw {
+            target: select::Target::Bound,
             bounds: bounds.clone(),
             forecast_ratio: q,
             runs: 6,
@@ -1104,6 +1110,7 @@ fn the_hybrids_bound_is_chosen_before_the_test_by_the_forecast_rule() {
     // With the joint fit the rule reads its variant, scored as an evaluation scores it.
     let joint = pipeline::plan::HybridConfigRaw {
         bound_mps2: 0.5,
+        horizon_bound_mps2: None,
         residual: None,
         joint: Some(pipeline::plan::JointFitRaw {
             population: 4,
@@ -1114,6 +1121,7 @@ fn the_hybrids_bound_is_chosen_before_the_test_by_the_forecast_rule() {
     .check()
     .expect("joint");
     let one = SelectRaw {
+        target: select::Target::Bound,
         bounds: vec![1.0],
         forecast_ratio: 10.0,
         runs: 6,
@@ -1155,6 +1163,83 @@ fn the_hybrids_bound_is_chosen_before_the_test_by_the_forecast_rule() {
         ),
         (f.v_rmse, d.v_rmse, d.v_rmse_position, d.arrival_abs_s)
     );
+    // The horizon bound chosen: R is kept, so every row has the same drive (the joint fit is
+    // made once), and each row's forecasts are an evaluation's at that horizon bound.
+    let horizon = SelectRaw {
+        target: select::Target::Horizon,
+        bounds: vec![0.5, 2.0],
+        forecast_ratio: 1e-3,
+        runs: 6,
+    }
+    .check()
+    .expect("selection");
+    let hs = select::choose(
+        &data.route,
+        model,
+        two_runs,
+        SelectedOn::ValidationTail,
+        &joint,
+        &horizon,
+        &mut pipeline::Silent,
+    )
+    .expect("horizon selection");
+    assert_eq!((hs.rows.len(), hs.kept_bound_mps2), (2, 0.5));
+    assert_ne!(hs.rows[0].p2_v_rmse, hs.rows[1].p2_v_rmse);
+    for row in &hs.rows {
+        let at =
+            select::with_target(&joint, select::Target::Horizon, row.bound_mps2).expect("horizon");
+        assert_eq!(
+            (at.bound_mps2(), at.horizon_bound_mps2()),
+            (0.5, row.bound_mps2)
+        );
+        let ev = pipeline::eval::evaluate(
+            &data.route,
+            model,
+            two_runs,
+            Some(&at),
+            &mut pipeline::Silent,
+        )
+        .expect("evaluation");
+        let (f, d) = (
+            &ev.protocol2.pooled[&ModelId::HybridJointFit],
+            &ev.protocol3.pooled[&ModelId::HybridJointFit],
+        );
+        assert_eq!(
+            (
+                row.p2_v_rmse,
+                row.p3_v_rmse,
+                row.p3_v_rmse_position,
+                row.p3_arrival_abs_s
+            ),
+            (f.v_rmse, d.v_rmse, d.v_rmse_position, d.arrival_abs_s)
+        );
+        // At R_h = R it is the uniform bound's row.
+        if row.bound_mps2 == 0.5 {
+            let uniform = pipeline::eval::evaluate(
+                &data.route,
+                model,
+                two_runs,
+                Some(&joint),
+                &mut pipeline::Silent,
+            )
+            .expect("uniform");
+            assert_eq!(
+                row.p2_v_rmse,
+                uniform.protocol2.pooled[&ModelId::HybridJointFit].v_rmse
+            );
+        }
+    }
+    let chosen = select::apply(&joint, &hs).expect("apply");
+    assert_eq!(
+        (chosen.bound_mps2(), chosen.horizon_bound_mps2()),
+        (0.5, hs.chosen_mps2)
+    );
+    let mut text = String::new();
+    select::report_section(&mut text, Some(&hs));
+    assert!(
+        text.contains("**Chosen: R_h = ") && text.contains("| R_h, m/s² |"),
+        "{text}"
+    );
     let edm = none.reference.edm_p2_v_rmse;
     // A ratio just at each row's own: the first bound within it wins, nothing after it runs.
     for row in &none.rows {
@@ -1173,6 +1258,7 @@ fn the_hybrids_bound_is_chosen_before_the_test_by_the_forecast_rule() {
 
     // Stopping at the first bound still reports every unit announced.
     let sel = SelectRaw {
+        target: select::Target::Bound,
         bounds: bounds.clone(),
         forecast_ratio: 10.0,
         runs: 6,
@@ -1215,12 +1301,14 @@ fn the_hybrids_bound_is_chosen_before_the_test_by_the_forecast_rule() {
     // Through the plan: only the candidate bound is used, whatever the hybrid's own says.
     let hybrid_at = |r: f64| pipeline::plan::HybridConfigRaw {
         bound_mps2: r,
+        horizon_bound_mps2: None,
         residual: None,
         joint: None,
     };
     let selecting = PlanRaw {
         hybrid: Some(hybrid_at(0.5)),
         hybrid_select: Some(SelectRaw {
+            target: select::Target::Bound,
             bounds: vec![2.0],
             forecast_ratio: 10.0,
             runs: 6,
@@ -1278,6 +1366,7 @@ fn the_hybrids_bound_is_chosen_before_the_test_by_the_forecast_rule() {
             uncertainty: None,
             hybrid: Some(hybrid_at(0.5)),
             hybrid_select: Some(SelectRaw {
+                target: select::Target::Bound,
                 bounds: vec![2.0],
                 forecast_ratio: 10.0,
                 runs: 3,
