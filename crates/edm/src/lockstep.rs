@@ -298,7 +298,7 @@ fn rmse_chunk<'a, const F32: bool>(
 
     let reference = AdvisoryRef::with_slopes(fit.advisory, fit.slopes);
     let table = Table::new(fit.advisory, fit.slopes);
-    let mut cur = Cursors::new();
+    let mut seg = [0u32; LANES];
     let mut engines = Vec::with_capacity(n);
     let mut io = FreeIo {
         active: [false; LANES],
@@ -372,9 +372,9 @@ fn rmse_chunk<'a, const F32: bool>(
         let clock = profile::lap(clock, |c| &mut c.certify_ns);
         if any_free {
             if F32 {
-                free_step_f32(&law32, &table, &mut cur, &mut io, t, dt, n);
+                free_step_f32(&law32, &table, &mut seg, &mut io, t, dt, n);
             } else {
-                free_step(&law, &table, &mut cur, &mut io, t, dt, n);
+                free_step(&law, &table, &mut seg, &mut io, t, dt, n);
             }
         }
         // Kernel steps taken, handed back (the step would come to rest: the engine takes it
@@ -501,9 +501,6 @@ pub(crate) mod profile {
         /// Engine lane-steps by [`crate::engine::Engine::engine_step_kind`]: rest/hold,
         /// braking for a stop, yellow, other.
         pub(crate) engine: [u64; 4],
-        /// First lookups of a free step, and those served by the lanes' kept segments.
-        pub(crate) first_lookups: u64,
-        pub(crate) first_kept: u64,
         /// Time certifying free steps, taking them, and taking engine steps.
         pub(crate) certify_ns: u64,
         pub(crate) free_ns: u64,
@@ -588,17 +585,16 @@ const PAGE: usize = 4096;
 /// segments forward or one back with selects only, read from a fixed-size page of the table
 /// (indices masked, so no bounds check stands in the way of gathers) starting at the half page
 /// of the rearmost active lane; a lane outside the page, or that moved farther, is looked up
-/// again. Each active lane's segment is kept in `cur` for [`reference_cached`].
+/// again.
 #[inline(always)]
 fn reference_lanes(
     table: &Table,
-    cur: &mut Cursors,
+    seg: &mut [u32; LANES],
     active: &[bool; LANES],
     s: &[f64; LANES],
     out: &mut [f64; LANES],
     n: usize,
 ) {
-    let seg = &mut cur.seg;
     // Segment indices are u32 (checked in `Table::new`): twice the lanes per vector of index
     // arithmetic, and gathers with 32-bit indices.
     let top = (table.count - 1) as u32;
@@ -643,13 +639,6 @@ fn reference_lanes(
         seg[i] = if active[i] { j } else { seg[i] };
         miss[i] = active[i] & !(before | after | inside);
         any_miss |= miss[i];
-        // The segment kept is the one used; none (an empty interval) when the held value was.
-        let keep = active[i] & inside & !(before | after);
-        let off = active[i] & !keep;
-        cur.lo[i] = if keep { lo } else if off { f64::INFINITY } else { cur.lo[i] };
-        cur.hi[i] = if keep { hi } else { cur.hi[i] };
-        cur.v[i] = if keep { v } else { cur.v[i] };
-        cur.m[i] = if keep { m } else { cur.m[i] };
     }
     if any_miss {
         for i in 0..n {
@@ -660,63 +649,10 @@ fn reference_lanes(
                 }
                 let j = table.segment(s[i]);
                 seg[i] = j as u32;
-                let [lo, hi, v, m] = table.segs[j];
+                let [lo, _, v, m] = table.segs[j];
                 out[i] = v + m * (s[i] - lo);
-                (cur.lo[i], cur.hi[i], cur.v[i], cur.m[i]) = (lo, hi, v, m);
             }
         }
-    }
-}
-
-/// Each lane's advisory segment: its index, and the segment as [`Table`] holds it (`lo = +∞`:
-/// none).
-struct Cursors {
-    seg: [u32; LANES],
-    lo: [f64; LANES],
-    hi: [f64; LANES],
-    v: [f64; LANES],
-    m: [f64; LANES],
-}
-
-impl Cursors {
-    fn new() -> Self {
-        Self {
-            seg: [0; LANES],
-            lo: [f64::INFINITY; LANES],
-            hi: [f64::INFINITY; LANES],
-            v: [0.0; LANES],
-            m: [0.0; LANES],
-        }
-    }
-}
-
-/// [`reference_lanes`] without the table when every active lane is still inside the segment
-/// it last used (the first lookup of a step, at the position where the previous step's second
-/// lookup ended, nearly always is): `v + m·(s − lo)` on that segment, the same operations on
-/// the same values, so the same bits.
-#[inline(always)]
-fn reference_cached(
-    table: &Table,
-    cur: &mut Cursors,
-    active: &[bool; LANES],
-    s: &[f64; LANES],
-    out: &mut [f64; LANES],
-    n: usize,
-) {
-    let mut all = true;
-    for i in 0..n {
-        all &= !active[i] | ((cur.lo[i] <= s[i]) & (s[i] < cur.hi[i]));
-    }
-    #[cfg(test)]
-    profile::add(|c| {
-        c.first_lookups += 1;
-        c.first_kept += u64::from(all);
-    });
-    if !all {
-        return reference_lanes(table, cur, active, s, out, n);
-    }
-    for i in 0..n {
-        out[i] = cur.v[i] + cur.m[i] * (s[i] - cur.lo[i]);
     }
 }
 
@@ -745,7 +681,7 @@ struct FreeIo {
 fn free_step(
     law: &LawLanes<f64>,
     table: &Table,
-    cur: &mut Cursors,
+    seg: &mut [u32; LANES],
     io: &mut FreeIo,
     t: f64,
     h: f64,
@@ -759,7 +695,7 @@ fn free_step(
     for i in 0..n {
         s[i] = if by_x { x[i] } else { t };
     }
-    reference_cached(table, cur, &io.active, &s, &mut vr, n);
+    reference_lanes(table, seg, &io.active, &s, &mut vr, n);
     let (mut num, mut den) = ([1.0; LANES], [1.0; LANES]);
     let (mut raised, mut p) = ([0.0; LANES], [1.0; LANES]);
     for i in 0..n {
@@ -788,7 +724,7 @@ fn free_step(
         xp[i] = x[i] + 0.5 * h * (v[i] + vp[i]);
         s[i] = if by_x { xp[i] } else { t + h };
     }
-    reference_lanes(table, cur, &io.active, &s, &mut vr, n);
+    reference_lanes(table, seg, &io.active, &s, &mut vr, n);
     for i in 0..n {
         (num[i], den[i], raised[i]) =
             free_ratio(law.theta0[i], law.launch[i], vp[i], vr[i], io.departing1[i]);
@@ -835,7 +771,7 @@ fn free_step(
 fn free_step_f32(
     law: &LawLanes<f32>,
     table: &Table,
-    cur: &mut Cursors,
+    seg: &mut [u32; LANES],
     io: &mut FreeIo,
     t: f64,
     h: f64,
@@ -852,7 +788,7 @@ fn free_step_f32(
     for i in 0..n {
         s[i] = if by_x { x[i] } else { t };
     }
-    reference_cached(table, cur, &io.active, &s, &mut vr, n);
+    reference_lanes(table, seg, &io.active, &s, &mut vr, n);
     // The laws' inputs in f32.
     let (mut v32, mut vr32, mut sl32) = ([0.0f32; LANES], [0.0f32; LANES], [0.0f32; LANES]);
     for i in 0..n {
@@ -891,7 +827,7 @@ fn free_step_f32(
         xp[i] = x[i] + 0.5 * h * (v[i] + vp[i]);
         s[i] = if by_x { xp[i] } else { t + h };
     }
-    reference_lanes(table, cur, &io.active, &s, &mut vr, n);
+    reference_lanes(table, seg, &io.active, &s, &mut vr, n);
     for i in 0..n {
         v32[i] = vp[i] as f32;
         vr32[i] = vr[i] as f32;
@@ -1133,9 +1069,8 @@ mod tests {
         println!(
             "{what}: {genomes} genomes × {reps}: {:.1} M genome-steps/s (profiled)\n  lane-steps: \
              free {:.1} % (of which stop mode {:.1}), held {:.1} %, engine {:.1} % (rest/hold {:.1}, braking {:.1}, yellow {:.1}, \
-             other {:.1}); handed back {}\n  first lookups from the kept segments {:.1} %\n  \
-             time: certify {:.1} %, free {:.1} %, engine {:.1} %; per lane-step: free {:.1} ns, \
-             engine {:.1} ns",
+             other {:.1}); handed back {}\n  time: certify {:.1} %, free {:.1} %, engine \
+             {:.1} %; per lane-step: free {:.1} ns, engine {:.1} ns",
             all / wall_ns as f64 * 1e3,
             pct(c.free, all),
             pct(c.stop, all),
@@ -1146,7 +1081,6 @@ mod tests {
             pct(c.engine[2], all),
             pct(c.engine[3], all),
             c.handed_back,
-            pct(c.first_kept, c.first_lookups as f64),
             pct(c.certify_ns, time),
             pct(c.free_ns, time),
             pct(c.engine_ns, time),
@@ -1195,9 +1129,6 @@ mod tests {
                 "{what}: {:.1} % of lane-steps in the kernel",
                 100.0 * share
             );
-            // The first lookup of a free step reads no table in most steps.
-            let kept = c.first_kept as f64 / c.first_lookups as f64;
-            assert!(kept >= 0.5, "{what}: {:.1} % kept", 100.0 * kept);
             let reps = 5;
             let t = std::time::Instant::now();
             for _ in 0..reps {
@@ -1275,8 +1206,6 @@ mod tests {
             c.free > c.stop && c.stop > 0 && c.held > 0 && c.engine.iter().all(|&e| e > 0),
             "{c:?}"
         );
-        // Both ways of the first lookup: the kept segments, and the table.
-        assert!(c.first_kept > 0 && c.first_kept < c.first_lookups, "{c:?}");
     }
 
     /// Early abort's contract on the random cases, in both precisions: with the bound at each
