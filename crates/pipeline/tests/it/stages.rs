@@ -1185,6 +1185,8 @@ fn the_hybrids_bound_is_chosen_before_the_test_by_the_forecast_rule() {
     .expect("horizon selection");
     assert_eq!((hs.rows.len(), hs.kept_bound_mps2), (2, 0.5));
     assert_ne!(hs.rows[0].p2_v_rmse, hs.rows[1].p2_v_rmse);
+    let closed = |r: &select::BoundRow| (r.p3_v_rmse, r.p3_v_rmse_position, r.p3_arrival_abs_s);
+    assert_eq!(closed(&hs.rows[0]), closed(&hs.rows[1]));
     for row in &hs.rows {
         let at =
             select::with_target(&joint, select::Target::Horizon, row.bound_mps2).expect("horizon");
