@@ -78,7 +78,8 @@ pub struct ReproduceArgs {
     dad_every: u64,
     /// Also evaluate the hybrid (the EDM with the LSTM's bounded residual on its acceleration,
     /// docs/hybrid.md) in protocols 2 and 3; the value is the bound R in m/s² (0–3; 0.5 when
-    /// the flag is given without one; give none with --hybrid-select, which chooses it).
+    /// the flag is given without one; give none with --hybrid-select choosing R, its default
+    /// target).
     // `Some(None)`: the bare flag, told apart from an explicit R for `--hybrid-select`.
     #[arg(long, num_args = 0..=1, value_name = "R")]
     hybrid: Option<Option<f64>>,

@@ -194,7 +194,8 @@ pub struct ResidualStats {
     /// Model steps at which a residual was chosen.
     pub updates: usize,
     /// Of those, the steps at which the learned model wished for more than the bound
-    /// (`|raw| > R`; the residual then saturates towards ±R).
+    /// (`|raw|` above the step's bound, `R` or the horizon bound; the residual then saturates
+    /// towards it).
     pub saturated: usize,
     /// Sum of `|r|` over the updates, m/s² (mean: divide by `updates`).
     pub abs_sum_mps2: f64,

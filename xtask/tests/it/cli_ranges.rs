@@ -633,6 +633,25 @@ fn the_bound_selection_is_checked_before_any_work() {
     assert_eq!(out.status.code(), Some(1), "{err}");
     assert!(err.contains("leave --hybrid-horizon out"), "{err}");
     assert!(!Path::new("absent-out").exists());
+    // R given beside the horizon target passes that check: here the plan's check of the
+    // bounds is what refuses.
+    let out = run(&[
+        "reproduce",
+        "--out",
+        "absent-out",
+        "--hybrid",
+        "1",
+        "--hybrid-select=3.5",
+        "--hybrid-select-target",
+        "horizon",
+    ]);
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("hybrid_select.bounds") && !err.contains("without a value"),
+        "{err}"
+    );
+    assert!(!Path::new("absent-out").exists());
     // A horizon bound out of range is the plan's error, named by its field.
     for v in ["3.5", "-1", "NaN"] {
         let flag = format!("--hybrid-horizon={v}");

@@ -555,13 +555,19 @@ pub fn report_section(s: &mut String, sel: Option<&Selection>) {
             sel.kept_bound_mps2
         ),
     };
+    let users = match sel.settings.target {
+        Target::Bound => "every hybrid variant of protocols 2 and 3",
+        Target::Horizon => {
+            "the forecasts of the hybrids on the LSTM (the trained residuals have no horizon \
+             bound)"
+        }
+    };
     let _ = writeln!(
         s,
-        "Chosen: {what}. The variant `{}` run at each candidate on {} {on}: {}. Rule: the \
-         smallest candidate whose 5-s speed RMSE is at most {} × the EDM's fitted to the speed \
-         limit ({:.3} m/s, so at most {:.3}); the LSTM's own is {:.3}. **Chosen: {symbol} = {} \
-         m/s²**, which every hybrid variant of protocols 2 and 3 then uses on the test runs \
-         (docs/hybrid.md).\n",
+        "The selection chooses {what}. The variant `{}` run at each candidate on {} {on}: {}. \
+         Rule: the smallest candidate whose 5-s speed RMSE is at most {} × the EDM's fitted to \
+         the speed limit ({:.3} m/s, so at most {:.3}); the LSTM's own is {:.3}. **Chosen: \
+         {symbol} = {} m/s²**, which {users} then use on the test runs (docs/hybrid.md).\n",
         sel.variant,
         sel.runs.len(),
         sel.runs.join(", "),
@@ -657,6 +663,13 @@ mod tests {
         assert_eq!(raw.bounds, [1.0]);
         assert_eq!(raw.forecast_ratio, DEFAULT_FORECAST_RATIO);
         assert_eq!(raw.runs, DEFAULT_RUNS);
+        assert_eq!(raw.target, Target::Bound);
+        let raw: SelectRaw = serde_json::from_str(r#"{"target": "horizon"}"#).expect("parse");
+        assert_eq!(
+            (raw.target, raw.bounds),
+            (Target::Horizon, DEFAULT_BOUNDS.to_vec())
+        );
+        assert!(serde_json::from_str::<SelectRaw>(r#"{"target": "later"}"#).is_err());
         let err = serde_json::from_str::<SelectRaw>(r#"{"bound": [1.0]}"#).expect_err("unknown");
         assert!(err.to_string().contains("bound"), "{err}");
     }

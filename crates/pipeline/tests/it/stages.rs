@@ -1140,28 +1140,32 @@ fn the_hybrids_bound_is_chosen_before_the_test_by_the_forecast_rule() {
     )
     .expect("joint selection");
     assert_eq!(js.variant, ModelId::HybridJointFit);
-    let at = select::with_bound(&joint, 1.0).expect("bound");
-    let ev = pipeline::eval::evaluate(
-        &data.route,
-        model,
-        two_runs,
-        Some(&at),
-        &mut pipeline::Silent,
-    )
-    .expect("evaluation");
-    let (f, d) = (
-        &ev.protocol2.pooled[&ModelId::HybridJointFit],
-        &ev.protocol3.pooled[&ModelId::HybridJointFit],
-    );
-    let row = js.rows[0];
-    assert_eq!(
-        (
-            row.p2_v_rmse,
-            row.p3_v_rmse,
-            row.p3_v_rmse_position,
-            row.p3_arrival_abs_s
-        ),
-        (f.v_rmse, d.v_rmse, d.v_rmse_position, d.arrival_abs_s)
+    // A row's scores are those of an evaluation with `at` on the same runs.
+    let is_evaluation = |row: &select::BoundRow, at: &hybrid::HybridConfig, id: ModelId| {
+        let ev = pipeline::eval::evaluate(
+            &data.route,
+            model,
+            two_runs,
+            Some(at),
+            &mut pipeline::Silent,
+        )
+        .expect("evaluation");
+        let (f, d) = (&ev.protocol2.pooled[&id], &ev.protocol3.pooled[&id]);
+        assert_eq!(
+            (
+                row.p2_v_rmse,
+                row.p3_v_rmse,
+                row.p3_v_rmse_position,
+                row.p3_arrival_abs_s
+            ),
+            (f.v_rmse, d.v_rmse, d.v_rmse_position, d.arrival_abs_s)
+        );
+    };
+    let joint_id = ModelId::HybridJointFit;
+    is_evaluation(
+        &js.rows[0],
+        &select::with_bound(&joint, 1.0).expect("bound"),
+        joint_id,
     );
     // The horizon bound chosen: R is kept, so every row has the same drive (the joint fit is
     // made once), and each row's forecasts are an evaluation's at that horizon bound.
@@ -1194,41 +1198,10 @@ fn the_hybrids_bound_is_chosen_before_the_test_by_the_forecast_rule() {
             (at.bound_mps2(), at.horizon_bound_mps2()),
             (0.5, row.bound_mps2)
         );
-        let ev = pipeline::eval::evaluate(
-            &data.route,
-            model,
-            two_runs,
-            Some(&at),
-            &mut pipeline::Silent,
-        )
-        .expect("evaluation");
-        let (f, d) = (
-            &ev.protocol2.pooled[&ModelId::HybridJointFit],
-            &ev.protocol3.pooled[&ModelId::HybridJointFit],
-        );
-        assert_eq!(
-            (
-                row.p2_v_rmse,
-                row.p3_v_rmse,
-                row.p3_v_rmse_position,
-                row.p3_arrival_abs_s
-            ),
-            (f.v_rmse, d.v_rmse, d.v_rmse_position, d.arrival_abs_s)
-        );
+        is_evaluation(row, &at, joint_id);
         // At R_h = R it is the uniform bound's row.
         if row.bound_mps2 == 0.5 {
-            let uniform = pipeline::eval::evaluate(
-                &data.route,
-                model,
-                two_runs,
-                Some(&joint),
-                &mut pipeline::Silent,
-            )
-            .expect("uniform");
-            assert_eq!(
-                row.p2_v_rmse,
-                uniform.protocol2.pooled[&ModelId::HybridJointFit].v_rmse
-            );
+            is_evaluation(row, &joint, joint_id);
         }
     }
     let chosen = select::apply(&joint, &hs).expect("apply");
@@ -1236,6 +1209,24 @@ fn the_hybrids_bound_is_chosen_before_the_test_by_the_forecast_rule() {
         (chosen.bound_mps2(), chosen.horizon_bound_mps2()),
         (0.5, hs.chosen_mps2)
     );
+    // Without the joint fit: the hybrid on the advisory fit, its drive made once likewise.
+    let plain = select::choose(
+        &data.route,
+        model,
+        two_runs,
+        SelectedOn::ValidationTail,
+        &cfg,
+        &horizon,
+        &mut pipeline::Silent,
+    )
+    .expect("horizon selection without the joint fit");
+    assert_eq!(plain.variant, ModelId::HybridAdvisoryFit);
+    assert_eq!(closed(&plain.rows[0]), closed(&plain.rows[1]));
+    for row in &plain.rows {
+        let at =
+            select::with_target(&cfg, select::Target::Horizon, row.bound_mps2).expect("horizon");
+        is_evaluation(row, &at, ModelId::HybridAdvisoryFit);
+    }
     let mut text = String::new();
     select::report_section(&mut text, Some(&hs));
     assert!(
