@@ -4,7 +4,8 @@
 //! session. The LSTM has random weights (the work per step does not depend on them) and the
 //! road is longer than an 8-minute drive covers, so every drive lasts its full 480 s. The
 //! trained-residual hybrid has a random 16-unit network (the work does not depend on the
-//! weights either), alone and as a batch of 1,000 drives on every core.
+//! weights either), alone and as a batch of 1,000 drives on every core, and so is the
+//! LSTM-read hybrid (`hybrid::drive_many`).
 
 use std::hint::black_box;
 
@@ -124,6 +125,9 @@ fn bench(c: &mut Criterion) {
     g.sample_size(10);
     g.bench_function("hybrid_trained_residual_1000", |b| {
         b.iter(|| black_box(hybrid::drive_trained_many(&net, &route, &jobs)))
+    });
+    g.bench_function("hybrid_1000", |b| {
+        b.iter(|| black_box(hybrid::drive_many(&model, &route, &jobs, &cfg)))
     });
     g.finish();
 }

@@ -373,6 +373,21 @@ pub fn drive(
     })
 }
 
+/// [`drive`] for many advisories or drivers at once (the [`DriveJob`]s of
+/// [`drive_trained_many`]), in parallel on rayon's pool; the drives are independent, so the
+/// result is the same as one call per job, in job order.
+pub fn drive_many(
+    model: &Lstmed,
+    route: &Route,
+    jobs: &[DriveJob<'_>],
+    cfg: &HybridConfig,
+) -> Vec<Result<HybridDrive>> {
+    use rayon::prelude::*;
+    jobs.par_iter()
+        .map(|j| drive(model, route, j.advisory, &j.params, &j.opts, cfg))
+        .collect()
+}
+
 /// A hybrid forecast from `start`: `learned.len()` model steps of `model_dt_s` integrated at
 /// `dt_s`, the residual of model step `j` pulling towards the learned model's forecast speed
 /// `learned[j]` for its end (from the same origin), bounded by `R` at the first step and by

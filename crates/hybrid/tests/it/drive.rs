@@ -129,6 +129,35 @@ fn the_horizon_bound_acts_after_a_forecasts_first_step_and_never_on_a_drive() {
 }
 
 #[test]
+fn a_batch_of_drives_is_one_call_per_drive() {
+    let (route, adv, p) = scene();
+    let model = random_model(5);
+    let cfg = HybridConfigRaw::default().check().expect("default");
+    let jobs: Vec<hybrid::DriveJob<'_>> = (0..5)
+        .map(|i| {
+            let mut raw = p.to_raw();
+            raw.a += 0.1 * f64::from(i);
+            hybrid::DriveJob {
+                advisory: &adv,
+                params: raw.check().expect("p"),
+                opts: SimOptions::default(),
+            }
+        })
+        .collect();
+    let many = hybrid::drive_many(&model, &route, &jobs, &cfg);
+    assert_eq!(many.len(), jobs.len());
+    let mut runs = Vec::new();
+    for (j, d) in jobs.iter().zip(many) {
+        let one = hybrid::drive(&model, &route, j.advisory, &j.params, &j.opts, &cfg).expect("one");
+        let d = d.expect("batch");
+        assert_eq!(d, one);
+        runs.push(d.run);
+    }
+    // The drivers differ, and so do their drives.
+    assert!(runs.windows(2).all(|w| w[0] != w[1]));
+}
+
+#[test]
 fn residuals_are_bounded_and_stops_stay_the_physics() {
     let (route, adv, p) = scene();
     let rules = DriveRules::default();
