@@ -645,7 +645,43 @@ fn a_bad_hybrid_bound_is_refused_by_its_field() {
             }
             other => panic!("{b}: {other:?}"),
         }
-    } // A bad joint setting is named by its own field.
+        let raw = PlanRaw {
+            hybrid: Some(pipeline::plan::HybridConfigRaw {
+                horizon_bound_mps2: Some(b),
+                ..pipeline::plan::HybridConfigRaw::default()
+            }),
+            ..tiny()
+        };
+        match raw.check() {
+            Err(pipeline::PipelineError::Plan { field, .. }) => {
+                assert_eq!(field, "hybrid.horizon_bound_mps2")
+            }
+            other => panic!("horizon {b}: {other:?}"),
+        }
+    }
+    // The horizon bound and the selection's target survive the plan's JSON; left out, they
+    // read as unset and `bound`.
+    let raw = PlanRaw {
+        hybrid: Some(pipeline::plan::HybridConfigRaw {
+            horizon_bound_mps2: Some(2.0),
+            ..pipeline::plan::HybridConfigRaw::default()
+        }),
+        hybrid_select: Some(pipeline::eval::select::SelectRaw {
+            target: pipeline::eval::select::Target::Horizon,
+            ..pipeline::eval::select::SelectRaw::default()
+        }),
+        ..tiny()
+    };
+    let json = serde_json::to_string(&raw).expect("json");
+    let back: PlanRaw = serde_json::from_str(&json).expect("parse");
+    assert_eq!(back, raw);
+    let plan = back.check().expect("plan");
+    assert_eq!(plan.hybrid().map(|h| h.horizon_bound_mps2()), Some(2.0));
+    let h: pipeline::plan::HybridConfigRaw =
+        serde_json::from_str(r#"{"bound_mps2": 1.5}"#).expect("parse");
+    assert_eq!(h.horizon_bound_mps2, None);
+    assert_eq!(h.check().expect("h").horizon_bound_mps2(), 1.5);
+    // A bad joint setting is named by its own field.
     let raw = PlanRaw {
         hybrid: Some(pipeline::plan::HybridConfigRaw {
             joint: Some(pipeline::plan::JointFitRaw {
