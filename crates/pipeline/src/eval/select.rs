@@ -556,10 +556,10 @@ pub fn report_section(s: &mut String, sel: Option<&Selection>) {
         ),
     };
     let users = match sel.settings.target {
-        Target::Bound => "every hybrid variant of protocols 2 and 3",
+        Target::Bound => "every hybrid variant of protocols 2 and 3 then uses",
         Target::Horizon => {
             "the forecasts of the hybrids on the LSTM (the trained residuals have no horizon \
-             bound)"
+             bound) then use"
         }
     };
     let _ = writeln!(
@@ -567,7 +567,7 @@ pub fn report_section(s: &mut String, sel: Option<&Selection>) {
         "The selection chooses {what}. The variant `{}` run at each candidate on {} {on}: {}. \
          Rule: the smallest candidate whose 5-s speed RMSE is at most {} × the EDM's fitted to \
          the speed limit ({:.3} m/s, so at most {:.3}); the LSTM's own is {:.3}. **Chosen: \
-         {symbol} = {} m/s²**, which {users} then use on the test runs (docs/hybrid.md).\n",
+         {symbol} = {} m/s²**, which {users} on the test runs (docs/hybrid.md).\n",
         sel.variant,
         sel.runs.len(),
         sel.runs.join(", "),

@@ -1266,7 +1266,9 @@ fn the_hybrids_bound_is_chosen_before_the_test_by_the_forecast_rule() {
     let mut text = String::new();
     select::report_section(&mut text, Some(&hs));
     assert!(
-        text.contains("**Chosen: R_h = ") && text.contains("| R_h, m/s² |"),
+        text.contains("**Chosen: R_h = ")
+            && text.contains("the trained residuals have no horizon bound) then use")
+            && text.contains("| R_h, m/s² |"),
         "{text}"
     );
     let edm = none.reference.edm_p2_v_rmse;
@@ -1382,7 +1384,9 @@ fn the_hybrids_bound_is_chosen_before_the_test_by_the_forecast_rule() {
     assert_eq!(done, total);
     // The report's section names the choice and has a row per bound.
     assert!(
-        chosen.report.contains("**Chosen: R = 2 m/s²**"),
+        chosen.report.contains(
+            "**Chosen: R = 2 m/s²**, which every hybrid variant of protocols 2 and 3 then uses"
+        ),
         "{}",
         chosen.report
     );
