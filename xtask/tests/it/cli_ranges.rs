@@ -33,6 +33,19 @@ fn refused_by_parser(args: &[&str], flag: &str, value: &str) -> String {
     err
 }
 
+/// Runs `reproduce` with `args` (after `--out absent-out`) and checks that it fails with exit
+/// code 1 and a message containing `says`, before any output is written; returns the message.
+fn refused_before_work(args: &[&str], says: &str) -> String {
+    let mut all = vec!["reproduce", "--out", "absent-out"];
+    all.extend_from_slice(args);
+    let out = run(&all);
+    let err = stderr(&out);
+    assert_eq!(out.status.code(), Some(1), "{all:?}: {err}");
+    assert!(err.contains(says), "{all:?}: {err}");
+    assert!(!Path::new("absent-out").exists());
+    err
+}
+
 const CALIBRATE: &[&str] = &[
     "calibrate",
     "--data",
@@ -570,12 +583,7 @@ fn the_joint_hybrid_flags_have_ranges_and_need_the_hybrid() {
 #[test]
 fn the_hybrid_designers_bound_is_checked_before_any_work() {
     for v in ["3.5", "-1", "NaN"] {
-        let flag = format!("--hybrid-designers={v}");
-        let out = run(&["reproduce", "--out", "absent-out", &flag]);
-        let err = stderr(&out);
-        assert_eq!(out.status.code(), Some(1), "{v}: {err}");
-        assert!(err.contains("hybrid_designers"), "{v}: {err}");
-        assert!(!Path::new("absent-out").exists());
+        refused_before_work(&[&format!("--hybrid-designers={v}")], "hybrid_designers");
     }
     let out = run(&[
         "reproduce",
@@ -603,72 +611,45 @@ fn the_bound_selection_is_checked_before_any_work() {
         refused_by_parser(select, "--hybrid-select-runs", v);
     }
     // An explicit bound beside the selection would be silently unused: refused before any work.
-    let out = run(&[
-        "reproduce",
-        "--out",
-        "absent-out",
-        "--hybrid",
-        "1",
-        "--hybrid-select",
-    ]);
-    let err = stderr(&out);
-    assert_eq!(out.status.code(), Some(1), "{err}");
-    assert!(err.contains("give --hybrid without a value"), "{err}");
-    assert!(!Path::new("absent-out").exists());
+    refused_before_work(
+        &["--hybrid", "1", "--hybrid-select"],
+        "give --hybrid without a value",
+    );
     // Likewise a horizon bound beside the selection of the horizon bound; R itself is then
     // allowed (the selection keeps it).
-    let horizon: &[&str] = &[
-        "reproduce",
-        "--out",
-        "absent-out",
-        "--hybrid",
-        "--hybrid-horizon",
-        "2",
-        "--hybrid-select",
-        "--hybrid-select-target",
-        "horizon",
-    ];
-    let out = run(horizon);
-    let err = stderr(&out);
-    assert_eq!(out.status.code(), Some(1), "{err}");
-    assert!(err.contains("leave --hybrid-horizon out"), "{err}");
-    assert!(!Path::new("absent-out").exists());
+    refused_before_work(
+        &[
+            "--hybrid",
+            "--hybrid-horizon",
+            "2",
+            "--hybrid-select",
+            "--hybrid-select-target",
+            "horizon",
+        ],
+        "leave --hybrid-horizon out",
+    );
     // R given beside the horizon target passes that check: here the plan's check of the
     // bounds is what refuses.
-    let out = run(&[
-        "reproduce",
-        "--out",
-        "absent-out",
-        "--hybrid",
-        "1",
-        "--hybrid-select=3.5",
-        "--hybrid-select-target",
-        "horizon",
-    ]);
-    let err = stderr(&out);
-    assert_eq!(out.status.code(), Some(1), "{err}");
-    assert!(
-        err.contains("hybrid_select.bounds") && !err.contains("without a value"),
-        "{err}"
+    let err = refused_before_work(
+        &[
+            "--hybrid",
+            "1",
+            "--hybrid-select=3.5",
+            "--hybrid-select-target",
+            "horizon",
+        ],
+        "hybrid_select.bounds",
     );
-    assert!(!Path::new("absent-out").exists());
+    assert!(!err.contains("without a value"), "{err}");
     // A horizon bound out of range is the plan's error, named by its field.
     for v in ["3.5", "-1", "NaN"] {
         let flag = format!("--hybrid-horizon={v}");
-        let out = run(&["reproduce", "--out", "absent-out", "--hybrid", &flag]);
-        let err = stderr(&out);
-        assert_eq!(out.status.code(), Some(1), "{v}: {err}");
-        assert!(err.contains("hybrid.horizon_bound_mps2"), "{v}: {err}");
-        assert!(!Path::new("absent-out").exists());
+        refused_before_work(&["--hybrid", &flag], "hybrid.horizon_bound_mps2");
     }
     // Bounds out of range, or not ascending, are the plan's error, named by its field.
     for v in ["0.5,3.5", "1,0.5", "1,1"] {
         let flag = format!("--hybrid-select={v}");
-        let out = run(&["reproduce", "--out", "absent-out", "--hybrid", &flag]);
-        let err = stderr(&out);
-        assert_eq!(out.status.code(), Some(1), "{v}: {err}");
-        assert!(err.contains("hybrid_select.bounds"), "{v}: {err}");
-        assert!(!Path::new("absent-out").exists());
+        refused_before_work(&["--hybrid", &flag], "hybrid_select.bounds");
     }
     // The selection without the hybrid, its settings without the selection, and a bound that
     // is not a number are usage errors.

@@ -629,35 +629,29 @@ fn trained_residual_hybrids_are_scored_and_keep_the_stop_rules() {
 
 #[test]
 fn a_bad_hybrid_bound_is_refused_by_its_field() {
+    let refused_as = |h: pipeline::plan::HybridConfigRaw, want: &str| {
+        let raw = PlanRaw {
+            hybrid: Some(h),
+            ..tiny()
+        };
+        match raw.check() {
+            Err(pipeline::PipelineError::Plan { field, .. }) => assert_eq!(field, want),
+            other => panic!("{h:?}: {other:?}"),
+        }
+    };
     for b in [-1.0, 4.0, f64::NAN] {
-        let raw = PlanRaw {
-            hybrid: Some(pipeline::plan::HybridConfigRaw {
-                bound_mps2: b,
-                horizon_bound_mps2: None,
-                residual: None,
-                joint: None,
-            }),
-            ..tiny()
-        };
-        match raw.check() {
-            Err(pipeline::PipelineError::Plan { field, .. }) => {
-                assert_eq!(field, "hybrid.bound_mps2")
-            }
-            other => panic!("{b}: {other:?}"),
-        }
-        let raw = PlanRaw {
-            hybrid: Some(pipeline::plan::HybridConfigRaw {
+        let d = pipeline::plan::HybridConfigRaw::default();
+        refused_as(
+            pipeline::plan::HybridConfigRaw { bound_mps2: b, ..d },
+            "hybrid.bound_mps2",
+        );
+        refused_as(
+            pipeline::plan::HybridConfigRaw {
                 horizon_bound_mps2: Some(b),
-                ..pipeline::plan::HybridConfigRaw::default()
-            }),
-            ..tiny()
-        };
-        match raw.check() {
-            Err(pipeline::PipelineError::Plan { field, .. }) => {
-                assert_eq!(field, "hybrid.horizon_bound_mps2")
-            }
-            other => panic!("horizon {b}: {other:?}"),
-        }
+                ..d
+            },
+            "hybrid.horizon_bound_mps2",
+        );
     }
     // The horizon bound and the selection's target survive the plan's JSON; left out, they
     // read as unset and `bound`.
@@ -682,20 +676,16 @@ fn a_bad_hybrid_bound_is_refused_by_its_field() {
     assert_eq!(h.horizon_bound_mps2, None);
     assert_eq!(h.check().expect("h").horizon_bound_mps2(), 1.5);
     // A bad joint setting is named by its own field.
-    let raw = PlanRaw {
-        hybrid: Some(pipeline::plan::HybridConfigRaw {
+    refused_as(
+        pipeline::plan::HybridConfigRaw {
             joint: Some(pipeline::plan::JointFitRaw {
                 population: 3,
                 ..pipeline::plan::JointFitRaw::default()
             }),
             ..pipeline::plan::HybridConfigRaw::default()
-        }),
-        ..tiny()
-    };
-    match raw.check() {
-        Err(pipeline::PipelineError::Plan { field, .. }) => assert_eq!(field, "joint.population"),
-        other => panic!("{other:?}"),
-    }
+        },
+        "joint.population",
+    );
 }
 
 /// `Designers::TrainingTruth`: the designers (listed once each, however many seeds) are the
