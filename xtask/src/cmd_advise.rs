@@ -5,7 +5,7 @@
 
 use std::path::PathBuf;
 
-use advisory::{AdvisoryParams, DesignRaw, PerfectFollower, human_aware, predict};
+use advisory::{AdvisoryParams, DesignRaw, PerfectFollower, human_aware_from, predict};
 use anyhow::Context;
 use clap::{Args, Subcommand};
 use energy::RoadLoadModel;
@@ -141,7 +141,11 @@ pub fn run(a: &AdviseArgs) -> anyhow::Result<()> {
                 ..DesignRaw::default()
             }
             .check()?;
-            let ha = human_aware(&route, veh, &params, &drivers, t, &design)?;
+            // As the reproduction: the eco profile at the paper advisory's perfect-following
+            // time is a candidate, so the design is never worse for the drivers than it.
+            let paper_t = predict(&route, veh, &paper()?, &[perfect], None)?.time_s;
+            let eco = advisory::eco(&route, veh, &params, paper_t)?;
+            let ha = human_aware_from(&route, veh, &params, &drivers, t, &design, &[eco])?;
             let p = &ha.prediction;
             println!(
                 "human-aware for {} drivers: predicted {:.4} kWh, {:.1} s (budget {t:.1} s); \

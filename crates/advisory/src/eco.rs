@@ -60,9 +60,22 @@ pub fn eco(
     if free.t <= budget_s {
         return dp.plan(free, 0.0);
     }
+    // Every solve also offers the cheapest of its final labels that meets the budget: with
+    // discrete choices (which green to meet) no time price may single out the cheapest plan
+    // within the budget (a duality gap), but the labels at other arrival times can hold it.
+    let mut within: Option<(Solution, f64)> = None;
+    let mut offer = |dp: &Dp<'_>, lambda: f64| {
+        if let Some(s) = dp.cheapest_within(budget_s)
+            && within.as_ref().is_none_or(|(w, _)| s.e < w.e)
+        {
+            within = Some((s, lambda));
+        }
+    };
+    offer(&dp, 0.0);
     let (mut lo, mut hi) = (0.0, LAMBDA_START);
     let mut best = loop {
         let s = dp.solve(hi)?;
+        offer(&dp, hi);
         if s.t <= budget_s {
             break s;
         }
@@ -82,6 +95,7 @@ pub fn eco(
         }
         let mid = 0.5 * (lo + hi);
         let s = dp.solve(mid)?;
+        offer(&dp, mid);
         if s.t <= budget_s {
             hi = mid;
             hi_t = s.t;
@@ -95,7 +109,10 @@ pub fn eco(
             lo = mid;
         }
     }
-    dp.plan(best, best_lambda)
+    match within {
+        Some((w, lambda)) if w.e < best.e => dp.plan(w, lambda),
+        _ => dp.plan(best, best_lambda),
+    }
 }
 
 /// The profile minimising `E + λ·t` for a fixed time price `λ = time_price_j_per_s` (J/s,
@@ -374,23 +391,39 @@ impl<'a> Dp<'a> {
             std::mem::swap(&mut self.cur, &mut self.nxt);
         }
         // The cheapest label at the end; ties go to the first (determinism).
-        let mut best = (f64::INFINITY, 0usize);
-        for j in 0..ns {
-            for l in 0..self.cur.count[j] as usize {
-                let i = j * kl + l;
-                if self.cur.cost[i] < best.0 {
-                    best = (self.cur.cost[i], i);
-                }
-            }
-        }
-        let (t, e) = (self.cur.t[best.1], self.cur.e[best.1]);
+        let best = self
+            .final_labels()
+            .min_by(|&a, &b| self.cur.cost[a].total_cmp(&self.cur.cost[b]))
+            .expect("the last layer holds a label (checked above)");
+        Ok(self.trace(best))
+    }
+
+    /// Indices of the last solve's final labels, in grid order.
+    fn final_labels(&self) -> impl Iterator<Item = usize> + '_ {
+        (0..self.ns)
+            .flat_map(move |j| (0..self.cur.count[j] as usize).map(move |l| j * self.kl + l))
+    }
+
+    /// The final label of the last solve with the least store energy among those arriving
+    /// within `budget_s` (ties: the first in grid order), if any.
+    fn cheapest_within(&self, budget_s: f64) -> Option<Solution> {
+        self.final_labels()
+            .filter(|&i| self.cur.t[i] <= budget_s)
+            .min_by(|&a, &b| self.cur.e[a].total_cmp(&self.cur.e[b]))
+            .map(|i| self.trace(i))
+    }
+
+    /// The plan ending at final label `idx` of the last solve, by its parents.
+    fn trace(&self, idx: usize) -> Solution {
+        let (ns, kl, n) = (self.ns, self.kl, self.st.len());
+        let (t, e) = (self.cur.t[idx], self.cur.e[idx]);
         let mut v = vec![0.0; n];
-        let mut idx = best.1;
+        let mut idx = idx;
         for k in (1..n).rev() {
             v[k] = self.speeds[idx / kl];
             idx = self.parent[k * ns * kl + idx] as usize;
         }
-        Ok(Solution { v, t, e })
+        Solution { v, t, e }
     }
 
     /// The solution as a plan, evaluated by the shared evaluator (same numbers as the DP's).

@@ -75,7 +75,9 @@ mod stages;
 pub use driver::DriverModel;
 pub use eco::{MAX_GRID_LABELS, MAX_LIGHT_SHIFT_S, eco, eco_at_price, eco_at_price_timed};
 pub use error::AdvisoryError;
-pub use human::{Design, DesignRaw, HumanAware, Prediction, human_aware, predict};
+pub use human::{
+    Design, DesignRaw, HumanAware, Prediction, human_aware, human_aware_from, predict,
+};
 pub use limit::limit;
 pub use params::{AdvisoryParams, AdvisoryParamsRaw, MAX_LABELS};
 pub use perfect::{LIGHT_WINDOW_M, PerfectFollower, follow};

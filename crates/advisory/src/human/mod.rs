@@ -35,7 +35,7 @@ pub use design::{
     statistic,
 };
 pub use prediction::{DriveScore, Prediction, predict, score};
-pub use search::{Candidate, HumanAware, human_aware};
+pub use search::{Candidate, HumanAware, human_aware, human_aware_from};
 pub use timing::{LIGHT_STOP_WINDOW_M, Passage, green_slack_s, light_delays, passages};
 
 // Shared by two submodules each, so defined here where both see them.

@@ -70,6 +70,25 @@ pub fn human_aware<D>(
 where
     D: DriverModel + Sync,
 {
+    human_aware_from(route, vehicle, params, drivers, budget_s, design, &[])
+}
+
+/// As [`human_aware`], with `incumbents` (plans made with `params`, such as the [`crate::eco`]
+/// profile at a budget) scored first, as round-0 candidates: the design is then never worse
+/// for the models than the best admissible incumbent, and equal to it when no point of the
+/// search beats it (ties go to the incumbent).
+pub fn human_aware_from<D>(
+    route: &Route,
+    vehicle: &RoadLoad,
+    params: &AdvisoryParams,
+    drivers: &[D],
+    budget_s: f64,
+    design: &Design,
+    incumbents: &[Plan],
+) -> Result<HumanAware, AdvisoryError>
+where
+    D: DriverModel + Sync,
+{
     if !(budget_s.is_finite() && budget_s > 0.0) {
         return Err(AdvisoryError::Param {
             field: "budget_s",
@@ -93,6 +112,10 @@ where
         fastest: f64::INFINITY,
     };
     let zero = vec![0.0; route.signals().len()];
+    for plan in incumbents {
+        let lambda = plan.time_price_j_per_s.unwrap_or(0.0);
+        search.offer(plan.clone(), params, &zero, 0, lambda)?;
+    }
     for &a in &d.accel_mps2 {
         for &b in &d.decel_mps2 {
             for &m in &d.green_margin_s {
@@ -181,6 +204,45 @@ struct Search<'a, D> {
 }
 
 impl<D: DriverModel + Sync> Search<'_, D> {
+    /// Scores `plan` (made with `p`, `shift`, at `lambda`), records it and keeps it if it is
+    /// the best admissible one so far; returns its predicted time statistic.
+    fn offer(
+        &mut self,
+        plan: Plan,
+        p: &AdvisoryParams,
+        shift: &[f64],
+        round: usize,
+        lambda: f64,
+    ) -> Result<f64, AdvisoryError> {
+        let pred = predict(
+            self.route,
+            self.vehicle,
+            &plan.advisory,
+            self.drivers,
+            self.quantile,
+        )?;
+        self.fastest = self.fastest.min(pred.time_s);
+        let admissible =
+            pred.unfinished == 0 && pred.red_crossings == 0 && pred.time_s <= self.budget_s;
+        self.candidates.push(Candidate {
+            accel_mps2: p.accel_mps2(),
+            decel_mps2: p.decel_mps2(),
+            green_margin_s: p.green_margin_s(),
+            time_price_j_per_s: lambda,
+            plan_time_s: plan.time_s,
+            energy_j: pred.energy_j,
+            time_s: pred.time_s,
+            red_crossings: pred.red_crossings,
+            admissible,
+            round,
+        });
+        let t = pred.time_s;
+        if admissible && self.best.as_ref().is_none_or(|b| pred.energy_j < b.0) {
+            self.best = Some((pred.energy_j, plan, *p, pred, shift.to_vec()));
+        }
+        Ok(t)
+    }
+
     /// The λ search for one shape `p` with light shifts `shift`.
     fn shape(
         &mut self,
@@ -189,6 +251,7 @@ impl<D: DriverModel + Sync> Search<'_, D> {
         round: usize,
         d: &DesignRaw,
     ) -> Result<(), AdvisoryError> {
+        let budget_s = self.budget_s;
         let mut try_at = |lambda: f64| -> Result<Option<f64>, AdvisoryError> {
             let plan = match eco_at_price_timed(self.route, self.vehicle, p, lambda, shift) {
                 Ok(plan) => plan,
@@ -197,37 +260,11 @@ impl<D: DriverModel + Sync> Search<'_, D> {
                 Err(AdvisoryError::Infeasible { .. }) => return Ok(None),
                 Err(e) => return Err(e),
             };
-            let pred = predict(
-                self.route,
-                self.vehicle,
-                &plan.advisory,
-                self.drivers,
-                self.quantile,
-            )?;
-            self.fastest = self.fastest.min(pred.time_s);
-            let admissible =
-                pred.unfinished == 0 && pred.red_crossings == 0 && pred.time_s <= self.budget_s;
-            self.candidates.push(Candidate {
-                accel_mps2: p.accel_mps2(),
-                decel_mps2: p.decel_mps2(),
-                green_margin_s: p.green_margin_s(),
-                time_price_j_per_s: lambda,
-                plan_time_s: plan.time_s,
-                energy_j: pred.energy_j,
-                time_s: pred.time_s,
-                red_crossings: pred.red_crossings,
-                admissible,
-                round,
-            });
-            let t = pred.time_s;
-            if admissible && self.best.as_ref().is_none_or(|b| pred.energy_j < b.0) {
-                self.best = Some((pred.energy_j, plan, *p, pred, shift.to_vec()));
-            }
-            Ok(Some(t))
+            self.offer(plan, p, shift, round, lambda).map(Some)
         };
         search_lambda(
             &mut try_at,
-            self.budget_s,
+            budget_s,
             d.time_price_start_j_per_s,
             d.bisection_steps,
         )

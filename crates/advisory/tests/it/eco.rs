@@ -108,7 +108,15 @@ fn stops_at_a_stop_sign_with_its_dwell() {
         .unwrap();
     assert_eq!(plan.advisory.speeds()[k], 0.0);
     assert!((plan.depart_s[k] - plan.arrive_s[k] - 3.0).abs() < 1e-12);
-    assert!(plan.advisory.speeds().iter().filter(|&&v| v == 0.0).count() == 2);
+    // At rest only at the start, the sign and (when the budget leaves time to coast to a
+    // stop there) the end.
+    let knots = plan.advisory.knots();
+    for (&x, &v) in knots.iter().zip(plan.advisory.speeds()) {
+        assert!(
+            v > 0.0 || x == 0.0 || x == 800.0 || x == 2000.0,
+            "at rest at {x} m"
+        );
+    }
     assert_bounds(&route, &plan, &p);
 }
 
@@ -233,4 +241,31 @@ fn deterministic() {
     let a = eco(&route, &fusion(), &p, 610.0).unwrap();
     let b = eco(&route, &fusion(), &p, 610.0).unwrap();
     assert_eq!(a, b);
+}
+
+#[test]
+fn a_budget_is_met_by_the_cheapest_final_label_within_it() {
+    // 2 km with a stop sign, 200 s. No time price singles out the cheapest plan within the
+    // budget here: the priced optimum at the chosen plan's own price ends moving; the
+    // cheapest final label within the budget coasts to rest at the end and costs less.
+    let route = road(2000.0, 15.0, &[800.0], vec![]);
+    let p = AdvisoryParamsRaw {
+        stop_dwell_s: 3.0,
+        ..Default::default()
+    }
+    .check()
+    .unwrap();
+    let plan = eco(&route, &bolt(), &p, 200.0).unwrap();
+    let lambda = plan.time_price_j_per_s.expect("a priced plan");
+    let priced = eco_at_price(&route, &bolt(), &p, lambda).unwrap();
+    assert!(plan.time_s <= 200.0);
+    assert_eq!(plan.advisory.speeds().last(), Some(&0.0));
+    assert!(*priced.advisory.speeds().last().unwrap() > 0.0);
+    assert!(
+        plan.energy_j < priced.energy_j,
+        "{} J against the priced optimum's {} J in {} s",
+        plan.energy_j,
+        priced.energy_j,
+        priced.time_s
+    );
 }

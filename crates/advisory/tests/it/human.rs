@@ -5,7 +5,7 @@
 use crate::common::*;
 use advisory::{
     AdvisoryError, AdvisoryParams, DesignRaw, DriverModel, PerfectFollower, eco, eco_at_price,
-    follow, human_aware, predict,
+    follow, human_aware, human_aware_from, predict,
 };
 use traces::{Advisory, Route, Run};
 
@@ -141,32 +141,78 @@ fn one_zone_loose_budget_cruises_at_the_preferred_speed() {
 #[test]
 fn one_zone_binding_budget_is_the_eco_plan_at_that_budget() {
     // 4 km, budget of 15 m/s plus a launch: the budget binds. With the eco shape and a
-    // perfect follower, the design is eco's: the same cruise (15 m/s within a grid step), the
-    // budget met, the energy within 0.5 % of `eco`'s.
+    // perfect follower, the design's λ search finds eco's cruise (15 m/s within a grid step)
+    // and meets the budget. `eco` also picks among the DP's final labels the cheapest within
+    // the budget (here it coasts to a stop at the end in the seconds the design's three
+    // bisections leave unused), so the search alone is within 1 % of it; with the eco plan
+    // as an incumbent the design is that plan.
     let (length, v_budget) = (4000.0, 15.0);
     let budget = length / v_budget + v_budget / (2.0 * 1.5);
     let route = road(length, 25.0, &[], vec![]);
     let p = AdvisoryParams::default();
     let veh = bolt();
-    let ha = human_aware(
+    let follower = [PerfectFollower::default()];
+    let ha = human_aware(&route, &veh, &p, &follower, budget, &eco_shape()).unwrap();
+    let e = eco(&route, &veh, &p, budget).unwrap();
+    let e_follow = predict(&route, &veh, &e.advisory, &follower, None).unwrap();
+    assert!(ha.prediction.time_s <= budget);
+    assert!((cruise(&ha.plan.advisory, length) - v_budget).abs() <= 0.5);
+    let rel = (ha.prediction.energy_j - e_follow.energy_j) / e_follow.energy_j;
+    assert!(
+        (0.0..1e-2).contains(&rel),
+        "design {} J, eco {} J",
+        ha.prediction.energy_j,
+        e_follow.energy_j
+    );
+    let with = human_aware_from(
         &route,
         &veh,
         &p,
-        &[PerfectFollower::default()],
+        &follower,
         budget,
         &eco_shape(),
+        &[e.clone()],
     )
     .unwrap();
-    let e = eco(&route, &veh, &p, budget).unwrap();
-    assert!(ha.prediction.time_s <= budget);
-    assert!((cruise(&ha.plan.advisory, length) - v_budget).abs() <= 0.5);
-    let rel = (ha.prediction.energy_j - e.energy_j) / e.energy_j;
-    assert!(
-        rel.abs() < 5e-3,
-        "design {} J, eco {} J",
-        ha.prediction.energy_j,
-        e.energy_j
-    );
+    assert_eq!(with.plan, e);
+    assert_eq!(with.prediction, e_follow);
+    assert_eq!(with.candidates[0].round, 0);
+    assert_eq!(with.candidates.len(), ha.candidates.len() + 1);
+    assert_eq!(&with.candidates[1..], &ha.candidates[..]);
+}
+
+#[test]
+fn an_incumbent_is_kept_only_while_nothing_beats_it() {
+    // The limit profile as the incumbent of a loose budget on the same road: admissible, but
+    // the search's cheaper plans replace it; an incumbent over the budget is recorded and
+    // never chosen.
+    let route = road(4000.0, 25.0, &[], vec![]);
+    let p = AdvisoryParams::default();
+    let veh = bolt();
+    let follower = [PerfectFollower::default()];
+    let fast = advisory::limit(&route, &veh, &p).unwrap();
+    let loose = 2.0 * fast.time_s;
+    let plain = human_aware(&route, &veh, &p, &follower, loose, &eco_shape()).unwrap();
+    let with = human_aware_from(
+        &route,
+        &veh,
+        &p,
+        &follower,
+        loose,
+        &eco_shape(),
+        &[fast.clone()],
+    )
+    .unwrap();
+    assert!(with.candidates[0].admissible);
+    assert!(with.candidates[0].energy_j > plain.prediction.energy_j);
+    assert_eq!(with.plan, plain.plan);
+    let tight = 1.25 * fast.time_s;
+    let slow = eco(&route, &veh, &p, loose).unwrap();
+    assert!(slow.time_s > tight);
+    let with = human_aware_from(&route, &veh, &p, &follower, tight, &eco_shape(), &[slow]);
+    let with = with.unwrap();
+    assert!(!with.candidates[0].admissible);
+    assert!(with.prediction.time_s <= tight);
 }
 
 #[test]

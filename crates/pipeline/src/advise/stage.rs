@@ -5,7 +5,7 @@ use std::collections::BTreeSet;
 
 use advisory::human::score;
 use advisory::{
-    AdvisoryParams, Design, DesignRaw, DriverModel, PerfectFollower, human_aware, predict,
+    AdvisoryParams, Design, DesignRaw, DriverModel, PerfectFollower, human_aware_from, predict,
 };
 use energy::{EnergyModel, RoadLoadModel, per_100km};
 use rayon::prelude::*;
@@ -326,21 +326,26 @@ pub fn run_opts(
             ..design.raw().clone()
         }
         .check()?;
-        let ha = human_aware(
+        // The eco plan is a candidate of both designs: a design is never worse for its
+        // designers than the profile it is measured against.
+        let incumbents = std::slice::from_ref(&eco);
+        let ha = human_aware_from(
             route,
             rl,
             &params,
             &designers,
             designers_eco.time_s,
             &hinted,
+            incumbents,
         )?;
-        let ha_paper = human_aware(
+        let ha_paper = human_aware_from(
             route,
             rl,
             &params,
             &designers,
             designers_paper.time_s,
             &hinted,
+            incumbents,
         )?;
         let mut rows = Vec::new();
         let mut points = Vec::new();

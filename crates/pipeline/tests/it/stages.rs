@@ -688,6 +688,52 @@ fn a_bad_hybrid_bound_is_refused_by_its_field() {
     );
 }
 
+/// The advise stage's guarantees on the tiny plan, for both vehicles: under perfect following
+/// the eco profile is no slower than the paper's advisory and cheaper; the eco plan is a
+/// candidate of both designs, so each design is no dearer for its designers than eco whenever
+/// eco meets that design's budget (the designers' time under eco, or under the paper's
+/// advisory); no drive of any advisory crosses a red.
+#[test]
+fn the_designs_never_lose_to_the_eco_profile_for_their_designers() {
+    let (o, _) = outcome();
+    let advise = o.results.advise.as_ref().expect("the default stage");
+    assert_eq!(advise.vehicles.len(), 2);
+    for v in &advise.vehicles {
+        let row = |name: &str| {
+            v.rows
+                .iter()
+                .find(|r| r.advisory == name)
+                .unwrap_or_else(|| panic!("{name}"))
+        };
+        let (eco, paper) = (
+            row("eco"),
+            row(&format!("edm:{}", pipeline::advise::PAPER_ADVISORY)),
+        );
+        let (ha, ha_paper) = (row("human-aware"), row("human-aware:paper"));
+        let who = &v.vehicle;
+        assert!(eco.perfect_time_s <= paper.perfect_time_s, "{who}");
+        assert!(
+            eco.perfect_kwh_per_100km < paper.perfect_kwh_per_100km,
+            "{who}: eco {} against {}",
+            eco.perfect_kwh_per_100km,
+            paper.perfect_kwh_per_100km
+        );
+        assert!(ha.designers_time_s <= eco.designers_time_s, "{who}");
+        assert!(
+            ha.designers_kwh_per_100km <= eco.designers_kwh_per_100km,
+            "{who}"
+        );
+        assert!(ha_paper.designers_time_s <= paper.designers_time_s, "{who}");
+        if eco.designers_time_s <= paper.designers_time_s {
+            assert!(
+                ha_paper.designers_kwh_per_100km <= eco.designers_kwh_per_100km,
+                "{who}"
+            );
+        }
+        assert!(v.rows.iter().all(|r| r.red_crossings == 0), "{who}");
+    }
+}
+
 /// `Designers::TrainingTruth`: the designers (listed once each, however many seeds) are the
 /// study drivers of exactly the participants whose EDMs design by default (every participant
 /// with a run outside the test set), never a held-out one; the held-out evaluation is the
