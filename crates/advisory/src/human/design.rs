@@ -57,7 +57,7 @@ impl Default for DesignRaw {
             decel_mps2: vec![1.0, 2.0],
             green_margin_s: vec![0.0, 4.0],
             quantile: None,
-            bisection_steps: 3,
+            bisection_steps: 6,
             time_price_start_j_per_s: 2000.0,
             timing_rounds: 0,
             timed_margin_s: vec![4.0, 8.0],

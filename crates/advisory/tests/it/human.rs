@@ -143,7 +143,7 @@ fn one_zone_binding_budget_is_the_eco_plan_at_that_budget() {
     // 4 km, budget of 15 m/s plus a launch: the budget binds. With the eco shape and a
     // perfect follower, the design's λ search finds eco's cruise (15 m/s within a grid step)
     // and meets the budget. `eco` also picks among the DP's final labels the cheapest within
-    // the budget (here it coasts to a stop at the end in the seconds the design's three
+    // the budget (here it coasts to a stop at the end in the seconds the design's
     // bisections leave unused), so the search alone is within 1 % of it; with the eco plan
     // as an incumbent the design is that plan.
     let (length, v_budget) = (4000.0, 15.0);
