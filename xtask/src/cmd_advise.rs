@@ -80,6 +80,10 @@ pub struct EvaluateArgs {
     /// default: the design's default, 0 = off).
     #[arg(long)]
     refine_evaluations: Option<usize>,
+    /// Bisections on the time price per shape of the human-aware design (0–30; default: the
+    /// design's default, 6).
+    #[arg(long)]
+    bisection_steps: Option<usize>,
     /// Noise draws per designer (their EDM with its residual noise on its training run added
     /// to the advisory; 0: the deterministic EDMs, the stage's default).
     #[arg(long, default_value_t = pipeline::advise::DESIGN_NOISE_SEEDS)]
@@ -234,6 +238,15 @@ fn stage_options(e: &EvaluateArgs) -> pipeline::advise::StageOptions {
 }
 
 fn evaluate(e: &EvaluateArgs) -> anyhow::Result<()> {
+    // The design's settings are checked before any work.
+    let d = DesignRaw::default();
+    let design = DesignRaw {
+        timing_rounds: e.timing_rounds.unwrap_or(d.timing_rounds),
+        refine_evaluations: e.refine_evaluations.unwrap_or(d.refine_evaluations),
+        bisection_steps: e.bisection_steps.unwrap_or(d.bisection_steps),
+        ..d
+    }
+    .check()?;
     let raw = if e.quick {
         pipeline::PlanRaw::quick()
     } else {
@@ -245,13 +258,6 @@ fn evaluate(e: &EvaluateArgs) -> anyhow::Result<()> {
     let learning = pipeline::learning::prepare(&plan, &data)?;
     let calibration = pipeline::calibration::run(&plan, &data, &mut pipeline::Silent)?;
     let t_cal = started.elapsed().as_secs_f64();
-    let d = DesignRaw::default();
-    let design = DesignRaw {
-        timing_rounds: e.timing_rounds.unwrap_or(d.timing_rounds),
-        refine_evaluations: e.refine_evaluations.unwrap_or(d.refine_evaluations),
-        ..d
-    }
-    .check()?;
     let advise = pipeline::advise::run_opts(
         &plan,
         &data,

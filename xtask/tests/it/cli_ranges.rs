@@ -714,3 +714,28 @@ fn the_bound_selection_is_checked_before_any_work() {
         assert!(err.contains(says), "{args:?}: {err}");
     }
 }
+
+#[test]
+fn the_advise_design_flags_are_checked_before_any_work() {
+    for (flag, value, field) in [
+        ("--bisection-steps", "31", "design.bisection_steps"),
+        ("--timing-rounds", "11", "design.timing_rounds"),
+        ("--refine-evaluations", "10001", "design.refine_evaluations"),
+    ] {
+        let args = [
+            "advise",
+            "evaluate",
+            "--quick",
+            flag,
+            value,
+            "--out",
+            "absent-advise-out",
+        ];
+        let out = run(&args);
+        let err = stderr(&out);
+        assert_eq!(out.status.code(), Some(1), "{args:?}: {err}");
+        assert!(err.contains(field), "{args:?}: {err}");
+        assert!(!String::from_utf8_lossy(&out.stdout).contains("calibration"));
+        assert!(!Path::new("absent-advise-out").exists());
+    }
+}
