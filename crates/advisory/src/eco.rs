@@ -326,13 +326,18 @@ impl<'a> Dp<'a> {
                     speeds.partition_point(|&u| u < bottom)
                 };
                 let hi = hi.min(jcap);
-                let (lo, hi) = if next == StageKind::Sign {
-                    if lo > 0 {
-                        continue;
+                let (lo, hi) = match next {
+                    StageKind::Sign => {
+                        if lo > 0 {
+                            continue;
+                        }
+                        (0, 0)
                     }
-                    (0, 0)
-                } else {
-                    (lo, hi)
+                    // No stop where the road has none: a plan at rest short of a light's
+                    // line would be read as waiting there for green (docs/advisory.md,
+                    // "Transitions"), and anywhere else it advises a needless stop.
+                    StageKind::Road => (lo.max(1), hi),
+                    _ => (lo, hi),
                 };
                 for l in 0..cnt {
                     let from = j * kl + l;

@@ -43,11 +43,58 @@ fn halving_the_grid_changes_energy_and_time_little() {
             b.time_s,
             100.0 * de
         );
-        // Tolerances: 2 % of the energy, 0.5 % of the budget.
+        // Tolerances: 2 % of the energy (the objective), 1 % of the budget for the time (a
+        // constraint both plans meet; a finer grid may meet it with seconds to spare).
         assert!(de.abs() < 0.02, "{name}: energy changes by {de:+.4}");
         assert!(
-            dt.abs() < 0.005 * budget,
+            dt.abs() < 0.01 * budget,
             "{name}: time changes by {dt:+.2} s"
         );
+    }
+}
+
+#[test]
+fn a_finer_grid_and_more_labels_change_energy_little() {
+    let route = default_route();
+    let lp = AdvisoryParamsRaw {
+        limit_fraction: 0.9,
+        ..Default::default()
+    }
+    .check()
+    .unwrap();
+    let budget = limit(&route, &bolt(), &lp).unwrap().time_s;
+    let with = |dx_m: f64, dv_mps: f64, labels: usize| {
+        AdvisoryParamsRaw {
+            dx_m,
+            dv_mps,
+            labels,
+            ..Default::default()
+        }
+        .check()
+        .unwrap()
+    };
+    for (name, veh) in [("bolt", bolt()), ("fusion", fusion())] {
+        let base = eco(&route, &veh, &AdvisoryParams::default(), budget).unwrap();
+        for (what, p) in [
+            ("2.5 m / 0.125 m/s", with(2.5, 0.125, 4)),
+            ("1 label", with(10.0, 0.5, 1)),
+            ("2 labels", with(10.0, 0.5, 2)),
+            ("8 labels", with(10.0, 0.5, 8)),
+        ] {
+            let plan = eco(&route, &veh, &p, budget).unwrap();
+            let de = (plan.energy_j - base.energy_j) / base.energy_j;
+            println!(
+                "{name}: {what}: {:.4} kWh, {:.1} s (default grid and labels: {:.4} kWh, {:.1} s; ΔE {:+.2} %)",
+                plan.energy_kwh(),
+                plan.time_s,
+                base.energy_kwh(),
+                base.time_s,
+                100.0 * de
+            );
+            assert!(plan.time_s <= budget, "{name}, {what}");
+            // Within the 2 % the halving test allows; fewer labels may lose a green (up to 3 %).
+            let tol = if p.labels() < 4 { 0.03 } else { 0.02 };
+            assert!(de.abs() < tol, "{name}, {what}: {de:+.4}");
+        }
     }
 }

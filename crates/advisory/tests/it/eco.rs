@@ -269,3 +269,30 @@ fn a_budget_is_met_by_the_cheapest_final_label_within_it() {
         priced.time_s
     );
 }
+
+#[test]
+fn a_perfect_follower_drives_an_eco_plan_in_its_time_and_energy() {
+    // The plan's numbers are the follower's: no rest short of a light's line, which the
+    // follower would read as the wait for green (the DP advises a stop only at a stop sign, a
+    // light's line or the end). Budgets from the fastest paper advisory's time to a loose one.
+    let route = default_route();
+    let p = AdvisoryParams::default();
+    let stops: Vec<f64> = route.stops().iter().map(|s| s.x_m).collect();
+    for (name, veh) in [("bolt", bolt()), ("fusion", fusion())] {
+        for budget in [520.0, 545.0, 556.0, 562.0, 578.0, 620.0] {
+            let plan = eco(&route, &veh, &p, budget).unwrap();
+            let run = advisory::follow(&route, &plan.advisory, 0.1).unwrap();
+            let t = *run.channels().t_s.last().unwrap();
+            assert!(
+                (t - plan.time_s).abs() <= 0.1 + 1e-9,
+                "{name} at {budget} s: plan {} s, followed in {t} s",
+                plan.time_s
+            );
+            let knots = plan.advisory.knots();
+            for (&x, &v) in knots.iter().zip(plan.advisory.speeds()) {
+                let at_stop = x == 0.0 || x == route.length_m() || stops.contains(&x);
+                assert!(v > 0.0 || at_stop, "{name} at {budget} s: at rest at {x} m");
+            }
+        }
+    }
+}
