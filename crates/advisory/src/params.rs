@@ -46,7 +46,7 @@ impl Default for AdvisoryParamsRaw {
             stop_dwell_s: 0.0,
             limit_fraction: 1.0,
             horizon_s: 7200.0,
-            labels: 4,
+            labels: 8,
             label_gap_s: 2.0,
             green_margin_s: 0.0,
         }

@@ -76,10 +76,11 @@ fn a_finer_grid_and_more_labels_change_energy_little() {
     for (name, veh) in [("bolt", bolt()), ("fusion", fusion())] {
         let base = eco(&route, &veh, &AdvisoryParams::default(), budget).unwrap();
         for (what, p) in [
-            ("2.5 m / 0.125 m/s", with(2.5, 0.125, 4)),
+            ("2.5 m / 0.125 m/s", with(2.5, 0.125, 8)),
             ("1 label", with(10.0, 0.5, 1)),
             ("2 labels", with(10.0, 0.5, 2)),
-            ("8 labels", with(10.0, 0.5, 8)),
+            ("4 labels", with(10.0, 0.5, 4)),
+            ("16 labels", with(10.0, 0.5, 16)),
         ] {
             let plan = eco(&route, &veh, &p, budget).unwrap();
             let de = (plan.energy_j - base.energy_j) / base.energy_j;
@@ -92,8 +93,8 @@ fn a_finer_grid_and_more_labels_change_energy_little() {
                 100.0 * de
             );
             assert!(plan.time_s <= budget, "{name}, {what}");
-            // Within the 2 % the halving test allows; fewer labels may lose a green (up to 3 %).
-            let tol = if p.labels() < 4 { 0.03 } else { 0.02 };
+            // Within the 2 % the halving test allows; fewer labels may lose a green.
+            let tol = if p.labels() < 8 { 0.03 } else { 0.02 };
             assert!(de.abs() < tol, "{name}, {what}: {de:+.4}");
         }
     }
