@@ -97,5 +97,21 @@ fn a_finer_grid_and_more_labels_change_energy_little() {
             let tol = if p.labels() < 8 { 0.03 } else { 0.02 };
             assert!(de.abs() < tol, "{name}, {what}: {de:+.4}");
         }
+        // A tighter budget, the paper advisory's perfect-following time (`edm:moderate`,
+        // 561.9 s), where the lights leave plans of very different times: labels matter more.
+        let mid = 561.9;
+        let at = |labels| eco(&route, &veh, &with(10.0, 0.5, labels), mid).unwrap();
+        let (four, eight, sixteen) = (at(4), at(8), at(16));
+        for (what, plan) in [("4", &four), ("8", &eight), ("16", &sixteen)] {
+            println!(
+                "{name}: budget {mid} s, {what} labels: {:.4} kWh, {:.1} s",
+                plan.energy_kwh(),
+                plan.time_s
+            );
+            assert!(plan.time_s <= mid, "{name}, {what} labels");
+        }
+        assert!(eight.energy_j < four.energy_j, "{name}");
+        let de = (sixteen.energy_j - eight.energy_j) / eight.energy_j;
+        assert!(de.abs() < 0.02, "{name}: 16 labels {de:+.4}");
     }
 }
