@@ -171,7 +171,7 @@ fn one_zone_binding_budget_is_the_eco_plan_at_that_budget() {
         &follower,
         budget,
         &eco_shape(),
-        &[e.clone()],
+        std::slice::from_ref(&e),
     )
     .unwrap();
     assert_eq!(with.plan, e);
@@ -200,7 +200,7 @@ fn an_incumbent_is_kept_only_while_nothing_beats_it() {
         &follower,
         loose,
         &eco_shape(),
-        &[fast.clone()],
+        std::slice::from_ref(&fast),
     )
     .unwrap();
     assert!(with.candidates[0].admissible);
