@@ -14,8 +14,9 @@
 //! segment's limit; it costs the road-load store energy of that step and `λ·Δt`. A stop
 //! sign's stage admits only `v' = 0` (then the dwell); a light's stage admits `v' > 0` only
 //! when the light is green at the arrival time, and `v' = 0` as a stop that waits until the
-//! next green (standby energy and `λ` on the wait). Two consecutive zeros are not a segment.
-//! A budget `T` is met by bisection on `λ` ([`eco`]).
+//! next green (standby energy and `λ` on the wait). Two consecutive zeros are not a segment,
+//! and a plain stage (grid knot, zone boundary) admits no rest. A budget `T` is met by
+//! bisection on `λ`, keeping the cheapest final label within `T` of every solve ([`eco`]).
 
 use energy::RoadLoad;
 use traces::{Phase, Route};

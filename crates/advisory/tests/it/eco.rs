@@ -90,8 +90,8 @@ fn plain_road_meets_a_binding_budget_at_the_budget_speed() {
     assert!(free.time_s > budget && free.energy_j < plan.energy_j);
 }
 
-#[test]
-fn stops_at_a_stop_sign_with_its_dwell() {
+/// 2 km at 15 m/s with a stop sign at 800 m and a 3 s dwell there.
+fn stop_sign_road() -> (traces::Route, AdvisoryParams) {
     let route = road(2000.0, 15.0, &[800.0], vec![]);
     let p = AdvisoryParamsRaw {
         stop_dwell_s: 3.0,
@@ -99,6 +99,12 @@ fn stops_at_a_stop_sign_with_its_dwell() {
     }
     .check()
     .unwrap();
+    (route, p)
+}
+
+#[test]
+fn stops_at_a_stop_sign_with_its_dwell() {
+    let (route, p) = stop_sign_road();
     let plan = eco(&route, &bolt(), &p, 200.0).unwrap();
     let k = plan
         .advisory
@@ -248,13 +254,7 @@ fn a_budget_is_met_by_the_cheapest_final_label_within_it() {
     // 2 km with a stop sign, 200 s. No time price singles out the cheapest plan within the
     // budget here: the priced optimum at the chosen plan's own price ends moving; the
     // cheapest final label within the budget coasts to rest at the end and costs less.
-    let route = road(2000.0, 15.0, &[800.0], vec![]);
-    let p = AdvisoryParamsRaw {
-        stop_dwell_s: 3.0,
-        ..Default::default()
-    }
-    .check()
-    .unwrap();
+    let (route, p) = stop_sign_road();
     let plan = eco(&route, &bolt(), &p, 200.0).unwrap();
     let lambda = plan.time_price_j_per_s.expect("a priced plan");
     let priced = eco_at_price(&route, &bolt(), &p, lambda).unwrap();
