@@ -6,9 +6,9 @@
 //! profile and burns energy catching up) and the margin on the lights' green windows (a driver
 //! who is late by a few seconds should still meet green), plus the time price λ. For every
 //! shape on the grid of [`DesignRaw`] the search finds, by bracketing and bisection, the
-//! smallest λ whose predicted human travel time meets the budget; each λ tried is scored by
-//! driving every model (in parallel over the current rayon pool) and scoring the drives with
-//! the vehicle's road-load energy and [`traces::sanity`]. A design is admissible when every
+//! smallest λ whose predicted human travel time meets the budget (the shapes in parallel,
+//! merged in grid order); each λ tried is scored by driving every model (in parallel over
+//! the current rayon pool) and scoring the drives with the vehicle's road-load energy and [`traces::sanity`]. A design is admissible when every
 //! model finishes, no model crosses a line on red, and the time statistic is within the budget;
 //! the admissible design with the lowest energy statistic wins (ties to the first). The
 //! statistic is the mean over the models or, for a robust advisory, a chosen quantile.

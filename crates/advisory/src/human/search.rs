@@ -3,6 +3,7 @@
 //! rounds and knot refinement), and the per-shape bracketing and bisection on λ.
 
 use energy::RoadLoad;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use traces::Route;
 
@@ -116,19 +117,34 @@ where
         let lambda = plan.time_price_j_per_s.unwrap_or(0.0);
         search.offer(plan.clone(), params, &zero, 0, lambda)?;
     }
+    let mut shapes = Vec::new();
     for &a in &d.accel_mps2 {
         for &b in &d.decel_mps2 {
             for &m in &d.green_margin_s {
-                let p = AdvisoryParamsRaw {
-                    accel_mps2: a,
-                    decel_mps2: b,
-                    green_margin_s: m,
-                    ..*params.raw()
-                }
-                .check()?;
-                search.shape(&p, &zero, 0, d)?;
+                shapes.push(
+                    AdvisoryParamsRaw {
+                        accel_mps2: a,
+                        decel_mps2: b,
+                        green_margin_s: m,
+                        ..*params.raw()
+                    }
+                    .check()?,
+                );
             }
         }
+    }
+    // The shapes' λ searches are independent: each runs on its own record, in parallel, and
+    // the records are merged in grid order, so the outcome is the sequential walk's (the
+    // first error in grid order, the first best in search order).
+    let searched: Vec<Result<Search<'_, D>, AdvisoryError>> = shapes
+        .par_iter()
+        .map(|p| {
+            let mut own = search.fresh();
+            own.shape(p, &zero, 0, d).map(|()| own)
+        })
+        .collect();
+    for own in searched {
+        search.merge(own?);
     }
     // Timing rounds: plan the best shape again with the lights' windows where the models
     // are predicted to be (their delay measured on the best plan so far).
@@ -203,7 +219,33 @@ struct Search<'a, D> {
     fastest: f64,
 }
 
-impl<D: DriverModel + Sync> Search<'_, D> {
+impl<'a, D: DriverModel + Sync> Search<'a, D> {
+    /// An empty record of the same search (models, budget, statistic).
+    fn fresh(&self) -> Search<'a, D> {
+        Search {
+            route: self.route,
+            vehicle: self.vehicle,
+            drivers: self.drivers,
+            budget_s: self.budget_s,
+            quantile: self.quantile,
+            candidates: Vec::new(),
+            best: None,
+            fastest: f64::INFINITY,
+        }
+    }
+
+    /// Appends a record made after this one: its candidates follow, and its best replaces
+    /// this one's only if strictly cheaper (ties to the earlier point, as in one walk).
+    fn merge(&mut self, later: Search<'a, D>) {
+        self.candidates.extend(later.candidates);
+        self.fastest = self.fastest.min(later.fastest);
+        if let Some(b) = later.best
+            && self.best.as_ref().is_none_or(|s| b.0 < s.0)
+        {
+            self.best = Some(b);
+        }
+    }
+
     /// Scores `plan` (made with `p`, `shift`, at `lambda`), records it and keeps it if it is
     /// the best admissible one so far; returns its predicted time statistic.
     fn offer(
