@@ -136,9 +136,10 @@ pub fn run(a: &AdviseArgs) -> anyhow::Result<()> {
         }
         "human-aware" => {
             let drivers = drivers(&a.drivers)?;
+            let paper = paper()?;
             let t = match a.time_budget {
                 Some(t) => t,
-                None => predict(&route, veh, &paper()?, &drivers, a.quantile)?.time_s,
+                None => predict(&route, veh, &paper, &drivers, a.quantile)?.time_s,
             };
             let design = DesignRaw {
                 quantile: a.quantile,
@@ -147,7 +148,7 @@ pub fn run(a: &AdviseArgs) -> anyhow::Result<()> {
             .check()?;
             // As the reproduction: the eco profile at the paper advisory's perfect-following
             // time is a candidate, so the design is never worse for the drivers than it.
-            let paper_t = predict(&route, veh, &paper()?, &[perfect], None)?.time_s;
+            let paper_t = predict(&route, veh, &paper, &[perfect], None)?.time_s;
             let eco = advisory::eco(&route, veh, &params, paper_t)?;
             let ha = human_aware_from(&route, veh, &params, &drivers, t, &design, &[eco])?;
             let p = &ha.prediction;

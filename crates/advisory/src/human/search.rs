@@ -102,16 +102,7 @@ where
     }
     let d = design.raw();
     let q = d.quantile;
-    let mut search = Search {
-        route,
-        vehicle,
-        drivers,
-        budget_s,
-        quantile: q,
-        candidates: Vec::new(),
-        best: None,
-        fastest: f64::INFINITY,
-    };
+    let mut search = Search::new(route, vehicle, drivers, budget_s, q);
     let zero = vec![0.0; route.signals().len()];
     for plan in incumbents {
         let lambda = plan.time_price_j_per_s.unwrap_or(0.0);
@@ -170,22 +161,8 @@ where
         if let Some((genome, plan, pred)) =
             refine(route, vehicle, &p, &base, drivers, budget_s, q, d)?
         {
-            let admissible =
-                pred.unfinished == 0 && pred.red_crossings == 0 && pred.time_s <= budget_s;
-            search.candidates.push(Candidate {
-                accel_mps2: p.accel_mps2(),
-                decel_mps2: p.decel_mps2(),
-                green_margin_s: p.green_margin_s(),
-                time_price_j_per_s: base.time_price_j_per_s.unwrap_or(0.0),
-                plan_time_s: plan.time_s,
-                energy_j: pred.energy_j,
-                time_s: pred.time_s,
-                red_crossings: pred.red_crossings,
-                admissible,
-                round,
-            });
-            if admissible && search.best.as_ref().is_none_or(|b| pred.energy_j < b.0) {
-                search.best = Some((pred.energy_j, plan, p, pred, shift));
+            let lambda = base.time_price_j_per_s.unwrap_or(0.0);
+            if search.record(plan, &p, &shift, round, lambda, pred) {
                 scales = genome;
             }
         }
@@ -220,18 +197,35 @@ struct Search<'a, D> {
 }
 
 impl<'a, D: DriverModel + Sync> Search<'a, D> {
-    /// An empty record of the same search (models, budget, statistic).
-    fn fresh(&self) -> Search<'a, D> {
+    /// An empty record of a search with these models, budget and statistic.
+    fn new(
+        route: &'a Route,
+        vehicle: &'a RoadLoad,
+        drivers: &'a [D],
+        budget_s: f64,
+        quantile: Option<f64>,
+    ) -> Self {
         Search {
-            route: self.route,
-            vehicle: self.vehicle,
-            drivers: self.drivers,
-            budget_s: self.budget_s,
-            quantile: self.quantile,
+            route,
+            vehicle,
+            drivers,
+            budget_s,
+            quantile,
             candidates: Vec::new(),
             best: None,
             fastest: f64::INFINITY,
         }
+    }
+
+    /// An empty record of the same search.
+    fn fresh(&self) -> Search<'a, D> {
+        Search::new(
+            self.route,
+            self.vehicle,
+            self.drivers,
+            self.budget_s,
+            self.quantile,
+        )
     }
 
     /// Appends a record made after this one: its candidates follow, and its best replaces
@@ -263,6 +257,22 @@ impl<'a, D: DriverModel + Sync> Search<'a, D> {
             self.drivers,
             self.quantile,
         )?;
+        let t = pred.time_s;
+        self.record(plan, p, shift, round, lambda, pred);
+        Ok(t)
+    }
+
+    /// Records `plan` with its prediction `pred` and keeps it if it is the best admissible
+    /// one so far (strictly cheaper: ties to the earlier point); returns whether it is.
+    fn record(
+        &mut self,
+        plan: Plan,
+        p: &AdvisoryParams,
+        shift: &[f64],
+        round: usize,
+        lambda: f64,
+        pred: Prediction,
+    ) -> bool {
         self.fastest = self.fastest.min(pred.time_s);
         let admissible =
             pred.unfinished == 0 && pred.red_crossings == 0 && pred.time_s <= self.budget_s;
@@ -278,11 +288,11 @@ impl<'a, D: DriverModel + Sync> Search<'a, D> {
             admissible,
             round,
         });
-        let t = pred.time_s;
-        if admissible && self.best.as_ref().is_none_or(|b| pred.energy_j < b.0) {
+        let better = admissible && self.best.as_ref().is_none_or(|b| pred.energy_j < b.0);
+        if better {
             self.best = Some((pred.energy_j, plan, *p, pred, shift.to_vec()));
         }
-        Ok(t)
+        better
     }
 
     /// The λ search for one shape `p` with light shifts `shift`.
